@@ -1,0 +1,188 @@
+"""Flight limits of eq. 3-5, checked on routes and tracks.
+
+Two kinds of input:
+
+- a **waypoint route** (what a planner produces and an autopilot flies): eq. 3 at each interior
+  waypoint, eq. 4 on each leg, and eq. 5 as *turn flyability*: an autopilot turning at the bank
+  limit theta_max flies an arc of radius r_min = v^2 / (g tan theta_max) that starts
+  r_min tan(turn / 2) before the waypoint (the lead distance); the turn is flyable within the
+  roll limit when that lead fits in half of each leg beside it. Otherwise the bank the turn
+  would need to fit is reported.
+- a **sampled track** of points (a flown or densely sampled route): eq. 3 between consecutive
+  points, eq. 4 between consecutive points and eq. 5 on the roll at each point.
+
+Every breach is a :class:`Violation` naming the kind, where (index, position) and by how much.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .kinematics import G_M_S2, min_turn_radius_m, roll_for_turn_radius
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleLimits:
+    """Speed and the attitude limits of eq. 3-5 (defaults: the paper's section V)."""
+
+    speed_m_s: float = 500.0 / 3.6
+    max_heading_change_deg: float = 60.0  # phi_max, eq. 3, per waypoint
+    max_pitch_deg: float = 60.0  # beta_max, eq. 4
+    max_roll_deg: float = 45.0  # theta_max = atan(U / g), eq. 5
+    g_m_s2: float = G_M_S2
+
+    @property
+    def max_roll_rad(self) -> float:
+        return float(np.deg2rad(self.max_roll_deg))
+
+    @property
+    def max_normal_accel_m_s2(self) -> float:
+        """U of eq. 5: the normal acceleration at the roll limit, m/s^2."""
+        return float(self.g_m_s2 * np.tan(self.max_roll_rad))
+
+    @property
+    def min_turn_radius_km(self) -> float:
+        """r_min = v^2 / (g tan theta_max), km."""
+        return float(min_turn_radius_m(self.speed_m_s, self.max_roll_rad, self.g_m_s2)) / 1000.0
+
+    def lead_distance_km(self, turn_rad) -> np.ndarray:
+        """Distance before a waypoint where a turn of ``turn_rad`` at the roll limit starts, km."""
+        return self.min_turn_radius_km * np.tan(np.abs(np.asarray(turn_rad, dtype=float)) / 2.0)
+
+
+@dataclass(frozen=True, slots=True)
+class Violation:
+    """One breach of a limit: ``kind`` is heading_change, pitch, roll, turn or region."""
+
+    kind: str
+    index: int  # waypoint / point index (for a leg: the index of its first point)
+    value: float
+    limit: float
+    excess: float
+    x_km: float
+    y_km: float
+    z_km: float
+    message: str
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def heading_changes_rad(xy) -> np.ndarray:
+    """Eq. 3 at each interior point: the angle between consecutive legs, rad, shape (N - 2,).
+
+    Legs of zero horizontal length have no direction and give 0.
+    """
+    xy = np.asarray(xy, dtype=float)[:, :2]
+    d = np.diff(xy, axis=0)
+    a, b = d[:-1], d[1:]
+    na = np.hypot(a[:, 0], a[:, 1])
+    nb = np.hypot(b[:, 0], b[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.einsum("ij,ij->i", a, b) / (na * nb)
+    out = np.arccos(np.clip(cos, -1.0, 1.0))
+    return np.where((na > 1e-12) & (nb > 1e-12), out, 0.0)
+
+
+def pitch_angles_rad(xyz) -> np.ndarray:
+    """Eq. 4 on each leg: atan(dz / horizontal length), rad, shape (N - 1,), signed."""
+    xyz = np.asarray(xyz, dtype=float)
+    d = np.diff(xyz, axis=0)
+    return np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+
+
+def turn_required_roll_rad(xyz, limits: VehicleLimits) -> np.ndarray:
+    """Bank each interior waypoint's turn needs so its lead fits in half of each adjacent leg.
+
+    Returns shape (N - 2,): 0 for a straight-on waypoint; at most theta_max if the turn fits at
+    the roll limit, else the larger bank that would make it fit (pi/2 if nothing would).
+    """
+    xyz = np.asarray(xyz, dtype=float)
+    turn = heading_changes_rad(xyz)
+    legs = np.hypot(*np.diff(xyz[:, :2], axis=0).T)
+    room = np.minimum(legs[:-1], legs[1:]) / 2.0  # km available for the lead on either side
+    with np.errstate(divide="ignore", invalid="ignore"):
+        radius_km = room / np.tan(turn / 2.0)
+        need = roll_for_turn_radius(limits.speed_m_s, radius_km * 1000.0, limits.g_m_s2)
+    need = np.where(turn < 1e-9, 0.0, np.where(radius_km > 0, need, np.pi / 2))
+    lead = limits.lead_distance_km(turn)
+    return np.where(lead <= room + 1e-9, np.minimum(need, limits.max_roll_rad), need)
+
+
+def _violation(kind, idx, value, limit, xyz, unit, what) -> Violation:
+    x, y, z = (float(v) for v in xyz[idx])
+    return Violation(kind, int(idx), float(value), float(limit), float(value - limit), x, y, z,
+                     f"{what} at point {idx} ({x:.3f}, {y:.3f}, {z:.3f}) km is "
+                     f"{value:.2f} {unit}, limit {limit:.2f} {unit}")
+
+
+def check_route(waypoints_km, limits: VehicleLimits, region=None,
+                start_course_rad: float | None = None) -> list[Violation]:
+    """Every breach of eq. 3-5 (and of the region) on a waypoint route, in order.
+
+    ``region`` is an object with ``contains(points) -> bool array`` and ``describe()`` or None.
+    ``start_course_rad`` (the vehicle's course at the first waypoint) adds the first turn.
+    """
+    xyz = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if start_course_rad is not None and len(xyz) >= 2:
+        back = xyz[0, :2] - 0.001 * np.array([np.cos(start_course_rad), np.sin(start_course_rad)])
+        xyz_h = np.vstack([[*back, xyz[0, 2]], xyz])
+        offset = 1
+    else:
+        xyz_h, offset = xyz, 0
+    out: list[Violation] = []
+    phi_max = limits.max_heading_change_deg
+    for i, val in enumerate(np.rad2deg(heading_changes_rad(xyz_h))):
+        if val > phi_max + 1e-9:
+            out.append(_violation("heading_change", i + 1 - offset, val, phi_max, xyz, "deg",
+                                  "heading change (eq. 3)"))
+    beta_max = limits.max_pitch_deg
+    for i, val in enumerate(np.abs(np.rad2deg(pitch_angles_rad(xyz)))):
+        if val > beta_max + 1e-9:
+            out.append(_violation("pitch", i, val, beta_max, xyz, "deg", "pitch (eq. 4)"))
+    if len(xyz) >= 3:
+        need = np.rad2deg(turn_required_roll_rad(xyz, limits))
+        for i, val in enumerate(need):
+            if val > limits.max_roll_deg + 1e-9:
+                out.append(_violation("turn", i + 1, val, limits.max_roll_deg, xyz, "deg",
+                                      "bank needed for the turn (eq. 5)"))
+    out.extend(check_region(xyz, region))
+    return out
+
+
+def check_track(points_km, roll_rad, limits: VehicleLimits, region=None) -> list[Violation]:
+    """Every breach of eq. 3-5 (and of the region) on a sampled track of points, in order."""
+    xyz = np.asarray(points_km, dtype=float).reshape(-1, 3)
+    out: list[Violation] = []
+    for i, val in enumerate(np.rad2deg(heading_changes_rad(xyz))):
+        if val > limits.max_heading_change_deg + 1e-9:
+            out.append(_violation("heading_change", i + 1, val, limits.max_heading_change_deg,
+                                  xyz, "deg", "heading change (eq. 3)"))
+    for i, val in enumerate(np.abs(np.rad2deg(pitch_angles_rad(xyz)))):
+        if val > limits.max_pitch_deg + 1e-9:
+            out.append(_violation("pitch", i, val, limits.max_pitch_deg, xyz, "deg",
+                                  "pitch (eq. 4)"))
+    for i, val in enumerate(np.abs(np.rad2deg(np.asarray(roll_rad, dtype=float).reshape(-1)))):
+        if val > limits.max_roll_deg + 1e-6:
+            out.append(_violation("roll", i, val, limits.max_roll_deg, xyz, "deg",
+                                  "roll (eq. 5)"))
+    out.extend(check_region(xyz, region))
+    return out
+
+
+def check_region(points_km, region) -> list[Violation]:
+    """A violation for every point outside ``region`` (None: no check)."""
+    if region is None:
+        return []
+    xyz = np.asarray(points_km, dtype=float).reshape(-1, 3)
+    inside = region.contains(xyz)
+    out = []
+    for i in np.flatnonzero(~inside):
+        dist = float(region.distance_outside(xyz[i]))
+        x, y, z = (float(v) for v in xyz[i])
+        out.append(Violation("region", int(i), dist, 0.0, dist, x, y, z,
+                             f"point {i} ({x:.3f}, {y:.3f}, {z:.3f}) km is {dist:.3f} km "
+                             f"outside the region {region.describe()}"))
+    return out

@@ -1,0 +1,159 @@
+"""The track a fixed-wing flies along a waypoint route: straight legs joined by turn arcs.
+
+An autopilot with turn anticipation turns onto the next leg before reaching a waypoint. At the
+bank limit theta_max the arc has radius r_min = v^2 / (g tan theta_max) and begins
+r_min tan(turn / 2) before the waypoint (the lead distance). When the lead does not fit in half
+of the shorter adjacent leg the arc is tightened to fit, and the bank it needs (above the
+limit) shows up in the track's roll, where :func:`limits.check_track` reports it.
+
+On a turn arc the course changes at the constant rate phi' = v / r (eq. 1) and the roll is
+atan(v^2 / (g r)) (eq. 2): this is where turning changes the RCS the radars see. On straight legs
+the roll is 0. Altitude changes linearly along each leg; the first half of a turn arc belongs to
+the incoming leg, the second half to the outgoing one, so the arc passes the waypoint's altitude
+at its middle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kinematics import roll_for_turn_radius
+from .limits import VehicleLimits, heading_changes_rad
+
+
+@dataclass(frozen=True)
+class Track:
+    """Samples along a flown route. Arrays of shape (P,) or (P, 3)."""
+
+    xyz_km: np.ndarray
+    s_km: np.ndarray  # cumulative 3D distance flown
+    t_s: np.ndarray  # time at the speed of the route
+    course_rad: np.ndarray  # the paper's phi: from east, CCW
+    pitch_rad: np.ndarray
+    roll_rad: np.ndarray  # positive: right wing down (a clockwise turn)
+    leg: np.ndarray  # index of the leg (waypoint i -> i + 1) each sample belongs to
+
+    def __len__(self) -> int:
+        return len(self.s_km)
+
+    @property
+    def length_km(self) -> float:
+        return float(self.s_km[-1]) if len(self.s_km) else 0.0
+
+
+def _unit(v):
+    n = np.hypot(v[0], v[1])
+    return v / n if n > 1e-12 else np.zeros(2)
+
+
+def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
+                 turn_roll_deg: float | None = None, t0_s: float = 0.0) -> Track:
+    """Sample the track flown along ``waypoints_km`` (N, 3) every ``spacing_km`` at most.
+
+    ``turn_roll_deg`` is the bank the autopilot turns at (default: the roll limit theta_max).
+    Every waypoint's turn point and every arc end is a sample; the spacing between samples never
+    exceeds ``spacing_km``.
+    """
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if len(wp) == 0:
+        raise ValueError("a route needs at least one waypoint")
+    if len(wp) == 1:
+        z = np.zeros(1)
+        return Track(wp.copy(), z, z + t0_s, z, z, z, z.astype(int))
+    bank = np.deg2rad(limits.max_roll_deg if turn_roll_deg is None else turn_roll_deg)
+    r_nominal = limits.speed_m_s**2 / (limits.g_m_s2 * np.tan(bank)) / 1000.0  # km
+    legs_xy = np.diff(wp[:, :2], axis=0)
+    leg_len = np.hypot(legs_xy[:, 0], legs_xy[:, 1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # 3D length per horizontal km on each leg, so the 3D sample spacing stays in bounds
+        stretch = np.where(leg_len > 1e-12,
+                           np.sqrt(1.0 + (np.diff(wp[:, 2]) / leg_len) ** 2), 1.0)
+    turns = np.concatenate([[0.0], heading_changes_rad(wp), [0.0]])  # per waypoint
+    lead = np.zeros(len(wp))
+    radius = np.full(len(wp), np.inf)
+    for i in range(1, len(wp) - 1):
+        if turns[i] < 1e-9:
+            continue
+        room = min(leg_len[i - 1], leg_len[i]) / 2.0
+        r = min(r_nominal, room / np.tan(turns[i] / 2.0))
+        radius[i] = r
+        lead[i] = r * np.tan(turns[i] / 2.0)
+
+    xs, legs, roll, course = [], [], [], []
+    zfrac = []  # (leg index, fraction along that leg) for altitude
+
+    def add_straight(i, a_dist, b_dist):
+        # along leg i from a_dist to b_dist km past waypoint i
+        length = b_dist - a_dist
+        n = max(int(np.ceil(length * stretch[i] / spacing_km - 1e-9)), 1)
+        u = _unit(legs_xy[i])
+        crs = np.arctan2(u[1], u[0]) if leg_len[i] > 1e-12 else (course[-1] if course else 0.0)
+        for k in range(n + 1):
+            if k == 0 and xs:
+                continue
+            d = a_dist + length * k / n
+            xs.append(wp[i, :2] + u * d)
+            legs.append(i)
+            roll.append(0.0)
+            course.append(crs)
+            zfrac.append((i, d / leg_len[i] if leg_len[i] > 1e-12 else 1.0))
+
+    def add_arc(i):
+        # turn at waypoint i from leg i-1 onto leg i
+        u_in, u_out = _unit(legs_xy[i - 1]), _unit(legs_xy[i])
+        left = (u_in[0] * u_out[1] - u_in[1] * u_out[0]) > 0
+        normal = np.array([-u_in[1], u_in[0]]) if left else np.array([u_in[1], -u_in[0]])
+        start = wp[i, :2] - u_in * lead[i]
+        center = start + normal * radius[i]
+        a0 = np.arctan2(start[1] - center[1], start[0] - center[0])
+        sweep = turns[i] * (1.0 if left else -1.0)
+        length = radius[i] * turns[i] * max(stretch[i - 1], stretch[i])
+        n = max(int(np.ceil(length / spacing_km - 1e-9)), 1)
+        c_in = np.arctan2(u_in[1], u_in[0])
+        bank_i = float(roll_for_turn_radius(limits.speed_m_s, radius[i] * 1000.0, limits.g_m_s2))
+        for k in range(1, n + 1):
+            f = k / n
+            ang = a0 + sweep * f
+            xs.append(center + radius[i] * np.array([np.cos(ang), np.sin(ang)]))
+            legs.append(i - 1 if f < 0.5 else i)
+            roll.append(-bank_i if left else bank_i)
+            course.append(c_in + sweep * f)
+            if f < 0.5:
+                zfrac.append((i - 1, 1.0 - lead[i] * (1.0 - 2.0 * f) / leg_len[i - 1]))
+            else:
+                zfrac.append((i, lead[i] * (2.0 * f - 1.0) / leg_len[i]))
+
+    for i in range(len(wp) - 1):
+        a = lead[i] if i > 0 else 0.0
+        b = leg_len[i] - (lead[i + 1] if i + 1 < len(wp) - 1 else 0.0)
+        add_straight(i, a, max(b, a))
+        if i + 1 < len(wp) - 1 and lead[i + 1] > 0:
+            add_arc(i + 1)
+        # roll at the last straight sample before an arc stays 0: the bank is on the arc
+
+    xy = np.array(xs)
+    leg_idx = np.array(legs, dtype=int)
+    fr = np.array([f for _, f in zfrac])
+    zl = np.array([i for i, _ in zfrac], dtype=int)
+    z = wp[zl, 2] + (wp[zl + 1, 2] - wp[zl, 2]) * np.clip(fr, 0.0, 1.0)
+    xyz = np.column_stack([xy, z])
+    step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(step)])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pitch_leg = np.arctan2(np.diff(wp[:, 2]), leg_len)
+    return Track(xyz, s, t0_s + s * 1000.0 / limits.speed_m_s,
+                 np.array(course, dtype=float), pitch_leg[zl], np.array(roll, dtype=float),
+                 leg_idx)
+
+
+def resample_polyline(points_km, spacing_km: float = 0.1) -> np.ndarray:
+    """Points along a polyline (no turn arcs) at most ``spacing_km`` apart, vertices kept."""
+    pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
+    out = [pts[:1]]
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / spacing_km - 1e-9)), 1)
+        f = (np.arange(1, n + 1) / n)[:, None]
+        out.append(a + (b - a) * f)
+    return np.vstack(out)
