@@ -262,10 +262,7 @@ def load_scenario(path: str | Path) -> Scenario:
     scans = d.number("scans", 3, integer=True, min=1, max=1000)
     fu = d.sub("fusion", {})
     k0_raw = fu.raw("k0", "auto")
-    if k0_raw == "auto":
-        k0 = None
-    else:
-        k0 = fu.number("k0", integer=True, min=1)
+    k0 = None if k0_raw == "auto" else fu.number("k0", integer=True, min=1)
     fusion = FusionRule(k0, fu.number("k0_factor", 1.5, positive=True),
                         fu.string("k0_rounding", "ceil", choices=("ceil", "round", "floor")))
     fu.reject_unknown()

@@ -16,7 +16,6 @@ from .kinematics import aspect_angle, slant_range
 from .radar import accumulated_detection, instantaneous_detection
 from .rcs import RcsModel
 
-
 _CHUNK = 4096
 
 

@@ -15,6 +15,7 @@ at its middle.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -152,7 +153,7 @@ def resample_polyline(points_km, spacing_km: float = 0.1) -> np.ndarray:
     """Points along a polyline (no turn arcs) at most ``spacing_km`` apart, vertices kept."""
     pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
     out = [pts[:1]]
-    for a, b in zip(pts[:-1], pts[1:], strict=True):
+    for a, b in itertools.pairwise(pts):
         n = max(int(np.ceil(np.linalg.norm(b - a) / spacing_km - 1e-9)), 1)
         f = (np.arange(1, n + 1) / n)[:, None]
         out.append(a + (b - a) * f)

@@ -1,0 +1,142 @@
+"""The one cost model every planner uses: eq. 18 of the paper, per step (edge) of a route.
+
+For a step of horizontal length L (km) from p0 to p1, entered on course ``course_in``:
+
+    c = w_len L                                              (path length)
+      + (L / l_ref) [ B1 |b1(p1)|^2                          (eq. 18-19: distance to the goal)
+                      + epsilon mean P_Net                   (eq. 18: threat, eq. 12)
+                      + kappa max(0, max P_Net - P_c) ]      (soft safe-penetration limit)
+      + delta u^2                                            (eq. 18: control effort)
+
+P_Net is evaluated at samples along the step *at the attitude flown there*: over the first
+r_min tan(turn / 2) of the step the vehicle is still in the turn onto it (banked at the roll
+limit, course turning), after that level on the step's course -- so turning and banking change
+the RCS the radars see (eq. 6). u = v^2 |turn| / L is the mean normal acceleration of the step
+(eq. 1: phi' = u / v). The (L / l_ref) factors make the sum independent of how a route is cut
+into steps; l_ref is the paper's l_min. The choices behind this form are in docs/planners.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..physics.kinematics import wrap_pi
+
+
+@dataclass(frozen=True, slots=True)
+class CostWeights:
+    length: float = 1.0  # w_len, per km of path
+    goal_distance: float = 0.0  # B1, per km^2 of |b1|^2, per l_ref km of path
+    threat: float = 20.0  # epsilon, per unit of mean P_Net, per l_ref km of path
+    peak: float = 400.0  # kappa, per unit of P_Net above p_limit, per l_ref km of path
+    p_limit: float = 0.4  # P_c used by the soft limit (the paper's high-detection level)
+    control: float = 0.002  # delta, per (m/s^2)^2 of mean normal acceleration, per step
+    l_ref_km: float = 3.0  # the paper's l_min
+    samples_per_km: float = 3.0  # P_Net samples along a step (at least 3 per step)
+
+
+@dataclass
+class EdgeCosts:
+    cost: np.ndarray
+    length_km: np.ndarray
+    turn_rad: np.ndarray  # signed: positive is a left (counter-clockwise) turn
+    p_mean: np.ndarray
+    p_max: np.ndarray
+
+
+class CostModel:
+    """Vectorised eq. 18 over many edges of one :class:`PlanningProblem`."""
+
+    def __init__(self, problem):
+        self.problem = problem
+        self.w = problem.weights
+        lim = problem.limits
+        self.speed = lim.speed_m_s
+        self.r_min_km = lim.min_turn_radius_km
+        self.bank = lim.max_roll_rad
+        self.evaluated = 0  # edges evaluated so far (a statistic)
+
+    def samples_for(self, length_km: float) -> int:
+        return max(3, int(np.ceil(length_km * self.w.samples_per_km)))
+
+    def edges(self, p0, p1, course_in, n_samples: int | None = None) -> EdgeCosts:
+        """Costs of E edges: ``p0``/``p1`` (E, 3) km, ``course_in`` (E,) rad."""
+        p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
+        p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
+        e = len(p0)
+        d = p1 - p0
+        length = np.hypot(d[:, 0], d[:, 1])
+        leg_course = np.arctan2(d[:, 1], d[:, 0])
+        turn = wrap_pi(leg_course - np.asarray(course_in, dtype=float).reshape(-1))
+        turn = np.where(length > 1e-9, turn, 0.0)
+        k = n_samples or self.samples_for(float(length.max()) if e else 0.0)
+        f = (np.arange(k) + 0.5) / k  # sample fractions along each edge
+        pts = p0[:, None, :] + d[:, None, :] * f[None, :, None]  # (E, k, 3)
+        lead = self.r_min_km * np.tan(np.abs(turn) / 2.0)  # km of the step still in the turn
+        along = length[:, None] * f[None, :]
+        in_turn = along < lead[:, None]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            left = np.where(lead[:, None] > 0, 1.0 - along / lead[:, None], 0.0)
+        course = leg_course[:, None] - turn[:, None] * 0.5 * np.where(in_turn, left, 0.0)
+        roll = np.where(in_turn, np.sign(-turn)[:, None] * self.bank, 0.0)
+        p = self.problem.p_net(pts.reshape(-1, 3), course.reshape(-1), roll.reshape(-1))
+        p = p.reshape(e, k)
+        p_mean, p_max = p.mean(axis=1), p.max(axis=1)
+        w = self.w
+        steps = length / w.l_ref_km
+        b1 = np.sum((p1 - self.problem.goal_km) ** 2, axis=1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(length > 1e-9, self.speed**2 * np.abs(turn) / (length * 1000.0), 0.0)
+        cost = (w.length * length
+                + steps * (w.goal_distance * b1 + w.threat * p_mean
+                           + w.peak * np.maximum(p_max - w.p_limit, 0.0))
+                + w.control * u * u)
+        self.evaluated += e
+        return EdgeCosts(cost, length, turn, p_mean, p_max)
+
+    def heuristic(self, xyz_km, max_step_km: float | None = None) -> np.ndarray:
+        """An admissible estimate of the cost to the goal: the length term over the straight
+        distance, plus the goal-distance term's lower bound for steps of at most
+        ``max_step_km`` (B1 (d - L)^3 / (3 l_ref)). Threat terms are >= 0 and left out."""
+        p = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
+        dist = np.maximum(np.linalg.norm(p - self.problem.goal_km, axis=1)
+                          - self.problem.goal_radius_km, 0.0)
+        h = self.w.length * dist
+        if self.w.goal_distance > 0:
+            step = self.w.l_ref_km if max_step_km is None else max_step_km
+            h = h + self.w.goal_distance * np.maximum(dist - step, 0.0) ** 3 / (3 * self.w.l_ref_km)
+        return h
+
+
+def route_cost(problem, waypoints_km) -> float:
+    """eq. 18 summed over a waypoint route from the problem's start course."""
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if len(wp) < 2:
+        return 0.0
+    model = CostModel(problem)
+    d = np.diff(wp, axis=0)
+    courses = np.arctan2(d[:, 1], d[:, 0])
+    course_in = np.concatenate([[problem.start_course_rad], courses[:-1]])
+    total = 0.0
+    for i in range(len(d)):  # one edge at a time: each with its own sample count
+        total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1]).cost[0])
+    return total
+
+
+def route_attitudes(waypoints_km, start_course_rad: float, limits):
+    """Course and pitch of the leg leaving each waypoint, and the bank of its turn."""
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if len(wp) < 2:
+        z = np.zeros(len(wp))
+        return z + start_course_rad, z, z
+    d = np.diff(wp, axis=0)
+    course = np.arctan2(d[:, 1], d[:, 0])
+    pitch = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+    course = np.concatenate([course, course[-1:]])
+    pitch = np.concatenate([pitch, pitch[-1:]])
+    prev = np.concatenate([[start_course_rad], course[:-1]])
+    turn = wrap_pi(course - prev)
+    roll = np.where(np.abs(turn) > 1e-9, -np.sign(turn) * limits.max_roll_rad, 0.0)
+    return course, pitch, roll
