@@ -1,4 +1,6 @@
-"""Fixtures for the link tests: free loopback ports, a private dialect cache. Every peer listens on 127.0.0.1 only."""
+"""Fixtures for the link tests: free loopback ports, a private dialect cache.
+
+Every peer listens on 127.0.0.1 only."""
 
 from __future__ import annotations
 

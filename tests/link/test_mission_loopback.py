@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
+from _link_helpers import ServedMission
 
 from stealth_onboard.link.mav import Connection
 from stealth_onboard.link.messages import (
@@ -23,8 +26,6 @@ from stealth_onboard.link.mission_protocol import (
     normalized,
 )
 
-from _link_helpers import ServedMission
-
 FAST = MissionTimeouts(response_s=0.5, item_s=0.5, max_retries=5, operation_s=30.0)
 
 
@@ -43,8 +44,7 @@ def waypoints(n: int, *, lat0: float = 47.3977419, lon0: float = 8.5455938) -> l
 
 
 def expected(items: list[MissionItemInt], mt: MavMissionType = MavMissionType.MISSION):
-    return [normalized(it.__class__(**{**it.__dict__, "seq": i, "mission_type": mt}))
-            for i, it in enumerate(items)]
+    return [normalized(replace(it, seq=i, mission_type=mt)) for i, it in enumerate(items)]
 
 
 @pytest.mark.parametrize("flavour", [ServerFlavour.ARDUPILOT, ServerFlavour.PX4])
