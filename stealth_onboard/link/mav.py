@@ -28,7 +28,7 @@ import struct
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
@@ -92,6 +92,7 @@ __all__ = [
     "encode",
     "load_dialect",
     "load_key_file",
+    "read_tlog",
 ]
 
 log = logging.getLogger(__name__)
@@ -729,6 +730,27 @@ class Connection:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def read_tlog(path: str | Path) -> Iterator[tuple[float, Message]]:
+    """(unix time s, message) for every frame of a MAVProxy-style ``.tlog``, in file order.
+
+    Read with ``pymavlink.mavutil.mavlink_connection(path)``, our dialect attached.
+    """
+    mf = mavutil.mavlink_connection(str(path), robust_parsing=True)
+    try:
+        mf.mav = load_dialect().MAVLink(mf)
+        mf.mav.robust_parsing = True
+        mf.first_byte = False
+        while True:
+            m = mf.recv_msg()
+            if m is None:
+                return
+            if m.get_type() == "BAD_DATA":
+                continue
+            yield float(m._timestamp), decode(m)
+    finally:
+        mf.close()
 
 
 # --------------------------------------------------------------------------------------------
