@@ -1,0 +1,96 @@
+"""The detection chain, the limit checks (eq. 3-5) and the flown-track model."""
+
+import math
+
+import numpy as np
+import pytest
+
+from stealth_onboard.physics.detection import NettedRadar, RadarSite
+from stealth_onboard.physics.fusion import rank_k_bruteforce
+from stealth_onboard.physics.limits import VehicleLimits, check_route, check_track
+from stealth_onboard.physics.radar import c2_for_r50
+from stealth_onboard.physics.rcs import ConstantRcs, EllipsoidRcs
+from stealth_onboard.physics.trajectory import sample_route
+
+LIM = VehicleLimits()
+
+
+def _net(n=5, rcs=None, seed=0):
+    rng = np.random.default_rng(seed)
+    sites = tuple(RadarSite(f"R{i}", *rng.uniform(0, 25, 2), 0.0, 1.5, c2_for_r50(1.0, 15e3))
+                  for i in range(n))
+    return NettedRadar(sites, rcs or EllipsoidRcs(0.3172, 0.1784, 1.003), scans=3)
+
+
+def test_fast_and_detailed_chains_agree():
+    net = _net(9)
+    rng = np.random.default_rng(1)
+    pts = np.c_[rng.uniform(0, 25, (500, 2)), rng.uniform(0, 3, 500)]
+    course, roll = rng.uniform(-math.pi, math.pi, 500), rng.uniform(-0.8, 0.8, 500)
+    d = net.detail(pts, course, roll)
+    np.testing.assert_allclose(net.p_net(pts, course, roll), d.p_net, atol=1e-12)
+
+
+def test_inactive_radars_neither_detect_nor_count():
+    net = _net(4, ConstantRcs(1.0))
+    pt = np.array([[12.0, 12.0, 2.0]])
+    d = net.detail(pt, 0.0, 0.0)
+    active = np.array([True, True, True, False])
+    p = net.p_net(pt, 0.0, 0.0, active)
+    # M = 3 active: K0 = ceil(1.5 sqrt 3) = 3 over the three active P_D
+    assert p[0] == pytest.approx(rank_k_bruteforce(d.p_d[0, :3], 3))
+    d4 = net.detail(pt, 0.0, 0.0, np.ones(4, bool))
+    assert d4.k0[0] == 3 and net.detail(pt, 0.0, 0.0, active).k0[0] == 3
+    assert net.p_net(pt, 0.0, 0.0, np.zeros(4, bool))[0] == 0.0
+
+
+def test_heading_change_and_pitch_violations_are_located():
+    wp = np.array([[0, 0, 2], [5, 0, 2], [5, 5, 2], [10, 5, 2], [10.5, 5, 3]])
+    v = check_route(wp, LIM)
+    kinds = [(x.kind, x.index) for x in v]
+    assert ("heading_change", 1) in kinds and ("heading_change", 2) in kinds
+    assert ("pitch", 3) in kinds  # atan(1 / 0.5) = 63.4 deg > 60
+    pitch = next(x for x in v if x.kind == "pitch")
+    assert pitch.value == pytest.approx(math.degrees(math.atan2(1, 0.5)))
+    assert pitch.excess == pytest.approx(pitch.value - 60)
+
+
+def test_turn_flyability_uses_lead_distance():
+    r_min = LIM.min_turn_radius_km
+    lead_60 = r_min * math.tan(math.radians(30))
+    turn = [[0, 0, 2], [3, 0, 2], [3 + 3 * math.cos(math.radians(60)),
+                                   3 * math.sin(math.radians(60)), 2]]
+    assert 2 * lead_60 <= 3.0 and not check_route(turn, LIM)  # fits in half of a 3 km leg
+    short = [[0, 0, 2], [2, 0, 2], [2 + 2 * math.cos(math.radians(60)),
+                                    2 * math.sin(math.radians(60)), 2]]
+    v = check_route(short, LIM)
+    assert [x.kind for x in v] == ["turn"] and v[0].value > 45.0
+
+
+def test_start_course_adds_the_first_turn():
+    wp = [[0, 0, 2], [0, 5, 2]]  # due north
+    assert check_route(wp, LIM, start_course_rad=math.pi / 2) == []
+    v = check_route(wp, LIM, start_course_rad=0.0)  # facing east: a 90 deg turn at the start
+    assert v and v[0].kind == "heading_change" and v[0].index == 0
+
+
+def test_track_roll_check():
+    xyz = np.array([[0, 0, 2], [0.1, 0, 2], [0.2, 0, 2]])
+    v = check_track(xyz, np.radians([0, 50, 0]), LIM)
+    assert [x.kind for x in v] == ["roll"] and v[0].index == 1
+
+
+def test_sampled_track_spacing_roll_and_waypoints():
+    wp = np.array([[5, 5, 2], [8, 5, 2], [10, 8, 2.5], [10, 12, 2.5], [14, 12, 2]])
+    tr = sample_route(wp, LIM, spacing_km=0.1)
+    assert np.linalg.norm(np.diff(tr.xyz_km, axis=0), axis=1).max() <= 0.1 + 1e-9
+    assert np.abs(tr.roll_rad).max() == pytest.approx(math.radians(45))
+    assert tr.xyz_km[0] == pytest.approx(wp[0]) and tr.xyz_km[-1] == pytest.approx(wp[-1])
+    # the track cuts each corner by at most r_min (1 / cos(turn / 2) - 1)
+    for i in range(1, len(wp) - 1):
+        a, b = wp[i] - wp[i - 1], wp[i + 1] - wp[i]
+        turn = math.acos(np.dot(a[:2], b[:2]) / np.linalg.norm(a[:2]) / np.linalg.norm(b[:2]))
+        bound = LIM.min_turn_radius_km * (1 / math.cos(turn / 2) - 1)
+        dmin = np.min(np.linalg.norm(tr.xyz_km[:, :2] - wp[i, :2], axis=1))
+        assert dmin <= bound + 0.06
+    assert tr.t_s[-1] == pytest.approx(tr.s_km[-1] * 1000 / LIM.speed_m_s)
