@@ -63,6 +63,37 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_plan(args) -> int:
+    from .evaluate import write_route_csv
+    from .planning.runner import plan_scenario
+    from .scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    planned = plan_scenario(scenario, args.algorithm, all_threats=args.all_threats)
+    result, ev = planned.result, planned.evaluation
+    if args.out:
+        write_route_csv(args.out, ev.xyz_km, ev.course_rad, ev.roll_rad)
+    exported = None
+    if args.export:
+        from .mission.export import export_mission
+
+        threats = scenario.threats if args.all_threats else None
+        exported = export_mission(args.export, result.waypoints_km, scenario, threats=threats)
+    if args.json:
+        _print_json(planned.to_dict())
+    else:
+        print(f"{result.algorithm}: {result.status.value} in {planned.runtime_s * 1000:.1f} ms, "
+              f"{len(result.waypoints_km)} waypoints, cost {result.cost:.2f}")
+        for i, p in enumerate(result.waypoints_km):
+            print(f"  wp {i:>2}: ({p[0]:7.3f}, {p[1]:7.3f}, {p[2]:6.3f}) km")
+        print_evaluation_table(ev, max_rows=0)
+        if args.out:
+            print(f"track written to {args.out} ({len(ev.t_s)} points every <= 0.1 km)")
+        if exported is not None:
+            print(f"mission written to {args.export}")
+    return 0 if result.complete else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="stealth-onboard",
@@ -79,6 +110,24 @@ def build_parser() -> argparse.ArgumentParser:
                    help="every pop-up active from the start (default: from its trigger on)")
     e.add_argument("--json", action="store_true", help="one JSON object on stdout")
     e.set_defaults(func=cmd_evaluate)
+
+    from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
+
+    pl = sub.add_parser("plan", help="plan a route through a scenario and evaluate it",
+                        description="Plan from the scenario's start to its goal against the "
+                        "threats known at the start, then evaluate the flown track (sampled "
+                        "every 0.1 km) as evaluate does.")
+    pl.add_argument("scenario", help="scenario YAML file")
+    pl.add_argument("--algorithm", choices=ALGORITHMS, default=DEFAULT_ALGORITHM)
+    pl.add_argument("--all-threats", action="store_true",
+                    help="plan and evaluate as if every pop-up were known from the start")
+    pl.add_argument("--out", metavar="ROUTE.csv",
+                    help="write the evaluated track (x,y,z,heading,roll every <= 0.1 km)")
+    pl.add_argument("--export", metavar="FILE",
+                    help="write the mission for a ground station: .plan (QGroundControl) or "
+                    ".waypoints (QGC WPL 110)")
+    pl.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    pl.set_defaults(func=cmd_plan)
 
     for register in _EXTRA_COMMANDS:
         register(sub)

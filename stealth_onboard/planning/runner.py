@@ -1,0 +1,56 @@
+"""One planning job: a scenario, an algorithm, a termination -> a result and its evaluation."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from ..evaluate import Evaluation, evaluate_route
+from ..scenario import Scenario
+from .problem import PlanningProblem
+from .registry import make_planner
+from .result import PlanResult
+from .termination import Never, Termination
+
+
+@dataclass
+class PlannedRoute:
+    result: PlanResult
+    evaluation: Evaluation
+    runtime_s: float
+
+    def to_dict(self) -> dict:
+        from ..physics.kinematics import course_to_compass_deg
+
+        r = self.result
+        heading = course_to_compass_deg(r.course_rad)
+        plan = {
+            "algorithm": r.algorithm, "status": r.status.value, "runtime_s": self.runtime_s,
+            "cost": r.cost if r.cost != float("inf") else None, "message": r.message,
+            "stats": {k: v for k, v in r.stats.items() if isinstance(v, (int, float, str))},
+            "waypoints": [{"x_km": float(p[0]), "y_km": float(p[1]), "z_km": float(p[2]),
+                           "heading_deg": float(heading[i]),
+                           "pitch_deg": float(r.pitch_rad[i] * 57.29577951308232),
+                           "roll_deg": float(r.roll_rad[i] * 57.29577951308232)}
+                          for i, p in enumerate(r.waypoints_km)],
+        }
+        return {"plan": plan, **self.evaluation.to_dict()}
+
+
+def plan_scenario(scenario: Scenario, algorithm: str, *, all_threats: bool = False,
+                  termination: Termination | None = None, spacing_km: float = 0.1,
+                  **planner_options) -> PlannedRoute:
+    """Plan ``scenario`` with the named algorithm from its start, against the threats known at
+    the start (every threat with ``all_threats``), and evaluate the flown track.
+
+    The evaluation counts each pop-up from its trigger on along the route (every threat from the
+    start with ``all_threats``), like ``evaluate``.
+    """
+    problem = PlanningProblem.from_scenario(scenario, all_threats=all_threats)
+    planner = make_planner(algorithm, **planner_options)
+    t0 = time.perf_counter()
+    result = planner.plan(problem, termination or Never())
+    runtime = time.perf_counter() - t0
+    evaluation = evaluate_route(scenario, result.waypoints_km, all_threats=all_threats,
+                                spacing_km=spacing_km)
+    return PlannedRoute(result, evaluation, runtime)
