@@ -1,0 +1,221 @@
+"""fly_with_replanning / plan_original: with a stand-in planner, and the real planners."""
+
+from __future__ import annotations
+
+import importlib.util
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stealth_onboard.evaluate import evaluate_track
+from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.problem import PlanningProblem
+from stealth_onboard.planning.replan import SPACING_KM, fly_with_replanning, plan_original
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.planning.termination import ExpansionCap
+from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+
+
+class Detour:
+    """A stand-in planner: plan() goes via a dog-leg point; replan() flies straight to the goal.
+
+    Records every call so tests can see what it was asked.
+    """
+
+    name = "detour"
+
+    def __init__(self, offset_km=(1.5, -1.5, 0.0), replan_status=PlannerStatus.EXACT):
+        self.offset = np.asarray(offset_km, float)
+        self.replan_status = replan_status
+        self.calls: list[tuple[str, PlanningProblem]] = []
+
+    def plan(self, problem, termination):
+        self.calls.append(("plan", problem))
+        mid = (problem.start_km + problem.goal_km) / 2 + self.offset
+        return make_result(problem, self.name, PlannerStatus.EXACT,
+                           [problem.start_km, mid, problem.goal_km])
+
+    def replan(self, problem, termination):
+        self.calls.append(("replan", problem))
+        if self.replan_status is PlannerStatus.EXACT:
+            wp = [problem.start_km, problem.goal_km]
+        else:  # stop half way
+            wp = [problem.start_km, (problem.start_km + problem.goal_km) / 2]
+        return make_result(problem, self.name, self.replan_status, wp)
+
+    def reset(self):
+        self.calls.clear()
+
+
+@pytest.fixture(scope="module")
+def sc1() -> Scenario:
+    return load_scenario(MISSIONS / "scenario1.yaml")
+
+
+@pytest.fixture(scope="module")
+def sc2() -> Scenario:
+    return load_scenario(MISSIONS / "scenario2.yaml")
+
+
+def assert_continuous(track, speed_m_s):
+    step = np.linalg.norm(np.diff(track.xyz_km, axis=0), axis=1)
+    assert step.max() <= SPACING_KM + 1e-9
+    np.testing.assert_allclose(np.diff(track.s_km), step, atol=1e-9)
+    np.testing.assert_allclose(np.diff(track.t_s), step * 1000.0 / speed_m_s, atol=1e-6)
+    assert np.all(np.diff(track.t_s) >= 0)
+    assert np.all(np.diff(track.leg) >= 0)  # legs index the given route, in order
+
+
+def test_original_plan_flies_the_route_without_replanning(sc1):
+    planner = Detour()
+    out = plan_original(sc1, planner)
+    assert [c for c, _ in planner.calls] == ["plan"]
+    assert not planner.calls[0][1].active[sc1.popup_mask].any()
+    assert out.n_replans == 0 and out.replan_s == 0.0
+    assert out.runtime_s == out.original_s >= 0.0
+    np.testing.assert_allclose(out.route_km, planner_route(sc1, Detour()))
+    assert out.reached_goal
+    assert_continuous(out.track, sc1.limits.speed_m_s)
+    # all_threats: the pop-up is known to the planner
+    p2 = Detour()
+    plan_original(sc1, p2, all_threats=True)
+    assert p2.calls[0][1].active.all()
+
+
+def planner_route(sc, planner):
+    pr = PlanningProblem.from_scenario(sc)
+    return planner.plan(pr, None).waypoints_km
+
+
+def test_replan_at_the_first_popup_trigger(sc1):
+    planner = Detour()
+    out = fly_with_replanning(sc1, planner)
+    kinds = [c for c, _ in planner.calls]
+    assert kinds == ["plan", "replan"]
+    # where the trigger fires along the original flown track
+    original = plan_original(sc1, Detour()).track
+    t_trig = sc1.trigger_times(original.t_s, original.xyz_km)[sc1.popup_mask].min()
+    assert len(out.replans) == 1
+    rec = out.replans[0]
+    assert rec.t_s == pytest.approx(t_trig)
+    assert rec.activated == ("T4",)
+    # the replan problem: vehicle state on the original track at that moment, new picture
+    pr = planner.calls[1][1]
+    assert pr.t0_s == pytest.approx(t_trig)
+    assert pr.active.all() and pr.picture_id == 1
+    expect = np.array([np.interp(t_trig, original.t_s, original.xyz_km[:, i]) for i in range(3)])
+    np.testing.assert_allclose(pr.start_km, expect, atol=1e-6)
+    np.testing.assert_allclose(rec.position_km, pr.start_km)
+    # continuity of the flown track and time
+    assert_continuous(out.track, sc1.limits.speed_m_s)
+    k = int(np.flatnonzero(np.isclose(out.track.t_s, t_trig))[0])
+    np.testing.assert_allclose(out.track.xyz_km[k], pr.start_km)
+    np.testing.assert_allclose(out.track.xyz_km[:k], original.xyz_km[:k])
+    # the given route: prefix waypoints, takeover point, new waypoints
+    orig_route = planner_route(sc1, Detour())
+    passed = orig_route[:int(original.leg[k - 1]) + 1]
+    expected = np.vstack([passed, pr.start_km, sc1.goal_km])
+    np.testing.assert_allclose(out.route_km, expected)
+    assert rec.route_index == len(passed)
+    assert out.reached_goal and out.n_replans == 1
+    assert out.runtime_s == pytest.approx(out.original_s + out.replan_s)
+    np.testing.assert_allclose(out.track.xyz_km[-1], sc1.goal_km, atol=1e-9)
+
+
+def test_range_trigger_replans_at_a_track_sample(sc1):
+    # only a range trigger: the replan happens at the first sample within range
+    threats = tuple(t if not t.popup else Threat(t.id, t.x_km, t.y_km, t.z_km, t.c1, t.c2,
+                                                  "popup", Trigger(None, 5.0))
+                    for t in sc1.threats)
+    sc = replace(sc1, threats=threats, _net=None)
+    out = fly_with_replanning(sc, Detour())
+    original = plan_original(sc, Detour()).track
+    d = np.linalg.norm(original.xyz_km - [15, 10, 0], axis=1)
+    first = int(np.flatnonzero(d <= 5.0)[0])
+    assert out.replans[0].t_s == pytest.approx(original.t_s[first])
+    np.testing.assert_allclose(out.replans[0].position_km, original.xyz_km[first])
+
+
+def test_two_popups_two_replans_in_order(sc2):
+    planner = Detour()
+    out = fly_with_replanning(sc2, planner)
+    assert [c for c, _ in planner.calls] == ["plan", "replan", "replan"]
+    times = [r.t_s for r in out.replans]
+    assert times == sorted(times) and len(set(times)) == 2
+    assert [r.activated for r in out.replans] == [("T7",), ("T8",)]
+    assert [r.picture_id for r in out.replans] == [1, 2]
+    assert_continuous(out.track, sc2.limits.speed_m_s)
+    # each takeover point is in the given route at its index, and on the flown track
+    for r in out.replans:
+        np.testing.assert_allclose(out.route_km[r.route_index], r.position_km)
+        assert np.min(np.linalg.norm(out.track.xyz_km - r.position_km, axis=1)) < 1e-9
+    # the second replan's trigger is evaluated on the concatenated flown track
+    trig = sc2.trigger_times(out.track.t_s, out.track.xyz_km)
+    assert sorted(trig[sc2.popup_mask]) == pytest.approx(times)
+
+
+def test_incomplete_replan_is_recorded_and_flown(sc1):
+    planner = Detour(replan_status=PlannerStatus.APPROXIMATE)
+    out = fly_with_replanning(sc1, planner)
+    assert out.replans[0].status is PlannerStatus.APPROXIMATE
+    assert out.status is PlannerStatus.APPROXIMATE
+    assert not out.reached_goal
+    # flown as far as the partial route goes
+    np.testing.assert_allclose(out.track.xyz_km[-1], out.route_km[-1])
+    assert np.linalg.norm(out.track.xyz_km[-1] - sc1.goal_km) > sc1.goal_radius_km
+
+
+def test_violations_are_route_and_track_checks(sc1):
+    out = fly_with_replanning(sc1, Detour(offset_km=(6.0, -6.0, 0.0)))
+    from stealth_onboard.physics.limits import check_route, check_track
+
+    assert out.route_violations == check_route(out.route_km, sc1.limits, sc1.region,
+                                               start_course_rad=sc1.start_course_rad)
+    assert out.track_violations == check_track(out.track.xyz_km, out.track.roll_rad,
+                                               sc1.limits, sc1.region)
+    assert out.violations == out.route_violations + out.track_violations
+
+
+def test_p_h_is_the_peak_of_evaluate_track_on_the_flown_track(sc1):
+    from stealth_onboard.compare import run_one
+
+    row = run_one(sc1, "replanning", "detour", make=lambda name: Detour())
+    ev = evaluate_track(sc1, row.outcome.track)
+    assert row.p_h == pytest.approx(float(ev.p_net.max()))
+    assert row.distance_km == pytest.approx(row.outcome.track.length_km)
+
+
+# --- the real planners --------------------------------------------------------------------
+
+REAL = {"improved-astar": "improved_astar", "improved-astar-paper": "improved_astar",
+        "sas": "sas", "dstar": "dstar"}
+
+
+def _available(algorithm: str) -> bool:
+    return importlib.util.find_spec(f"stealth_onboard.planning.{REAL[algorithm]}") is not None
+
+
+@pytest.mark.parametrize("algorithm", list(REAL))
+def test_real_planner_replans_in_scenario1(sc1, algorithm):
+    if not _available(algorithm):
+        pytest.skip(f"stealth_onboard.planning.{REAL[algorithm]} does not exist yet")
+    from stealth_onboard.planning.registry import make_planner
+
+    planner = make_planner(algorithm)
+    # a budget keeps the test short; whatever the planner answers is recorded and flown
+    out = fly_with_replanning(sc1, planner, termination=lambda: ExpansionCap(200_000))
+    assert out.n_replans == 1
+    assert out.replans[0].activated == ("T4",)
+    original = plan_original(sc1, make_planner(algorithm),
+                             termination=lambda: ExpansionCap(200_000)).track
+    t_trig = sc1.trigger_times(original.t_s, original.xyz_km)[sc1.popup_mask].min()
+    assert out.replans[0].t_s == pytest.approx(t_trig)
+    assert_continuous(out.track, sc1.limits.speed_m_s)
+    np.testing.assert_allclose(out.route_km[out.replans[0].route_index],
+                               out.replans[0].position_km)
+    assert out.reached_goal == (out.status.complete and np.linalg.norm(
+        out.track.xyz_km[-1] - sc1.goal_km) <= sc1.goal_radius_km + 1e-9)
