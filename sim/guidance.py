@@ -192,6 +192,8 @@ class Guidance:
 
     def update(self, state: AirState) -> GuidanceOutput:
         reached: list[int] = []
+        if not self.items:
+            self.complete = True  # nothing to fly: circle where we are
         if self.mode is Mode.AUTO and not self.complete and self._orbit is None:
             self._advance(state, reached)
         if self._orbit is not None or self.mode is not Mode.AUTO or self.complete:

@@ -1,0 +1,99 @@
+"""Command line of the sim: ``python -m sim vehicle ...`` and ``python -m sim threats ...``.
+
+Argument parsing and logging set-up only; see ``docs/sim.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from stealth_onboard.link.mission_protocol import ServerFlavour
+from stealth_onboard.scenario import ScenarioError, load_scenario
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m sim", description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    def common(sp: argparse.ArgumentParser) -> None:
+        sp.add_argument("--scenario", required=True, help="scenario YAML file")
+        sp.add_argument("--speedup", type=float, default=1.0,
+                        help="sim seconds per wall second (default 1)")
+        sp.add_argument("--t0-unix", type=float, default=None,
+                        help="UNIX time of sim t = 0; give the same to every sim process")
+        sp.add_argument("--duration", type=float, default=None,
+                        help="stop after this many sim seconds (default: run until stopped)")
+        sp.add_argument("-v", "--verbose", action="count", default=0)
+
+    v = sub.add_parser("vehicle", help="the SITL fixed-wing speaking MAVLink")
+    common(v)
+    v.add_argument("--connect", action="append", required=True,
+                   help="MAVLink URL (udpout:127.0.0.1:14550, udpin:..., tcp:...); repeat for "
+                        "more links: telemetry goes to all of them")
+    v.add_argument("--flavour", choices=[f.value for f in ServerFlavour], default="ardupilot")
+    v.add_argument("--sysid", type=int, default=1)
+    v.add_argument("--compid", type=int, default=1)
+    v.add_argument("--initial-mission", choices=["none", "straight"], default="none",
+                   help="pre-load the operator's mission: straight = start to goal")
+    v.add_argument("--waypoints", type=int, default=4,
+                   help="waypoints of the straight initial mission (default 4)")
+    v.add_argument("--mission-file", default=None,
+                   help="pre-load a QGC WPL 110 mission file (items as in the file)")
+
+    t = sub.add_parser("threats", help="send a scenario's threats as THREAT_REPORT")
+    common(t)
+    t.add_argument("--connect", required=True, help="MAVLink URL of the companion computer")
+    t.add_argument("--vehicle", default=None,
+                   help="MAVLink URL to hear the vehicle's GLOBAL_POSITION_INT on (range "
+                        "triggers; and the clock when --t0-unix is not given)")
+    t.add_argument("--sysid", type=int, default=200)
+    t.add_argument("--compid", type=int, default=158)
+    t.add_argument("--vehicle-sysid", type=int, default=1)
+    t.add_argument("--known-period", type=float, default=10.0,
+                   help="restate every threat every this many sim seconds (default 10)")
+    t.add_argument("--known-repeats", type=int, default=None,
+                   help="restatements after the first report (default: unlimited)")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
+                        format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    try:
+        scenario = load_scenario(args.scenario)
+    except (ScenarioError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.command == "vehicle":
+        from sim.autopilot import VehicleConfig, read_wpl_items, run_vehicle, straight_mission
+
+        flavour = ServerFlavour(args.flavour)
+        items: list = []
+        try:
+            if args.mission_file:
+                items = read_wpl_items(args.mission_file)
+            elif args.initial_mission == "straight":
+                items = straight_mission(scenario, flavour, args.waypoints)
+            config = VehicleConfig(scenario=scenario, connect=tuple(args.connect),
+                                   speedup=args.speedup, flavour=flavour, system_id=args.sysid,
+                                   component_id=args.compid, t0_unix=args.t0_unix,
+                                   initial_mission=tuple(items), duration_s=args.duration)
+        except (ValueError, OSError) as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return run_vehicle(config)
+    from sim.threats import EmitterConfig, run_emitter
+
+    config = EmitterConfig(scenario=scenario, connect=args.connect, vehicle=args.vehicle,
+                           speedup=args.speedup, t0_unix=args.t0_unix, system_id=args.sysid,
+                           component_id=args.compid, vehicle_system_id=args.vehicle_sysid,
+                           known_period_s=args.known_period, known_repeats=args.known_repeats,
+                           duration_s=args.duration)
+    return run_emitter(config)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,139 @@
+"""Shared pieces of the sim tests: start a sim process, watch a MAVLink link, check a track."""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sim.guidance import passing_distance_bound_km, turn_angle_rad
+from sim.vehicle import AirframeLimits
+from stealth_onboard.geo import geodetic_to_enu_km
+from stealth_onboard.link.mav import Connection, HeartbeatSender
+from stealth_onboard.link.messages import (
+    GlobalPositionInt,
+    Heartbeat,
+    MavComponent,
+    MavType,
+    Message,
+)
+from stealth_onboard.scenario import Scenario
+
+REPO = Path(__file__).resolve().parents[2]
+SCENARIO1 = REPO / "missions" / "scenario1.yaml"
+
+#: A route from scenario 1's start (5, 5, 2) km, first leg along the start course (to the
+#: goal), then turns of about 56 deg right, 63 deg left, 40 deg right, with altitude changes.
+ROUTE_KM = [(9.0, 9.0, 2.0), (14.0, 8.0, 2.2), (18.0, 13.0, 2.0), (22.0, 14.0, 2.0)]
+
+
+@contextlib.contextmanager
+def sim_process(args: list[str], log_path: Path) -> Iterator[subprocess.Popen]:
+    """``python -m sim ARGS`` as a child process; SIGTERM (then kill) when the block ends."""
+    log = open(log_path, "w")  # noqa: SIM115 - closed below
+    proc = subprocess.Popen([sys.executable, "-m", "sim", *args], cwd=REPO, stdout=log,
+                            stderr=subprocess.STDOUT, env=dict(os.environ))
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        log.close()
+
+
+@dataclass
+class Watcher:
+    """Receives everything on one link in a thread (and beats at 2 Hz as a GCS)."""
+
+    conn: Connection
+    messages: list[tuple[float, Message]] = field(default_factory=list)
+    _stop: threading.Event = field(default_factory=threading.Event)
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+    _thread: threading.Thread | None = None
+
+    def start(self) -> Watcher:
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        beat = HeartbeatSender(self.conn, Heartbeat(type=MavType.GCS), period_s=0.5)
+        while not self._stop.is_set():
+            with contextlib.suppress(OSError):
+                beat.tick()
+            got = self.conn.poll()
+            if got:
+                now = time.monotonic()
+                with self._lock:
+                    self.messages.extend((now, m) for m in got)
+            else:
+                time.sleep(0.002)
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(5)
+
+    def of(self, cls: type, since: float = 0.0) -> list:
+        with self._lock:
+            return [m for t, m in self.messages if isinstance(m, cls) and t >= since]
+
+    def wait_for(self, pred: Callable[[Watcher], bool], timeout_s: float, what: str) -> None:
+        deadline = time.monotonic() + timeout_s
+        while not pred(self):
+            if time.monotonic() > deadline:
+                raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+            time.sleep(0.02)
+
+
+@contextlib.contextmanager
+def watcher(url: str, sysid: int = 250) -> Iterator[Watcher]:
+    conn = Connection(url, source_system=sysid, source_component=MavComponent.MISSIONPLANNER)
+    w = Watcher(conn).start()
+    try:
+        yield w
+    finally:
+        w.stop()
+        conn.close()
+
+
+def track_km(positions: list[GlobalPositionInt], scenario: Scenario) -> np.ndarray:
+    if not positions:
+        return np.zeros((0, 3))
+    lat = np.array([p.lat_deg for p in positions])
+    lon = np.array([p.lon_deg for p in positions])
+    alt = np.array([p.alt_m for p in positions])
+    x, y, z = geodetic_to_enu_km(lat, lon, alt, scenario.origin)
+    return np.column_stack([x, y, z])
+
+
+def passing_report(track: np.ndarray, route_km, start_km, limits: AirframeLimits,
+                   sample_spacing_km: float = 0.0) -> list[tuple[int, float, float]]:
+    """(index, closest approach km, bound km) per waypoint of ``route_km`` flown from
+    ``start_km``; the bound gets half the sample spacing added (telemetry is sampled)."""
+    pts = [tuple(start_km), *[tuple(p) for p in route_km]]
+    out = []
+    for i, w in enumerate(route_km):
+        d = float(np.min(np.linalg.norm(track - np.asarray(w), axis=1)))
+        th = turn_angle_rad(pts[i], pts[i + 1], pts[i + 2]) if i + 2 < len(pts) else 0.0
+        out.append((i, d, passing_distance_bound_km(th, limits) + sample_spacing_km / 2))
+    return out
+
+
+def max_abs_deg(values) -> float:
+    return math.degrees(max((abs(v) for v in values), default=0.0))

@@ -1,0 +1,42 @@
+"""Fixtures for the sim tests: free loopback ports, a private dialect cache.
+
+Every MAVLink peer is started by the test itself, on 127.0.0.1 only, and stopped in finally."""
+
+from __future__ import annotations
+
+import os
+import socket
+from collections.abc import Callable, Iterator
+
+import pytest
+
+_issued: set[int] = set()
+
+
+def _free_udp_port() -> int:
+    """A UDP port on 127.0.0.1 nobody uses now (and not handed out before in this run)."""
+    while True:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        if port not in _issued:
+            _issued.add(port)
+            return port
+
+
+@pytest.fixture
+def free_udp_port() -> Callable[[], int]:
+    """Call it for each port you need: ``port = free_udp_port()``."""
+    return _free_udp_port
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _sim_dialect_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Generate the dialect into a per-run cache (inherited by the processes we start)."""
+    old = os.environ.get("STEALTH_ONBOARD_CACHE")
+    os.environ["STEALTH_ONBOARD_CACHE"] = str(tmp_path_factory.mktemp("cache"))
+    yield
+    if old is None:
+        os.environ.pop("STEALTH_ONBOARD_CACHE", None)
+    else:
+        os.environ["STEALTH_ONBOARD_CACHE"] = old
