@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..geo import GeodeticOrigin, enu_km_to_geodetic
-from ..link.messages import MavCmd, MavFrame, MavMissionType
+from ..link.messages import MavCmd, MavFrame, MavMissionType, MissionItemInt
 
 __all__ = [
     "ALTITUDE_FRAMES",
@@ -35,10 +35,13 @@ __all__ = [
     "MISSION_TYPE_MISSION",
     "MissionItem",
     "altitude_reference",
+    "from_mission_item_int",
+    "int_frame",
     "non_int_frame",
     "quantize_deg",
     "renumbered",
     "threat_fence_items",
+    "to_mission_item_int",
     "waypoints_to_items",
 ]
 
@@ -106,6 +109,12 @@ class MissionItem:
 def non_int_frame(frame: int) -> int:
     """The MISSION_ITEM frame for a MISSION_ITEM_INT one (5 -> 0, 6 -> 3, 11 -> 10)."""
     return _NON_INT.get(int(frame), int(frame))
+
+
+def int_frame(frame: int) -> int:
+    """The MISSION_ITEM_INT frame for a MISSION_ITEM one (0 -> 5, 3 -> 6, 10 -> 11)."""
+    to_int = {v: k for k, v in _NON_INT.items()}
+    return to_int.get(int(frame), int(frame))
 
 
 def altitude_reference(frame: int) -> str | None:
@@ -216,3 +225,24 @@ def threat_fence_items(
 def renumbered(items: Sequence[MissionItem], start: int = 0) -> tuple[MissionItem, ...]:
     """The same items with ``seq`` = start, start + 1, ..."""
     return tuple(replace(it, seq=start + i) for i, it in enumerate(items))
+
+
+def to_mission_item_int(item: MissionItem, target_system: int = 0,
+                        target_component: int = 0) -> MissionItemInt:
+    """The link layer's MISSION_ITEM_INT for ``item`` (global frames in their _INT form)."""
+    return MissionItemInt(
+        target_system=target_system, target_component=target_component, seq=item.seq,
+        frame=int_frame(item.frame), command=item.command, current=int(item.current),
+        autocontinue=int(item.autocontinue), param1=item.param1, param2=item.param2,
+        param3=item.param3, param4=item.param4, lat_deg=item.lat_deg, lon_deg=item.lon_deg,
+        alt_m=item.alt_m, mission_type=int(item.mission_type))
+
+
+def from_mission_item_int(msg: MissionItemInt) -> MissionItem:
+    """A :class:`MissionItem` from the link layer's MISSION_ITEM_INT (frame kept as sent)."""
+    return MissionItem(
+        seq=int(msg.seq), command=int(msg.command), frame=int(msg.frame),
+        param1=float(msg.param1), param2=float(msg.param2), param3=float(msg.param3),
+        param4=float(msg.param4), lat_deg=float(msg.lat_deg), lon_deg=float(msg.lon_deg),
+        alt_m=float(msg.alt_m), autocontinue=bool(msg.autocontinue), current=bool(msg.current),
+        mission_type=int(msg.mission_type))

@@ -19,9 +19,12 @@ from stealth_onboard.mission.items import (
     MISSION_TYPE_MISSION,
     MissionItem,
     altitude_reference,
+    from_mission_item_int,
+    int_frame,
     non_int_frame,
     quantize_deg,
     threat_fence_items,
+    to_mission_item_int,
     waypoints_to_items,
 )
 from stealth_onboard.mission.threat_zones import detection_radius_for, worst_case_rcs_m2
@@ -42,6 +45,7 @@ def test_mission_item_is_a_frozen_keyword_dataclass():
 
 def test_frame_helpers():
     assert [non_int_frame(f) for f in (0, 3, 5, 6, 2)] == [0, 3, 0, 3, 2]
+    assert [int_frame(f) for f in (0, 3, 5, 6, 2)] == [5, 6, 5, 6, 2]
     assert altitude_reference(MAV_FRAME_GLOBAL_INT) == "amsl"
     assert altitude_reference(MAV_FRAME_GLOBAL_RELATIVE_ALT) == "relative"
     assert altitude_reference(2) is None
@@ -157,3 +161,13 @@ def test_items_module_does_not_import_pymavlink():
     code = ("import sys, stealth_onboard.mission, stealth_onboard.mission.export; "
             "sys.exit('pymavlink' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+def test_link_layer_item_int_conversion(scenario, route_km):
+    items = waypoints_to_items(route_km, scenario.origin, frame="relative")
+    fence = threat_fence_items(scenario.threats, scenario.origin, lambda t: 1000.0)
+    for it in (*items, *fence):
+        msg = to_mission_item_int(it, target_system=1, target_component=1)
+        assert msg.frame == int_frame(it.frame) and msg.target_system == 1
+        back = from_mission_item_int(msg)
+        assert dataclasses.replace(back, frame=it.frame) == it
