@@ -124,9 +124,10 @@ def _row(scenario: Scenario, situation: str, algorithm: str,
 
 def run_one(scenario: Scenario, situation: str, algorithm: str,
             termination: Callable[[], Termination] = Never,
-            make: Callable[[str], Planner] = make_planner) -> CompareRow:
-    """One row: a fresh planner ``make(algorithm)`` in ``situation``."""
-    planner = make(algorithm)
+            make: Callable[[str], Planner] | None = None) -> CompareRow:
+    """One row: a fresh planner ``make(algorithm)`` (default: the registry's) in
+    ``situation``."""
+    planner = (make or make_planner)(algorithm)
     if situation == "original":
         outcome = plan_original(scenario, planner, termination=termination)
     elif situation == "replanning":
@@ -141,7 +142,7 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
             progress: Callable[[CompareRow, int, int], None] | None = None,
             termination: Callable[[], Termination] = Never,
             situations: Sequence[str] = SITUATIONS,
-            make: Callable[[str], Planner] = make_planner) -> list[CompareRow]:
+            make: Callable[[str], Planner] | None = None) -> list[CompareRow]:
     """Every (scenario, situation, algorithm) row, in that order.
 
     ``scenarios`` are :class:`Scenario` objects or paths (loaded with :func:`load_scenario`;
@@ -150,7 +151,7 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
     ``make(name)`` builds a fresh planner for each row (default: the registry's).
     """
     scs = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
-    if make is make_planner:
+    if make is None:
         for a in algorithms:
             if a not in ALGORITHMS:
                 raise ValueError(f"unknown algorithm {a!r}: expected one of "
@@ -182,8 +183,9 @@ def progress_line(row: CompareRow, done: int, total: int) -> str:
 
 
 def print_table(rows: Sequence[CompareRow], scenarios: dict[str, Scenario] | None = None,
-                out=sys.stdout) -> None:
-    """A table per scenario, the paper's figures beside ours."""
+                out=None) -> None:
+    """A table per scenario, the paper's figures beside ours (on ``out``, default stdout)."""
+    out = sys.stdout if out is None else out
     by_scenario: dict[str, list[CompareRow]] = {}
     for r in rows:
         by_scenario.setdefault(r.scenario, []).append(r)

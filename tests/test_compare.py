@@ -1,0 +1,211 @@
+"""compare(): rows, the compare subcommand (--json keys, table, --plots), with a stand-in planner
+and the real planners when they exist."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stealth_onboard import compare as cmp
+from stealth_onboard.evaluate import evaluate_track
+from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.registry import ALGORITHMS
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.planning.termination import ExpansionCap
+from stealth_onboard.scenario import load_scenario
+from stealth_onboard.validation import FieldError
+
+MISSIONS = Path(__file__).resolve().parents[1] / "missions"
+JSON_KEYS = {"scenario", "situation", "algorithm", "distance_km", "p_h", "runtime_s",
+             "replan_s", "reached_goal", "violations", "route"}
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+class Straight:
+    """A stand-in planner: a dog-leg for the original plan, straight to the goal on replan."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def plan(self, problem, termination):
+        mid = (problem.start_km + problem.goal_km) / 2 + np.array([1.0, -1.0, 0.0])
+        return make_result(problem, self.name, PlannerStatus.EXACT,
+                           [problem.start_km, mid, problem.goal_km])
+
+    def replan(self, problem, termination):
+        return make_result(problem, self.name, PlannerStatus.EXACT,
+                           [problem.start_km, problem.goal_km])
+
+    def reset(self):
+        pass
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="stealth-onboard")
+    sub = p.add_subparsers(dest="command", required=True)
+    cmp.register_compare(sub)
+    return p
+
+
+def _run(argv, monkeypatch, capsys, stand_in=True):
+    if stand_in:
+        monkeypatch.setattr(cmp, "make_planner", Straight)
+    args = _parser().parse_args(argv)
+    rc = args.func(args)
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_compare_rows_in_order_with_p_h_of_the_flown_track():
+    scs = [load_scenario(MISSIONS / f"scenario{i}.yaml") for i in (1, 2)]
+    seen = []
+    rows = cmp.compare(scs, ["improved-astar", "sas"], make=Straight,
+                       progress=lambda r, done, total: seen.append((done, total)))
+    assert [(r.scenario, r.situation, r.algorithm) for r in rows] == [
+        (s, sit, a) for s in ("scenario1", "scenario2") for sit in cmp.SITUATIONS
+        for a in ("improved-astar", "sas")]
+    assert seen == [(i + 1, 8) for i in range(8)]
+    by = {(r.scenario, r.situation, r.algorithm): r for r in rows}
+    for r in rows:
+        sc = scs[0] if r.scenario == "scenario1" else scs[1]
+        ev = evaluate_track(sc, r.outcome.track)  # threats active from their triggers
+        assert r.p_h == pytest.approx(float(ev.p_net.max()))
+        assert r.distance_km == pytest.approx(r.outcome.track.length_km)
+        assert r.violations == r.outcome.violations
+        if r.situation == "original":
+            assert r.replan_s == 0.0 and r.n_replans == 0
+        else:
+            assert r.n_replans == int(sc.popup_mask.sum())
+            assert r.runtime_s == pytest.approx(r.outcome.original_s + r.replan_s)
+    # the original row's P_h sees the pop-up from its trigger on although it was not planned for
+    orig = by[("scenario1", "original", "sas")]
+    assert orig.evaluation.active[:, scs[0].popup_mask].any()
+    assert not orig.evaluation.active[0, scs[0].popup_mask].any()
+
+
+def test_paper_figures():
+    assert cmp.paper_figures("scenario1", "original", "improved-astar") == (32.683, 0.410, 6.13)
+    assert cmp.paper_figures("scenario3", "replanning", "dstar") == (44.02, 0.671, 54.06)
+    assert cmp.paper_figures("scenario2", "replanning", "improved-astar-paper") == (
+        36.81, 0.436, 10.37)
+    assert cmp.paper_figures("elsewhere", "original", "sas") is None
+    for name, table in cmp.PAPER.items():
+        assert set(table) == set(cmp.SITUATIONS), name
+        for sit in table.values():
+            assert set(sit) == {"improved-astar", "sas", "dstar"}
+
+
+def test_cli_json_has_exactly_the_documented_keys(monkeypatch, capsys):
+    rc, out, err = _run(["compare", str(MISSIONS / "scenario1.yaml"), "--json",
+                         "--algorithms", "improved-astar,dstar"], monkeypatch, capsys)
+    assert rc == 0
+    doc = json.loads(out)
+    assert set(doc) == {"rows"}
+    assert len(doc["rows"]) == 4
+    for row in doc["rows"]:
+        assert set(row) == JSON_KEYS
+        assert row["scenario"] == "scenario1"
+        assert row["situation"] in cmp.SITUATIONS
+        assert row["algorithm"] in ("improved-astar", "dstar")
+        assert isinstance(row["reached_goal"], bool) and row["reached_goal"]
+        assert isinstance(row["violations"], list)
+        route = np.array(row["route"])
+        assert route.ndim == 2 and route.shape[1] == 3
+        np.testing.assert_allclose(route[0], [5, 5, 2])
+        np.testing.assert_allclose(route[-1], [25, 25, 2])
+    # the route is the waypoints given, not a sampled track: original start, dog-leg, goal;
+    # replanned start, takeover (50 s at 500 km/h along the first leg: the time trigger), goal
+    assert [len(r["route"]) for r in doc["rows"]] == [3, 3, 3, 3]
+    first_leg = np.array([16.0, 14.0, 2.0]) - [5, 5, 2]
+    takeover = [5, 5, 2] + first_leg / np.linalg.norm(first_leg) * (50 * 500 / 3600)
+    for row in doc["rows"][2:]:
+        np.testing.assert_allclose(row["route"][1], takeover, atol=1e-6)
+    # progress: one line per row on stderr
+    lines = [ln for ln in err.splitlines() if ln.startswith("[")]
+    assert len(lines) == 4 and lines[-1].startswith("[4/4] scenario1 replanning dstar")
+
+
+def test_cli_table_shows_paper_figures(monkeypatch, capsys):
+    rc, out, _ = _run(["compare", str(MISSIONS / "scenario2.yaml"), "--algorithms", "sas"],
+                      monkeypatch, capsys)
+    assert rc == 0
+    assert "scenario2" in out and "Table 7" in out and "MATLAB" in out
+    assert "36.68" in out and "39.35" in out and "17.61" in out  # SAS, Table 7
+    assert out.count("  sas ") >= 2
+
+
+def test_cli_plots_are_valid_pngs(monkeypatch, capsys, tmp_path):
+    rc, _, err = _run(["compare", str(MISSIONS / "scenario1.yaml"), "--json",
+                       "--plots", str(tmp_path / "figs"), "--algorithms",
+                       "improved-astar,sas"], monkeypatch, capsys)
+    assert rc == 0
+    from stealth_onboard.plots import FIGURES
+
+    for fig in FIGURES:
+        path = tmp_path / "figs" / f"scenario1_{fig}.png"
+        data = path.read_bytes()
+        assert data[:8] == PNG_SIGNATURE and data[12:16] == b"IHDR", fig
+        width = int.from_bytes(data[16:20], "big")
+        height = int.from_bytes(data[20:24], "big")
+        assert width > 300 and height > 200
+        assert f"wrote {path}" in err
+    import matplotlib.image
+
+    img = matplotlib.image.imread(tmp_path / "figs" / "scenario1_routexy.png")
+    assert img.std() > 0.01  # not a blank canvas
+
+
+def test_bad_inputs(monkeypatch, capsys, tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: bad\nregion: {x_km: [0, 25]}\n")
+    with pytest.raises(FieldError):
+        _run(["compare", str(bad)], monkeypatch, capsys)
+    with pytest.raises(FieldError):
+        cmp.compare([bad], make=Straight)
+    with pytest.raises(SystemExit) as exc:
+        _parser().parse_args(["compare", str(bad), "--algorithms", "astar"])
+    assert exc.value.code == 2
+    with pytest.raises(ValueError, match="unknown algorithm"):
+        cmp.compare([MISSIONS / "scenario1.yaml"], ["astar"])
+
+
+def test_matplotlib_is_imported_only_for_plots():
+    code = ("import sys, stealth_onboard.compare; "
+            "print('matplotlib' in sys.modules, 'stealth_onboard.plots' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["False", "False"]
+
+
+def _real_available() -> list[str]:
+    mods = {"improved-astar": "improved_astar", "improved-astar-paper": "improved_astar",
+            "sas": "sas", "dstar": "dstar"}
+    return [a for a in ALGORITHMS
+            if importlib.util.find_spec(f"stealth_onboard.planning.{mods[a]}") is not None]
+
+
+def test_real_planners_scenario1():
+    algorithms = _real_available()
+    if not algorithms:
+        pytest.skip("no planner module exists yet")
+    sc = load_scenario(MISSIONS / "scenario1.yaml")
+    rows = cmp.compare([sc], algorithms, termination=lambda: ExpansionCap(200_000))
+    assert len(rows) == 2 * len(algorithms)
+    for r in rows:
+        d = r.to_dict()
+        assert set(d) == JSON_KEYS
+        json.dumps(d, allow_nan=False)
+        assert 0.0 <= r.p_h <= 1.0
+        ev = evaluate_track(sc, r.outcome.track)
+        assert r.p_h == pytest.approx(float(ev.p_net.max()))
+        np.testing.assert_allclose(r.route_km[0], sc.start_km)
+        if r.situation == "replanning":
+            assert r.n_replans == 1
+            assert r.runtime_s >= r.replan_s > 0.0
