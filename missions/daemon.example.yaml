@@ -1,0 +1,64 @@
+# Example configuration of the stealth-onboard replanning daemon. Every field is documented in
+# docs/configuration.md (type, default, meaning); fields left out take their defaults, unknown
+# fields are errors. Relative paths are resolved against this file's folder.
+# Frame: local ENU km (x east, y north, z up) at `origin`; the region and goal of scenario 1
+# (missions/scenario1.yaml) around ArduPilot's SITL default location.
+
+link:
+  url: "udpin:127.0.0.1:14551"       # pymavlink-style: udpin/udpout/tcp/tcpin HOST:PORT, /dev/...
+  sysid: 1                           # ours: a companion computer shares the autopilot's sysid
+  compid: 195                        # MAV_COMP_ID_PATHPLANNER (default)
+  vehicle_sysid: 1
+  vehicle_compid: 1                  # the autopilot
+  # signing:                         # optional MAVLink 2 signing (docs/protocol.md#signing)
+  #   key_file: /etc/stealth-onboard/mavlink.key
+  #   link_id: 1
+
+cycle:
+  rate_hz: 1.0                       # replanning cycles per second
+  budget_ms: 200                     # planning time per cycle (must be below the period)
+
+planner:
+  name: improved-astar               # improved-astar | improved-astar-paper | sas | dstar
+  options: {}                        # keyword options of the planner's constructor
+
+vehicle:
+  speed_km_h: 500
+  max_heading_change_deg: 60         # phi_max, eq. 3
+  max_pitch_deg: 60                  # beta_max, eq. 4
+  max_roll_deg: 45                   # theta_max, eq. 5
+
+region: {x_km: [0, 25], y_km: [0, 25], z_km: [0, 3]}
+origin: {lat_deg: -35.3632621, lon_deg: 149.1652374, alt_m: 584.0}   # leave out: vehicle home
+goal: {x_km: 25, y_km: 25, z_km: 2, radius_km: 0.5}                  # leave out: no goal yet
+
+rcs: {model: ellipsoid, a_m: 0.3172, b_m: 0.1784, c_m: 1.003}
+detection:
+  scans: 3
+  fusion: {k0: auto, k0_factor: 1.5, k0_rounding: ceil}
+
+# threats_file: known_threats.yaml   # optional: known radars, scenario format (`threats:` list)
+
+reports:                             # a THREAT_REPORT outside these is rejected and counted
+  max_distance_km: 300               # horizontal distance of the radar from the origin
+  alt_m: [-500.0, 10000.0]           # radar altitude AMSL
+  c1: [0.01, 20.0]
+  c2_per_m2: [1.0e-26, 1.0e-9]       # write 1.0e-9, not 1e-9 (YAML 1.1 reads that as text)
+  max_threats: 100
+  seq_scope: threat                  # threat: seq per (sender, threat_id); sender: per sender
+
+bank_limit:
+  policy: report                     # report a mismatch (STATUSTEXT) | set the autopilot's
+  param: ROLL_LIMIT_DEG              # LIM_ROLL_CD on older ArduPilot Plane
+
+decision:
+  unsafe_p_net: 0.4                  # replace the flown mission when its peak P_net is above
+  min_improvement: 0.1               # ... or when a candidate costs 10 % less
+
+logs:
+  tlog: null                         # e.g. /var/log/stealth-onboard/link.tlog
+  missions_dir: null                 # e.g. /var/lib/stealth-onboard/missions
+
+statustext:
+  min_interval_s: 1.0                # at most one STATUSTEXT a second
+  repeat_interval_s: 10.0            # the same text at most every 10 s

@@ -1,0 +1,270 @@
+"""Daemon configuration: the example loads, defaults, every bad value names its field."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import pytest
+import yaml
+
+from stealth_onboard.config import (
+    ConfigError,
+    DaemonConfig,
+    build_planner,
+    load_config,
+    load_threats_file,
+)
+from stealth_onboard.link.messages import MavComponent
+from stealth_onboard.physics.rcs import EllipsoidRcs
+
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "missions" / "daemon.example.yaml"
+
+MINIMAL = {
+    "link": {"url": "udpin:127.0.0.1:14551"},
+    "vehicle": {"speed_km_h": 500},
+    "region": {"x_km": [0, 25], "y_km": [0, 25], "z_km": [0, 3]},
+    "rcs": {"model": "constant", "sigma_m2": 0.1},
+}
+
+
+def write(tmp_path: Path, data: dict, name: str = "daemon.yaml") -> Path:
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def with_(base: dict, dotted: str, value) -> dict:
+    """A deep copy of ``base`` with ``dotted`` (a.b.c) set to ``value``."""
+    import copy
+
+    out = copy.deepcopy(base)
+    node = out
+    *parents, last = dotted.split(".")
+    for k in parents:
+        node = node.setdefault(k, {})
+    node[last] = value
+    return out
+
+
+def test_example_loads_and_is_complete():
+    cfg = load_config(EXAMPLE)
+    assert isinstance(cfg, DaemonConfig)
+    assert cfg.link.compid == MavComponent.PATHPLANNER == 195
+    assert cfg.origin is not None and cfg.goal is not None
+    assert isinstance(cfg.detection.rcs, EllipsoidRcs)
+    assert cfg.reports.c2_per_m2 == (1e-26, 1e-9)
+    assert cfg.link.signing is None
+
+
+def test_example_documents_every_field():
+    """Every key of the example appears in docs/configuration.md."""
+    doc = (ROOT / "docs" / "configuration.md").read_text()
+
+    def keys(d, prefix=""):
+        for k, v in d.items():
+            name = f"{prefix}{k}"
+            yield name
+            if isinstance(v, dict) and k not in ("rcs", "options"):
+                yield from keys(v, name + ".")
+
+    data = yaml.safe_load(EXAMPLE.read_text())
+    missing = [k for k in keys(data) if f"`{k}`" not in doc]
+    assert not missing, f"undocumented in docs/configuration.md: {missing}"
+    for k in ("link.signing.key_file", "link.signing.link_id", "threats_file", "link.baud"):
+        assert f"`{k}`" in doc
+
+
+def test_defaults(tmp_path):
+    cfg = load_config(write(tmp_path, MINIMAL))
+    assert (cfg.link.sysid, cfg.link.compid) == (1, 195)
+    assert (cfg.link.vehicle_sysid, cfg.link.vehicle_compid) == (1, 1)
+    assert cfg.cycle.rate_hz == 1.0 and cfg.cycle.budget_ms == 200.0
+    assert cfg.cycle.budget_s == pytest.approx(0.2) and cfg.cycle.period_s == 1.0
+    assert cfg.planner.name == "improved-astar" and dict(cfg.planner.options) == {}
+    assert cfg.origin is None and cfg.goal is None and cfg.known_threats == ()
+    assert cfg.limits.max_roll_deg == 45.0
+    assert cfg.limits.speed_m_s == pytest.approx(500 / 3.6)
+    assert cfg.bank_limit.policy == "report"
+    assert cfg.logs.tlog is None and cfg.logs.missions_dir is None
+    assert cfg.reports.seq_scope == "threat"
+    assert cfg.detection.scans == 3 and cfg.detection.fusion.k0 is None
+
+
+def test_frozen(tmp_path):
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.options", {"a": [1, 2]})))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.cycle = None  # type: ignore[misc]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.link.url = "x"  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        cfg.planner.options["a"] = 3  # type: ignore[index]
+    assert cfg.planner.options["a"] == (1, 2)
+
+
+BAD = [
+    ("link.url", "http://x", "link.url"),
+    ("link.url", "udpin:127.0.0.1:99999", "link.url"),
+    ("link.url", "udpin:14550", "link.url"),
+    ("link.sysid", 0, "link.sysid"),
+    ("link.sysid", 256, "link.sysid"),
+    ("link.compid", 1.5, "link.compid"),
+    ("link.compid", "195", "link.compid"),
+    ("link.vehicle_compid", True, "link.vehicle_compid"),
+    ("link.bogus", 1, "link.bogus"),
+    ("cycle.rate_hz", 0, "cycle.rate_hz"),
+    ("cycle.rate_hz", ".nan", "cycle.rate_hz"),
+    ("cycle.budget_ms", 1000, "cycle.budget_ms"),
+    ("cycle.budget_ms", -5, "cycle.budget_ms"),
+    ("planner.name", "bfs", "planner.name"),
+    ("planner.options", [1], "planner.options"),
+    ("planner.options", {"not an id": 1}, "planner.options"),
+    ("vehicle.speed_km_h", -1, "vehicle.speed_km_h"),
+    ("vehicle.max_roll_deg", 90, "vehicle.max_roll_deg"),
+    ("vehicle.max_pitch_deg", "60", "vehicle.max_pitch_deg"),
+    ("region.x_km", [5, 1], "region.x_km"),
+    ("region.y_km", [0], "region.y_km"),
+    ("origin", {"lat_deg": 91, "lon_deg": 0}, "origin.lat_deg"),
+    ("origin", {"lat_deg": 1}, "origin.lon_deg"),
+    ("goal", {"x_km": 30, "y_km": 1, "z_km": 1}, "goal"),
+    ("goal", {"x_km": 3, "y_km": 1, "z_km": 1, "radius_km": 0}, "goal.radius_km"),
+    ("rcs", {"model": "sphere"}, "rcs.model"),
+    ("detection.scans", 0, "detection.scans"),
+    ("detection.fusion.k0", 0, "detection.fusion.k0"),
+    ("reports.max_distance_km", 0, "reports.max_distance_km"),
+    ("reports.c1", [0, 2], "reports.c1"),
+    ("reports.c2_per_m2", ["1e-26", "1e-9"], "reports.c2_per_m2"),  # YAML text, not numbers
+    ("reports.alt_m", [100, 0], "reports.alt_m"),
+    ("reports.seq_scope", "global", "reports.seq_scope"),
+    ("reports.max_threats", 0, "reports.max_threats"),
+    ("bank_limit.policy", "ignore", "bank_limit.policy"),
+    ("bank_limit.param", "RLL", "bank_limit.param"),
+    ("decision.unsafe_p_net", 1.5, "decision.unsafe_p_net"),
+    ("decision.min_improvement", -0.1, "decision.min_improvement"),
+    ("statustext.min_interval_s", 0, "statustext.min_interval_s"),
+    ("statustext.repeat_interval_s", 0.5, "statustext.repeat_interval_s"),
+    ("logs.tlog", "no/such/folder/x.tlog", "logs.tlog"),
+    ("logs.missions_dir", "no/such/folder/missions", "logs.missions_dir"),
+    ("threats_file", "missing.yaml", "threats_file"),
+    ("typo_field", 1, "typo_field"),
+]
+
+
+@pytest.mark.parametrize(("dotted", "value", "field"), BAD,
+                         ids=[f"{d}={v!r}" for d, v, _ in BAD])
+def test_bad_value_names_its_field(tmp_path, dotted, value, field):
+    if value == ".nan":
+        value = math.nan
+    path = write(tmp_path, with_(MINIMAL, dotted, value))
+    with pytest.raises(ConfigError) as err:
+        load_config(path)
+    assert err.value.field == field, str(err.value)
+    assert str(path) in str(err.value) and field in str(err.value)
+
+
+def test_own_ids_must_differ_from_vehicle(tmp_path):
+    data = with_(with_(MINIMAL, "link.compid", 1), "link.vehicle_compid", 1)
+    with pytest.raises(ConfigError, match=r"link\.compid"):
+        load_config(write(tmp_path, data))
+
+
+def test_missing_required(tmp_path):
+    for key in ("link", "vehicle", "region", "rcs"):
+        data = {k: v for k, v in MINIMAL.items() if k != key}
+        with pytest.raises(ConfigError, match="missing"):
+            load_config(write(tmp_path, data))
+
+
+def test_not_yaml_and_not_mapping(tmp_path):
+    p = tmp_path / "x.yaml"
+    p.write_text("link: [unclosed\n")
+    with pytest.raises(ConfigError, match="valid YAML"):
+        load_config(p)
+    p.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="mapping"):
+        load_config(p)
+    with pytest.raises(ConfigError, match="readable"):
+        load_config(tmp_path / "absent.yaml")
+
+
+def test_signing_key_loaded_and_hidden(tmp_path):
+    key = tmp_path / "k.key"
+    key.write_bytes(bytes(range(32)))
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "link.signing",
+                                            {"key_file": "k.key", "link_id": 7})))
+    assert cfg.link.signing_key_file == key
+    assert cfg.link.signing is not None and cfg.link.signing.key == bytes(range(32))
+    assert cfg.link.signing.link_id == 7 and cfg.link.signing_link_id == 7
+    assert bytes(range(32)).hex() not in repr(cfg)
+    key.write_bytes(b"short")
+    with pytest.raises(ConfigError) as err:
+        load_config(write(tmp_path, with_(MINIMAL, "link.signing", {"key_file": "k.key"})))
+    assert err.value.field == "link.signing.key_file"
+    key.write_bytes(bytes(32))
+    with pytest.raises(ConfigError) as err:
+        load_config(write(tmp_path, with_(MINIMAL, "link.signing",
+                                          {"key_file": "k.key", "link_id": 300})))
+    assert err.value.field == "link.signing.link_id"
+
+
+def test_paths_relative_to_the_config_file(tmp_path):
+    (tmp_path / "logs").mkdir()
+    data = with_(MINIMAL, "logs", {"tlog": "logs/link.tlog", "missions_dir": "logs/missions"})
+    cfg = load_config(write(tmp_path, data))
+    assert cfg.logs.tlog == tmp_path / "logs" / "link.tlog"
+    assert cfg.logs.missions_dir == tmp_path / "logs" / "missions"
+    assert not cfg.logs.missions_dir.exists()  # loading creates nothing
+
+
+def test_threats_file(tmp_path):
+    (tmp_path / "known.yaml").write_text(
+        "templates:\n  radar: &radar {c1: 1.5, c2: 6.25e-18}\n"
+        "threats:\n"
+        "  - {id: T1, x_km: 8, y_km: 10, z_km: 0, <<: *radar}\n"
+        "  - {id: T2, x_km: 3, y_km: 3, c1: 1.5, r50_km: 20}\n")
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "threats_file", "known.yaml")))
+    assert [t.id for t in cfg.known_threats] == ["T1", "T2"]
+    assert cfg.known_threats[1].c2 == pytest.approx(6.25e-18)
+    assert cfg.threats_file == tmp_path / "known.yaml"
+
+
+@pytest.mark.parametrize(("text", "field"), [
+    ("threats:\n  - {id: T1, x_km: 8, y_km: 10, c1: 1.5, c2: -1.0}\n", "threats[0].c2"),
+    ("threats:\n  - {id: T1, x_km: 80, y_km: 10, c1: 1.5, c2: 1.0e-18}\n", "threats[0]"),
+    ("threats:\n  - {id: T1, x_km: 8, y_km: 1, c1: 1.5, c2: 1.0e-18}\n"
+     "  - {id: T1, x_km: 9, y_km: 1, c1: 1.5, c2: 1.0e-18}\n", "threats[1].id"),
+    ("threats:\n  - {id: T4, x_km: 8, y_km: 1, c1: 1.5, c2: 1.0e-18, kind: popup,\n"
+     "     trigger: {at_time_s: 5}}\n", "threats[0].kind"),
+    ("origin: {lat_deg: 1, lon_deg: 2}\nthreats: []\n", "origin"),
+])
+def test_bad_threats_file_names_file_and_field(tmp_path, text, field):
+    (tmp_path / "known.yaml").write_text(text)
+    from stealth_onboard.scenario import Region
+
+    with pytest.raises(ConfigError) as err:
+        load_threats_file(tmp_path / "known.yaml", Region((0, 25), (0, 25), (0, 3)))
+    assert err.value.field == field
+    with pytest.raises(ConfigError) as err:
+        load_config(write(tmp_path, with_(MINIMAL, "threats_file", "known.yaml")))
+    assert err.value.field == "threats_file" and field in str(err.value)
+
+
+def test_build_planner_names_options_field(tmp_path):
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.options", {"horizon": 3})))
+    seen = {}
+
+    def factory(name, **kw):
+        seen.update(kw, name=name)
+        return "planner"
+
+    assert build_planner(cfg, factory) == "planner"
+    assert seen == {"name": "improved-astar", "horizon": 3}
+
+    def refusing(name, **kw):
+        raise TypeError("unexpected keyword argument 'horizon'")
+
+    with pytest.raises(ConfigError) as err:
+        build_planner(cfg, refusing)
+    assert err.value.field == "planner.options" and "horizon" in str(err.value)
