@@ -69,6 +69,14 @@ def cmd_plan(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.export:
+        from .mission.export import UnknownMissionFormat, mission_format
+
+        try:  # a bad file name fails before any planning
+            mission_format(args.export)
+        except UnknownMissionFormat as exc:
+            print(f"stealth-onboard: error: --export: {exc}", file=sys.stderr)
+            return 2
     planned = plan_scenario(scenario, args.algorithm, all_threats=args.all_threats)
     result, ev = planned.result, planned.evaluation
     if args.out:
