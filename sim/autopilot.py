@@ -635,6 +635,10 @@ class SimAutopilot:
                 self._next_due[name] = nd if nd > t else t + period
         return out
 
+    def heartbeat(self) -> Heartbeat:
+        """The HEARTBEAT describing the vehicle now."""
+        return self._heartbeat()
+
     def _heartbeat(self) -> Heartbeat:
         return Heartbeat(type=MavType.FIXED_WING,
                          autopilot=MavAutopilot.ARDUPILOTMEGA
@@ -714,7 +718,6 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: stop.set())
     clock = SimClock(config.speedup, config.t0_unix)
-    clock.sleep_until(0.0)  # an epoch in the future: start at sim t = 0
     ap = SimAutopilot(config.scenario, flavour=config.flavour, system_id=config.system_id,
                       component_id=config.component_id, clock=clock)
     if config.initial_mission:
@@ -733,13 +736,21 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
                 except OSError as exc:  # an udpout peer not there yet
                     log.debug("send on %s failed: %s", c.url, exc)
 
+    next_beat = 0.0
     try:
         while not stop.is_set():
             for i, c in enumerate(conns):
                 for m in c.poll():
                     send(ap.handle(m, i))
             now = clock.now()
-            send(ap.advance_to(now))
+            if now < 0.0:
+                # Before sim t = 0 (a future --t0-unix): frozen at the start state; answers
+                # every request and beats at 1 Hz wall time, streams no telemetry yet.
+                if time.monotonic() >= next_beat:
+                    send([(None, ap.heartbeat())])
+                    next_beat = time.monotonic() + 1.0
+            else:
+                send(ap.advance_to(now))
             send(ap.tick())
             if config.duration_s is not None and now >= config.duration_s:
                 break

@@ -89,9 +89,10 @@ class Watcher:
         if self._thread is not None:
             self._thread.join(5)
 
-    def of(self, cls: type, since: float = 0.0) -> list:
+    def of(self, cls: type, since: float = 0.0, until: float = math.inf) -> list:
+        """Messages of ``cls`` received between ``since`` and ``until`` (monotonic s)."""
         with self._lock:
-            return [m for t, m in self.messages if isinstance(m, cls) and t >= since]
+            return [m for t, m in self.messages if isinstance(m, cls) and since <= t <= until]
 
     def wait_for(self, pred: Callable[[Watcher], bool], timeout_s: float, what: str) -> None:
         deadline = time.monotonic() + timeout_s

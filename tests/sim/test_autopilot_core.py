@@ -1,0 +1,184 @@
+"""SimAutopilot without sockets: driven message by message with a manual clock."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from sim.autopilot import (
+    ARDUPILOT_MODES,
+    SimAutopilot,
+    px4_custom_mode,
+    straight_mission,
+    waypoint_items,
+)
+from sim.clock import ManualClock
+from sim.guidance import Mode
+from stealth_onboard.link.messages import (
+    Attitude,
+    CommandAck,
+    CommandLong,
+    GlobalPositionInt,
+    Heartbeat,
+    HomePosition,
+    MavAutopilot,
+    MavCmd,
+    MavResult,
+    MissionCurrent,
+    MissionItemReached,
+    MissionSetCurrent,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
+)
+from stealth_onboard.scenario import load_scenario
+from tests.sim._sim_helpers import ROUTE_KM, SCENARIO1
+
+PEER = dict(src_system=255, src_component=190, target_system=1, target_component=1)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SCENARIO1)
+
+
+def make(scenario, flavour="ardupilot"):
+    clock = ManualClock()
+    return SimAutopilot(scenario, flavour=flavour, clock=clock, record=True), clock
+
+
+def run(ap, clock, seconds, dt=0.5):
+    out = []
+    for _ in range(int(seconds / dt)):
+        clock.advance(dt)
+        out += [m for _, m in ap.advance_to(clock.now())]
+    return out
+
+
+def of(out, cls):
+    return [m for m in out if isinstance(m, cls)]
+
+
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_straight_mission_flown_item_by_item(scenario, flavour):
+    ap, clock = make(scenario, flavour)
+    items = straight_mission(scenario, flavour, 4)
+    assert len(items) == (5 if flavour == "ardupilot" else 4)
+    ap.preload(items)
+    out = run(ap, clock, 260)
+    first = 1 if flavour == "ardupilot" else 0
+    assert [m.seq for m in of(out, MissionItemReached)] == list(range(first, first + 4))
+    assert ap.guidance.complete
+    # telemetry rates in sim time: 10 Hz position, 1 Hz heartbeat
+    assert len(of(out, GlobalPositionInt)) == pytest.approx(2600, abs=3)
+    assert len(of(out, Heartbeat)) == pytest.approx(260, abs=2)
+    hb = of(out, Heartbeat)[-1]
+    assert hb.autopilot == (MavAutopilot.ARDUPILOTMEGA if flavour == "ardupilot"
+                            else MavAutopilot.PX4)
+    assert max(abs(r) for r in ap.record.roll_rad) <= math.radians(45.0) + 1e-12
+
+
+def test_mode_changes_and_heartbeat(scenario):
+    ap, clock = make(scenario)
+    ap.preload(straight_mission(scenario, "ardupilot"))
+    run(ap, clock, 5)
+    reply = [m for _, m in ap.handle(CommandLong(command=MavCmd.DO_SET_MODE, param1=1,
+                                                 param2=ARDUPILOT_MODES[Mode.LOITER], **PEER))]
+    assert of(reply, CommandAck)[0].result == MavResult.ACCEPTED
+    assert ap.mode is Mode.LOITER
+    assert of(reply, Heartbeat)[0].custom_mode == 12
+    bad = [m for _, m in ap.handle(CommandLong(command=MavCmd.DO_SET_MODE, param1=1, param2=0,
+                                               **PEER))]
+    assert of(bad, CommandAck)[0].result == MavResult.DENIED
+    out = run(ap, clock, 60)
+    assert not of(out, MissionItemReached)  # loitering, not flying the mission
+    reply = [m for _, m in ap.handle(CommandLong(command=MavCmd.MISSION_START, **PEER))]
+    assert of(reply, CommandAck)[0].result == MavResult.ACCEPTED
+    assert ap.mode is Mode.AUTO
+
+
+def test_px4_modes(scenario):
+    ap, _ = make(scenario, "px4")
+    reply = [m for _, m in ap.handle(CommandLong(command=MavCmd.DO_SET_MODE, param1=1,
+                                                 param2=4, param3=5, **PEER))]
+    assert of(reply, CommandAck)[0].result == MavResult.ACCEPTED
+    assert ap.mode is Mode.RTL
+    assert of(reply, Heartbeat)[0].custom_mode == px4_custom_mode(4, 5)
+
+
+@pytest.mark.parametrize("legacy", [False, True])
+def test_set_current_in_flight(scenario, legacy):
+    ap, clock = make(scenario)
+    ap.preload(waypoint_items(scenario, ROUTE_KM, "ardupilot"))
+    run(ap, clock, 5)
+    if legacy:
+        reply = [m for _, m in ap.handle(MissionSetCurrent(seq=3, **PEER))]
+    else:
+        reply = [m for _, m in ap.handle(CommandLong(
+            command=MavCmd.DO_SET_MISSION_CURRENT, param1=3, **PEER))]
+        assert of(reply, CommandAck)[0].result == MavResult.ACCEPTED
+    assert of(reply, MissionCurrent)[-1].seq == 3
+    out = run(ap, clock, 200)
+    assert [m.seq for m in of(out, MissionItemReached)] == [3, 4]
+
+
+def test_new_mission_in_flight_keeps_the_leg_until_set_current(scenario):
+    """ArduPilot flavour: an upload does not change the target being flown."""
+    ap, clock = make(scenario)
+    ap.preload(waypoint_items(scenario, ROUTE_KM, "ardupilot"))
+    run(ap, clock, 5)
+    target = ap.guidance.items[ap.guidance.index]
+    ap.preload(waypoint_items(scenario, [(6.0, 20.0, 2.0), (10.0, 20.0, 2.0)], "ardupilot"))
+    assert ap.guidance.items[ap.guidance.index] == target
+
+
+def test_parameters(scenario):
+    ap, clock = make(scenario)
+    listed = of([m for _, m in ap.handle(ParamRequestList(**PEER))], ParamValue)
+    names = [m.param_id for m in listed]
+    assert names == ["ROLL_LIMIT_DEG", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG", "AIRSPEED_CRUISE"]
+    assert all(m.param_count == 4 for m in listed)
+    read = [m for _, m in ap.handle(ParamRequestRead(param_id="ROLL_LIMIT_DEG", **PEER))]
+    assert of(read, ParamValue)[0].param_value == pytest.approx(45.0)
+    out = [m for _, m in ap.handle(ParamSet(param_id="ROLL_LIMIT_DEG", param_value=25.0,
+                                            **PEER))]
+    assert of(out, ParamValue)[0].param_value == pytest.approx(25.0)
+    refused = [m for _, m in ap.handle(ParamSet(param_id="ROLL_LIMIT_DEG", param_value=120.0,
+                                                **PEER))]
+    assert of(refused, ParamValue)[0].param_value == pytest.approx(25.0)
+    ap.preload(waypoint_items(scenario, ROUTE_KM, "ardupilot"))
+    out = run(ap, clock, 150)
+    rolls = [abs(m.roll_rad) for m in of(out, Attitude)]
+    assert max(rolls) == pytest.approx(math.radians(25.0), abs=1e-6)
+
+
+def test_px4_parameter_names(scenario):
+    ap, _ = make(scenario, "px4")
+    names = [m.param_id for m in of([m for _, m in ap.handle(ParamRequestList(**PEER))],
+                                    ParamValue)]
+    assert names == ["FW_R_LIM", "FW_P_LIM_MAX", "FW_P_LIM_MIN", "FW_AIRSPD_TRIM"]
+
+
+def test_home_position_on_request(scenario):
+    ap, _ = make(scenario)
+    out = [m for _, m in ap.handle(CommandLong(command=MavCmd.REQUEST_MESSAGE, param1=242,
+                                               **PEER))]
+    home = of(out, HomePosition)[0]
+    assert (home.lat_deg, home.lon_deg, home.alt_m) == (
+        scenario.origin.lat_deg, scenario.origin.lon_deg, scenario.origin.alt_m)
+    assert of(out, CommandAck)[0].result == MavResult.ACCEPTED
+
+
+def test_unknown_command_unsupported(scenario):
+    ap, _ = make(scenario)
+    out = [m for _, m in ap.handle(CommandLong(command=12345, **PEER))]
+    assert of(out, CommandAck)[0].result == MavResult.UNSUPPORTED
+
+
+def test_no_mission_loiters_in_auto(scenario):
+    ap, clock = make(scenario)
+    run(ap, clock, 120)
+    x, y, _ = ap.state.xyz_km
+    assert math.dist((x, y), scenario.start_km[:2]) < 2 * ap.guidance.loiter_radius_km + 0.1
