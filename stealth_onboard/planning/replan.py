@@ -19,7 +19,10 @@ keeps the books:
 - the planning time: ``runtime_s`` (every plan and replan, measured with ``time.perf_counter``
   around the planner calls only) and ``replan_s`` (the replans alone);
 - what the planner answered each time. An incomplete route (APPROXIMATE, INFEASIBLE) is
-  recorded and flown as far as it goes; the flight then does not reach the goal.
+  recorded and flown as far as it goes; the flight then does not reach the goal;
+- the limit breaches: ``check_route`` on each route as it was given (from the vehicle's course
+  at that moment), on the part of it that was flown, with indices into the given route; and
+  ``check_track`` on the flown track.
 
 The planner's own computation time is not flown: the replanned route starts where the vehicle
 was at the trigger, as in the paper (a real vehicle would have moved on by the planning time).
@@ -81,7 +84,7 @@ class FlightOutcome:
     replan_s: float  # the replans alone
     replans: list[ReplanRecord]
     reached_goal: bool
-    route_violations: list[Violation]  # check_route on route_km
+    route_violations: list[Violation]  # check_route on each route given, where it was flown
     track_violations: list[Violation]  # check_track on track
     results: list[PlanResult] = field(default_factory=list)  # original plan, then each replan
     original_s: float = 0.0  # planner time of the original plan
@@ -169,13 +172,58 @@ def _cut_at(track: Track, t_cut: float) -> Track:
                  np.append(head.leg, track.leg[k - 1]))
 
 
+@dataclass
+class _Segment:
+    """One route the vehicle was given: its waypoints, the course it was given at, where its
+    waypoint 0 sits in the combined route, and how far it was flown (None: to its end)."""
+
+    waypoints_km: np.ndarray
+    start_course_rad: float
+    offset: int = 0
+    cut_leg: int | None = None  # local index of the leg the takeover happened on
+    turn_begun: bool = False  # the takeover was on the arc into waypoint cut_leg + 1
+    cut_at_waypoint: bool = False  # the takeover was exactly at waypoint cut_leg
+
+
+_WAYPOINT_KINDS = ("heading_change", "turn", "region")
+
+
+def _flown_part(v: Violation, seg: _Segment) -> bool:
+    if seg.cut_leg is None:
+        return True
+    if v.kind in _WAYPOINT_KINDS:
+        last = seg.cut_leg + (1 if seg.turn_begun else 0) - (1 if seg.cut_at_waypoint else 0)
+        return v.index <= last
+    return v.index <= seg.cut_leg  # a leg (pitch): flown when the takeover is on or after it
+
+
+def _route_violations(scenario: Scenario, segments: list[_Segment]) -> list[Violation]:
+    """Each route as it was given (from the course the vehicle had then), on the part of it
+    that was flown, with indices into the combined route.
+
+    Checking the combined polyline instead would judge the last turn before a takeover with a
+    leg cut short by the takeover point, and the takeover's heading change from a chord.
+    """
+    out: list[Violation] = []
+    for seg in segments:
+        for v in check_route(seg.waypoints_km, scenario.limits, scenario.region,
+                             start_course_rad=seg.start_course_rad):
+            if not _flown_part(v, seg):
+                continue
+            if seg.offset:
+                g = v.index + seg.offset
+                v = replace(v, index=g, message=v.message.replace(f"point {v.index} (",
+                                                                  f"point {g} (", 1))
+            out.append(v)
+    return out
+
+
 def _outcome(scenario: Scenario, algorithm: str, route: np.ndarray, track: Track,
              results: list[PlanResult], replans: list[ReplanRecord], original_s: float,
-             goal_check: PlanningProblem) -> FlightOutcome:
+             goal_check: PlanningProblem, segments: list[_Segment]) -> FlightOutcome:
     replan_s = sum(r.seconds for r in replans)
     reached = bool(results[-1].complete and goal_check.at_goal(track.xyz_km[-1])[0])
-    route_v = check_route(route, scenario.limits, scenario.region,
-                          start_course_rad=scenario.start_course_rad)
+    route_v = _route_violations(scenario, segments)
     track_v = check_track(track.xyz_km, track.roll_rad, scenario.limits, scenario.region)
     return FlightOutcome(algorithm, route, track, original_s + replan_s, replan_s, replans,
                          reached, route_v, track_v, results, original_s)
@@ -193,7 +241,7 @@ def plan_original(scenario: Scenario, planner: Planner, all_threats: bool = Fals
         res = replace(res, message=(res.message + "; " if res.message else "") + note)
     track = sample_route(route, scenario.limits, spacing_km=spacing_km, t0_s=problem.t0_s)
     return _outcome(scenario, getattr(planner, "name", type(planner).__name__), route, track,
-                    [res], [], secs, problem)
+                    [res], [], secs, problem, [_Segment(route, problem.start_course_rad)])
 
 
 def fly_with_replanning(scenario: Scenario, planner: Planner,
@@ -214,6 +262,7 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
     if note:
         res = replace(res, message=(res.message + "; " if res.message else "") + note)
     results = [res]
+    segments = [_Segment(route, problem.start_course_rad)]
     track = sample_route(route, scenario.limits, spacing_km=spacing_km, t0_s=problem.t0_s)
     active = problem.active.copy()
     ids = [t.id for t in scenario.threats]
@@ -236,6 +285,12 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
         takeover_at_wp = np.linalg.norm(base[-1] - here) <= 1e-9
         given = base if takeover_at_wp else np.vstack([base, here])
         idx = len(given) - 1
+        seg = segments[-1]
+        seg.cut_leg = prev_leg - seg.offset
+        seg.cut_at_waypoint = bool(takeover_at_wp)
+        nxt = seg.waypoints_km[min(seg.cut_leg + 1, len(seg.waypoints_km) - 1)]
+        seg.turn_begun = bool(abs(flown.roll_rad[-1]) > 1e-9 and np.linalg.norm(here - nxt)
+                              < np.linalg.norm(here - seg.waypoints_km[seg.cut_leg]))
         problem = problem.moved_to(here, float(flown.course_rad[-1]), t0_s=t_event,
                                    active=active, picture_id=problem.picture_id + 1)
         res, secs = _timed(planner.replan, problem, termination())
@@ -248,7 +303,9 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
                                     tuple(ids[j] for j in newly), problem.picture_id,
                                     res.status, secs, idx, res.message))
         route = np.vstack([given, new_wp[1:]])
+        segments.append(_Segment(new_wp, problem.start_course_rad, idx))
         rest = sample_route(new_wp, scenario.limits, spacing_km=spacing_km, t0_s=t_event)
         track = _append(flown, rest, idx)
-    return _outcome(scenario, name, route, track, results, replans, original_s, problem)
+    return _outcome(scenario, name, route, track, results, replans, original_s, problem,
+                    segments)
 

@@ -169,14 +169,48 @@ def test_incomplete_replan_is_recorded_and_flown(sc1):
     assert np.linalg.norm(out.track.xyz_km[-1] - sc1.goal_km) > sc1.goal_radius_km
 
 
-def test_violations_are_route_and_track_checks(sc1):
-    out = fly_with_replanning(sc1, Detour(offset_km=(6.0, -6.0, 0.0)))
+class SharpTurns(Detour):
+    """plan(): a 90 deg corner at (25, 5) (never flown: the takeover comes first); replan():
+    a 90 deg left turn off the vehicle's course at the takeover."""
+
+    def plan(self, problem, termination):
+        self.calls.append(("plan", problem))
+        return make_result(problem, self.name, PlannerStatus.EXACT,
+                           [problem.start_km, [25.0, 5.0, 2.0], problem.goal_km])
+
+    def replan(self, problem, termination):
+        self.calls.append(("replan", problem))
+        c = problem.start_course_rad + np.pi / 2
+        side = problem.start_km + 2.0 * np.array([np.cos(c), np.sin(c), 0.0])
+        return make_result(problem, self.name, PlannerStatus.EXACT,
+                           [problem.start_km, side, problem.goal_km])
+
+
+def test_violations_are_those_of_the_routes_given_where_flown(sc1):
     from stealth_onboard.physics.limits import check_route, check_track
 
-    assert out.route_violations == check_route(out.route_km, sc1.limits, sc1.region,
-                                               start_course_rad=sc1.start_course_rad)
+    # the original route alone breaks eq. 3 at its corner (index 1) ...
+    orig = plan_original(sc1, SharpTurns())
+    assert [(v.kind, v.index) for v in orig.route_violations] == [("heading_change", 1)]
+    # ... which is never flown: the time trigger at 50 s comes on the first leg
+    out = fly_with_replanning(sc1, SharpTurns())
+    rec = out.replans[0]
+    assert rec.t_s == pytest.approx(50.0) and rec.route_index == 1
+    np.testing.assert_allclose(rec.position_km, [5 + 50 * 500 / 3600, 5, 2], atol=1e-9)
+    # the replanned route breaks eq. 3 at the takeover, judged from the vehicle's course there
+    assert [(v.kind, v.index) for v in out.route_violations] == [("heading_change", 1)]
+    v = out.route_violations[0]
+    assert v.value == pytest.approx(90.0)
+    assert "point 1 (" in v.message
+    assert out.route_violations == [
+        replace(w, index=1, message=w.message.replace("point 0 (", "point 1 (", 1))
+        for w in check_route(out.route_km[1:], sc1.limits, sc1.region,
+                             start_course_rad=rec.course_rad)]
+    # and the flown track shows the kink at the takeover sample
     assert out.track_violations == check_track(out.track.xyz_km, out.track.roll_rad,
                                                sc1.limits, sc1.region)
+    k = int(np.flatnonzero(np.isclose(out.track.t_s, rec.t_s))[0])
+    assert any(w.kind == "heading_change" and w.index == k for w in out.track_violations)
     assert out.violations == out.route_violations + out.track_violations
 
 
