@@ -1,0 +1,120 @@
+"""The flown track (ATTITUDE from the vehicle process) never exceeds the roll and pitch
+limits, at speed-ups 1, 10 and 50; and the bank-limit parameter changes the roll flown."""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import time
+
+import pytest
+
+from sim.autopilot import waypoint_items
+from stealth_onboard.link.messages import (
+    Attitude,
+    Heartbeat,
+    MavParamType,
+    MissionItemReached,
+    ParamRequestList,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
+)
+from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
+from stealth_onboard.scenario import load_scenario
+from tests.sim._sim_helpers import SCENARIO1, max_abs_deg, sim_process, watcher
+
+#: From scenario 1's start (5, 5, 2) km heading north-east: an immediate 90 deg right turn with
+#: a climb, then a 67 deg left turn with a descent, then a right turn.
+LIMIT_ROUTE_KM = [(8.0, 2.0, 2.3), (13.0, 4.0, 2.0), (15.0, 9.0, 2.4)]
+PITCH_LIMIT_DEG = 3.0  # low, so that the route's climbs saturate it
+ENC_TOL_DEG = 1e-4  # ATTITUDE carries float32 radians
+
+
+def write_wpl(path, items):
+    lines = ["QGC WPL 110"] + ["\t".join(str(v) for v in (
+        it.seq, 0, int(it.frame), int(it.command), 0, 0, 0, 0, f"{it.lat_deg:.8f}",
+        f"{it.lon_deg:.8f}", f"{it.alt_m:.3f}", 1)) for it in items]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
+    text = SCENARIO1.read_text().replace("max_pitch_deg: 60", f"max_pitch_deg: {PITCH_LIMIT_DEG}")
+    assert f"max_pitch_deg: {PITCH_LIMIT_DEG}" in text
+    scen_path = tmp_path / "scenario_lowpitch.yaml"
+    scen_path.write_text(text)
+    scenario = load_scenario(scen_path)
+    mission = tmp_path / "route.txt"
+    write_wpl(mission, waypoint_items(scenario, LIMIT_ROUTE_KM, "ardupilot"))
+    wall_s = {1: 8.0, 10: 8.0, 50: 6.0}  # sim: 8 s (the first turn), 80 s, 300 s (all)
+    with contextlib.ExitStack() as stack:
+        watchers = {}
+        for speedup in wall_s:
+            port = free_udp_port()
+            watchers[speedup] = stack.enter_context(watcher(f"udpin:127.0.0.1:{port}"))
+            stack.enter_context(sim_process(
+                ["vehicle", "--scenario", str(scen_path), "--connect", f"udpout:127.0.0.1:{port}",
+                 "--speedup", str(speedup), "--mission-file", str(mission)],
+                tmp_path / f"vehicle_x{speedup}.log"))
+        for w in watchers.values():
+            w.wait_for(lambda w: w.of(Attitude), 30, "first ATTITUDE")
+        start = time.monotonic()
+        time.sleep(max(wall_s.values()))
+        for speedup, w in watchers.items():
+            att = w.of(Attitude)
+            sim_span = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000
+            assert sim_span >= 0.8 * speedup * (time.monotonic() - start - 2), speedup
+            roll = max_abs_deg(a.roll_rad for a in att)
+            pitch = max_abs_deg(a.pitch_rad for a in att)
+            assert roll <= 45.0 + ENC_TOL_DEG, f"x{speedup}: roll {roll:.4f} deg"
+            assert pitch <= PITCH_LIMIT_DEG + ENC_TOL_DEG, f"x{speedup}: pitch {pitch:.4f} deg"
+            # the limits were reached (the checks above are not vacuous)
+            assert roll >= 44.9, f"x{speedup}: the route never banked to the limit ({roll})"
+            assert pitch >= PITCH_LIMIT_DEG - 0.1, f"x{speedup}: pitch never saturated"
+            # telemetry at 10 Hz of sim time, whatever the speed-up (the median spacing of the
+            # time stamps: the receiving test process may drop some packets at x50)
+            spacing_ms = sorted(b.time_boot_ms - a.time_boot_ms for a, b in
+                                itertools.pairwise(att))
+            assert spacing_ms[len(spacing_ms) // 2] == 100, f"x{speedup}"
+            assert len(att) >= 0.7 * sim_span * 10, f"x{speedup}: {len(att)} in {sim_span} s"
+        assert {m.seq for m in watchers[50].of(MissionItemReached)} == {1, 2, 3}
+
+
+@pytest.mark.parametrize(("flavour", "name"), [("ardupilot", "ROLL_LIMIT_DEG"),
+                                               ("px4", "FW_R_LIM")])
+def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, flavour, name):
+    scenario = load_scenario(SCENARIO1)
+    port = free_udp_port()
+    with watcher(f"udpin:127.0.0.1:{port}") as w, sim_process(
+            ["vehicle", "--scenario", str(SCENARIO1), "--flavour", flavour,
+             "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "20"],
+            tmp_path / "vehicle.log"):
+        w.wait_for(lambda w: w.of(Heartbeat), 30, "a heartbeat")
+        hb = w.of(Heartbeat)[-1]
+        tgt = dict(target_system=hb.src_system, target_component=hb.src_component)
+        w.conn.send(ParamRequestList(**tgt))
+        w.wait_for(lambda w: any(p.param_id == name for p in w.of(ParamValue)), 10, name)
+        w.conn.send(ParamRequestRead(param_id=name, **tgt))
+        w.wait_for(lambda w: len([p for p in w.of(ParamValue) if p.param_id == name]) >= 2, 10,
+                   f"{name} read")
+        assert next(p for p in w.of(ParamValue) if p.param_id == name).param_value == \
+            pytest.approx(45.0)
+        w.conn.send(ParamSet(param_id=name, param_value=25.0, param_type=MavParamType.REAL32,
+                             **tgt))
+        w.wait_for(lambda w: any(p.param_id == name and p.param_value == pytest.approx(25.0)
+                                 for p in w.of(ParamValue)), 10, f"{name} = 25")
+        set_at = time.monotonic()
+        # a mission with sharp turns, flown after the change
+        client = MissionClient(w.conn, **tgt, timeouts=MissionTimeouts(response_s=1.0,
+                                                                         item_s=1.0))
+        w.stop()  # from here on this test reads the link itself
+        client.upload(waypoint_items(scenario, LIMIT_ROUTE_KM, flavour))
+        att = []
+        while time.monotonic() < set_at + 8.0:  # 160 s of sim time: all three turns
+            att += [m for m in w.conn.poll() if isinstance(m, Attitude)]
+            time.sleep(0.01)
+        # roll is rate limited (90 deg/s): from 45 to 25 deg takes 0.22 s of sim time, long
+        # gone by the time the upload is done; every sample here is after the change
+        roll = max_abs_deg(a.roll_rad for a in att)
+        assert roll <= 25.0 + ENC_TOL_DEG, roll
+        assert roll >= 24.9, roll  # and the turns are flown at the new limit
