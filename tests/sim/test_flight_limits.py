@@ -87,7 +87,7 @@ def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, fl
     port = free_udp_port()
     with watcher(f"udpin:127.0.0.1:{port}") as w, sim_process(
             ["vehicle", "--scenario", str(SCENARIO1), "--flavour", flavour,
-             "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "20"],
+             "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "40"],
             tmp_path / "vehicle.log"):
         w.wait_for(lambda w: w.of(Heartbeat), 30, "a heartbeat")
         hb = w.of(Heartbeat)[-1]
@@ -110,7 +110,7 @@ def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, fl
         w.stop()  # from here on this test reads the link itself
         client.upload(waypoint_items(scenario, LIMIT_ROUTE_KM, flavour))
         att = []
-        while time.monotonic() < set_at + 8.0:  # 160 s of sim time: all three turns
+        while time.monotonic() < set_at + 5.0:  # 200 s of sim time: turns
             att += [m for m in w.conn.poll() if isinstance(m, Attitude)]
             time.sleep(0.01)
         # roll is rate limited (90 deg/s): from 45 to 25 deg takes 0.22 s of sim time, long

@@ -10,9 +10,9 @@ import pytest
 
 from sim.threats import ThreatEmitter
 from stealth_onboard.geo import geodetic_to_enu_km
-from stealth_onboard.link.messages import ThreatKind, ThreatReport
+from stealth_onboard.link.messages import GlobalPositionInt, ThreatKind, ThreatReport
 from stealth_onboard.scenario import Trigger, load_scenario
-from tests.sim._sim_helpers import SCENARIO1, sim_process, watcher
+from tests.sim._sim_helpers import SCENARIO1, sim_process, track_km, watcher
 
 
 @pytest.fixture(scope="module")
@@ -80,3 +80,41 @@ def test_emitter_process_time_trigger(free_udp_port, tmp_path):
         assert pop.time_observed_usec == pytest.approx((t0 + 50.0) * 1e6, abs=1e3)
         reports = w.of(ThreatReport)
         assert [r.seq for r in reports] == sorted(r.seq for r in reports)
+
+
+def test_range_trigger_from_the_vehicle_position(free_udp_port, tmp_path):
+    """A pop-up with only a range trigger fires when the vehicle process (flying the straight
+    initial mission) comes within range; the emitter follows the vehicle's clock."""
+    text = SCENARIO1.read_text().replace("trigger: {at_time_s: 50, within_range_km: 5}",
+                                         "trigger: {within_range_km: 5}")
+    assert "trigger: {within_range_km: 5}" in text
+    scen = tmp_path / "range_trigger.yaml"
+    scen.write_text(text)
+    scenario = load_scenario(scen)
+    tele, to_emitter, companion = free_udp_port(), free_udp_port(), free_udp_port()
+    with watcher(f"udpin:127.0.0.1:{tele}") as vw, \
+            watcher(f"udpin:127.0.0.1:{companion}", sysid=251) as cw, \
+            sim_process(["threats", "--scenario", str(scen),
+                         "--connect", f"udpout:127.0.0.1:{companion}",
+                         "--vehicle", f"udpin:127.0.0.1:{to_emitter}", "--speedup", "25",
+                         "-v"], tmp_path / "threats.log"), \
+            sim_process(["vehicle", "--scenario", str(scen), "--initial-mission", "straight",
+                         "--connect", f"udpout:127.0.0.1:{tele}",
+                         "--connect", f"udpout:127.0.0.1:{to_emitter}", "--speedup", "25"],
+                        tmp_path / "vehicle.log"):
+        cw.wait_for(lambda w: {r.name for r in w.of(ThreatReport)} >= {"T1", "T2", "T3"}, 30,
+                    "the known threats")
+        cw.wait_for(lambda w: any(r.name == "T4" for r in w.of(ThreatReport)), 30, "T4")
+        fired_wall = next(t for t, m in cw.messages
+                          if isinstance(m, ThreatReport) and m.name == "T4")
+    # where was the vehicle when T4 was reported? within 5 km (+ 1 s of wall-time slack,
+    # 3.5 km at x25) and not long before
+    with vw._lock:
+        before = [m for t, m in vw.messages if isinstance(m, GlobalPositionInt)
+                  and t <= fired_wall]
+    track = track_km(before, scenario)
+    t4 = next(t for t in scenario.threats if t.id == "T4")
+    dist = [((p[0] - t4.x_km) ** 2 + (p[1] - t4.y_km) ** 2 + (p[2] - t4.z_km) ** 2) ** 0.5
+            for p in track]
+    assert min(dist) <= 5.0  # it had come within range before the report
+    assert min(dist[:-40]) > 5.0 - 3.5  # and had not been in range long
