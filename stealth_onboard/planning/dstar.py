@@ -320,7 +320,7 @@ class DStar:
     def settle(self, s: int, termination: Termination | None = None) -> int:
         """PROCESS-STATE until state ``s`` is settled (k_min >= h(s), s not NEW), OPEN empties
         or ``termination`` says stop. Returns the number of PROCESS-STATE calls."""
-        termination = termination or Never()
+        termination = Never() if termination is None else termination
         n = 0
         while not self._settled(s):  # Step 2 / the move loop's repair
             if termination or not self.open:  # stopped, or OPEN empty: NO-PATH
@@ -352,7 +352,7 @@ class DStar:
              ) -> PlanResult:
         """A fresh search: every state NEW, the goal on OPEN with h = 0."""
         self.reset()
-        return self._run(problem, termination or Never(), fresh=True)
+        return self._run(problem, Never() if termination is None else termination, fresh=True)
 
     def replan(self, problem: PlanningProblem, termination: Termination | None = None
                ) -> PlanResult:
@@ -360,7 +360,7 @@ class DStar:
         fresh = self.grid is None or self._grid_key != self._grid_key_of(problem)
         if fresh:
             self.reset()
-        return self._run(problem, termination or Never(), fresh=fresh)
+        return self._run(problem, Never() if termination is None else termination, fresh=fresh)
 
     def _run(self, problem: PlanningProblem, termination: Termination, fresh: bool
              ) -> PlanResult:

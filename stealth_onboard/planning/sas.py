@@ -1,0 +1,258 @@
+"""Sparse A* search (SAS): the paper's section IV.C baseline, after Szczerba et al. (2000).
+
+A best-first A* over vehicle states (position + course). A state is expanded (the paper's
+Fig. 5) into the states one step of horizontal length ``step_km`` (the paper's l_min) away on
+``n_headings`` courses spread evenly over the sector of 2 rho about its course, each on the
+same altitude or climbing/descending by one of ``climb_km`` (kept only within the pitch limit
+beta_max and the region's altitude band). Every child of an expansion is priced in one
+``CostModel.edges`` call (eq. 18 with the turn onto the step), so g is exactly the shared cost
+model's; h is ``CostModel.heuristic`` evaluated at the goal's altitude (the cost model prices
+horizontal length only, so the straight 3D distance the heuristic measures would overestimate
+a climb; at the goal's altitude it is the horizontal distance and admissible).
+
+The paper's steps 1-5: OPEN (a binary heap on f = g + h) and CLOSED lists with parent
+pointers; the state with the lowest f leaves OPEN for CLOSED; when it is the goal the route is
+traced back through the parents; otherwise its children that are in neither list go on OPEN,
+and a child already on OPEN replaces it when its g is lower. "The same state" is decided on a
+discretised state: cells of ``cell_xy_km`` x ``cell_xy_km`` x ``cell_z_km`` and course bins of
+``course_bin_deg`` (by default the sector's heading spacing), the bins centred on the courses
+the sector can reach from the start course.
+
+The goal: every expanded state within ``final_leg_km`` (horizontally) of the goal also gets a
+final child at exactly ``goal_km``, provided the leg there is flyable: its turn within the
+sector (rho), its pitch within beta_max and the turn's lead r_min tan(turn / 2) within half of
+each leg beside it. A route ends at the goal when such a goal child leaves OPEN, so the route
+always ends exactly at ``goal_km`` (a state within ``goal_radius_km`` is within
+``final_leg_km`` of the goal and so has that final child). When stopped early the answer is
+APPROXIMATE: the route to the state generated so far with the smallest h. OPEN emptying means
+INFEASIBLE in this search space. SAS has no memory: ``replan`` is a new search.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+
+from .base import invalid_result, make_result
+from .cost import CostModel
+from .problem import PlanningProblem
+from .result import PlannerStatus, PlanResult
+from .termination import Never, Termination
+
+_GOAL = -1  # the key of every state at the goal
+
+
+class SparseAStar:
+    """The paper's SAS baseline.
+
+    Options (defaults: the paper's section V where it gives them):
+
+    - ``step_km`` (3.0, the paper's l_min): horizontal length of every expansion step;
+    - ``rho_deg`` (30): half-width of the expansion sector about the current course;
+    - ``n_headings`` (7): courses in the sector, evenly spaced from -rho to +rho (odd keeps
+      straight on among them);
+    - ``climb_km`` ((-0.5, 0.0, 0.5)): altitude changes per step;
+    - ``cell_xy_km`` (1.0), ``cell_z_km`` (0.5), ``course_bin_deg`` (None: the heading
+      spacing 2 rho / (n_headings - 1)): the duplicate-detection discretisation;
+    - ``final_leg_km`` (None: 2 step_km): how close (horizontally) a state must be to try the
+      final leg to the goal.
+    """
+
+    name = "sas"
+
+    def __init__(self, step_km: float = 3.0, rho_deg: float = 30.0, n_headings: int = 7,
+                 climb_km=(-0.5, 0.0, 0.5), cell_xy_km: float = 1.0, cell_z_km: float = 0.5,
+                 course_bin_deg: float | None = None, final_leg_km: float | None = None):
+        if step_km <= 0 or cell_xy_km <= 0 or cell_z_km <= 0:
+            raise ValueError("step and cell sizes must be positive")
+        if not 0 < rho_deg < 180:
+            raise ValueError("rho_deg must be in (0, 180)")
+        if n_headings < 1:
+            raise ValueError("n_headings must be at least 1")
+        self.step_km = float(step_km)
+        self.rho = math.radians(rho_deg)
+        self.n_headings = int(n_headings)
+        self.climb_km = tuple(float(c) for c in climb_km)
+        self.cell_xy_km = float(cell_xy_km)
+        self.cell_z_km = float(cell_z_km)
+        spacing = 2 * rho_deg / (n_headings - 1) if n_headings > 1 else 2 * rho_deg
+        self.course_bin = math.radians(spacing if course_bin_deg is None else course_bin_deg)
+        self.final_leg_km = 2 * self.step_km if final_leg_km is None else float(final_leg_km)
+        self.turns = (np.linspace(-self.rho, self.rho, self.n_headings) if self.n_headings > 1
+                      else np.zeros(1))
+
+    def reset(self) -> None:
+        """SAS keeps nothing between searches."""
+
+    def replan(self, problem: PlanningProblem, termination: Termination | None = None
+               ) -> PlanResult:
+        """A new search from the new state: the paper's SAS has no memory."""
+        return self.plan(problem, termination)
+
+    def plan(self, problem: PlanningProblem, termination: Termination | None = None
+             ) -> PlanResult:
+        termination = Never() if termination is None else termination
+        t0 = time.perf_counter()
+        bad = problem.validate()
+        if bad is not None:
+            return invalid_result(problem, self.name, bad)
+        lim = problem.limits
+        model = CostModel(problem)
+        goal = problem.goal_km
+        region = problem.region
+        lo, hi = region.lo, region.hi
+        tan_pitch = math.tan(math.radians(lim.max_pitch_deg))
+        phi_max = math.radians(lim.max_heading_change_deg)
+        r_min = lim.min_turn_radius_km
+        step = self.step_km
+        # the expansion pattern: (turn, dz) pairs within the sector, eq. 3 and eq. 4
+        pattern = [(tn, dz) for tn in self.turns if abs(tn) <= phi_max + 1e-12
+                   for dz in self.climb_km if abs(dz) <= tan_pitch * step + 1e-12]
+        p_turn = np.array([p[0] for p in pattern])
+        p_dz = np.array([p[1] for p in pattern])
+        p_lead = r_min * np.tan(np.abs(p_turn) / 2.0)
+        c0 = problem.start_course_rad
+        nbins = max(1, round(2 * math.pi / self.course_bin))
+        cxy, cz, cb = self.cell_xy_km, self.cell_z_km, 2 * math.pi / nbins
+        gz = float(goal[2])
+
+        def h_of(xyz):
+            q = np.array(xyz, dtype=float).reshape(-1, 3)
+            q[:, 2] = gz
+            return model.heuristic(q)
+
+        cell = np.array([cxy, cxy, cz])
+        dims = np.maximum(np.rint((hi - lo) / cell).astype(np.int64) + 3, 1)
+
+        def keys_of(xyz, course):
+            # one integer per (x cell, y cell, z cell, course bin); -1 is the goal
+            ijk = np.rint((np.asarray(xyz).reshape(-1, 3) - lo) / cell).astype(np.int64) + 1
+            ijk = np.clip(ijk, 0, dims - 1)
+            b = np.rint(np.mod(np.asarray(course) - c0, 2 * math.pi) / cb).astype(np.int64)
+            return (((ijk[:, 0] * dims[1] + ijk[:, 1]) * dims[2] + ijk[:, 2]) * nbins
+                    + b % nbins)
+
+        # node arrays (index = node id)
+        px, py, pz, crs, gs, hs, parent, leg_in, is_goal, keys = ([] for _ in range(10))
+
+        def add(x, y, z, c, g, h, par, leg, goal_flag, key):
+            px.append(x)
+            py.append(y)
+            pz.append(z)
+            crs.append(c)
+            gs.append(g)
+            hs.append(h)
+            parent.append(par)
+            leg_in.append(leg)
+            is_goal.append(goal_flag)
+            keys.append(key)
+            return len(px) - 1
+
+        s = problem.start_km
+        h0 = float(h_of(s)[0])
+        at_goal = bool(np.linalg.norm(s - goal) <= 1e-9)
+        k_root = _GOAL if at_goal else int(keys_of(s, c0)[0])
+        root = add(float(s[0]), float(s[1]), float(s[2]), c0, 0.0, h0, -1, math.inf, at_goal,
+                   k_root)
+        best_g = {k_root: 0.0}
+        closed: set = set()
+        open_heap = [(h0, 0, root)]
+        tie = 1
+        best = root  # the generated state with the smallest h (APPROXIMATE's answer)
+        expansions = 0
+        found = -1
+        stopped = ""
+        while open_heap:
+            if termination:
+                stopped = termination.reason or "terminated"
+                break
+            _, _, n = heapq.heappop(open_heap)
+            key = keys[n]
+            if key in closed or gs[n] > best_g[key]:
+                continue  # stale: this state was closed or reached more cheaply since
+            if is_goal[n]:  # step 4
+                found = n
+                break
+            closed.add(key)  # step 3
+            termination.count()
+            expansions += 1
+            # step 5: the children in the sector, and the final leg when the goal is near
+            x, y, z, c, g, lin = px[n], py[n], pz[n], crs[n], gs[n], leg_in[n]
+            room = min(lin, step) / 2.0
+            heads = c + p_turn
+            cx = x + step * np.cos(heads)
+            cy = y + step * np.sin(heads)
+            czz = z + p_dz
+            ok = ((p_lead <= room + 1e-9) & (cx >= lo[0] - 1e-9) & (cx <= hi[0] + 1e-9)
+                  & (cy >= lo[1] - 1e-9) & (cy <= hi[1] + 1e-9)
+                  & (czz >= lo[2] - 1e-9) & (czz <= hi[2] + 1e-9))
+            kids = np.column_stack([cx[ok], cy[ok], czz[ok]])
+            kid_course = heads[ok]
+            dgx, dgy = goal[0] - x, goal[1] - y
+            dh = math.hypot(dgx, dgy)
+            goal_kid = False
+            if 1e-9 < dh <= self.final_leg_km + 1e-9:
+                gcourse = math.atan2(dgy, dgx)
+                turn = (gcourse - c + math.pi) % (2 * math.pi) - math.pi
+                if (abs(turn) <= min(self.rho, phi_max) + 1e-9
+                        and abs(goal[2] - z) <= tan_pitch * dh + 1e-12
+                        and r_min * math.tan(abs(turn) / 2.0) <= min(lin, dh) / 2.0 + 1e-9):
+                    kids = np.vstack([kids, goal[None, :]])
+                    kid_course = np.append(kid_course, gcourse)
+                    goal_kid = True
+            if not len(kids):
+                continue
+            p0 = np.broadcast_to(np.array([x, y, z]), kids.shape)
+            cost = model.edges(p0, kids, np.full(len(kids), c)).cost
+            hk = h_of(kids)
+            kk_all = keys_of(kids, kid_course)
+            if goal_kid:
+                hk[-1] = 0.0
+                kk_all[-1] = _GOAL
+            nk = len(kids)
+            kl = kids.tolist()
+            gl = (g + cost).tolist()
+            hl = hk.tolist()
+            cl = kid_course.tolist()
+            for i, kk in enumerate(kk_all.tolist()):
+                if kk in closed:
+                    continue
+                gk = gl[i]
+                old = best_g.get(kk)
+                if old is not None and old <= gk:
+                    continue
+                best_g[kk] = gk
+                last = goal_kid and i == nk - 1
+                kx, ky, kz = kl[i]
+                m = add(kx, ky, kz, cl[i], gk, hl[i], n, dh if last else step, last, kk)
+                if hs[m] < hs[best]:
+                    best = m
+                heapq.heappush(open_heap, (gk + hs[m], tie, m))
+                tie += 1
+        stats = {"expansions": expansions, "generated": len(px), "closed": len(closed),
+                 "open": len(open_heap), "edges_evaluated": model.evaluated,
+                 "elapsed_s": time.perf_counter() - t0, "stopped": stopped}
+
+        def route_to(n):
+            ids = []
+            while n >= 0:
+                ids.append(n)
+                n = parent[n]
+            ids.reverse()
+            return np.array([[px[i], py[i], pz[i]] for i in ids])
+
+        if found >= 0:
+            stats["g"] = gs[found]
+            return make_result(problem, self.name, PlannerStatus.EXACT, route_to(found), stats)
+        if stopped:
+            stats["g"] = gs[best]
+            stats["h_best"] = hs[best]
+            return make_result(problem, self.name, PlannerStatus.APPROXIMATE, route_to(best),
+                               stats, message=f"stopped ({stopped}): the state nearest the "
+                               f"goal by h, {hs[best]:.2f} from it")
+        return make_result(problem, self.name, PlannerStatus.INFEASIBLE,
+                           problem.start_km[None, :], stats, cost=float("inf"),
+                           message="OPEN emptied: no route in the SAS search space")
