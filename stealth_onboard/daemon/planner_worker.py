@@ -1,0 +1,321 @@
+"""Planning off the MAVLink loop (ArduPilot's AP_OAPathPlanner pattern).
+
+The loop never waits for the planner. Each cycle it :meth:`PlannerWorker.submit`s a
+:class:`PlanRequest` (a copied, frozen problem with its ``picture_id`` and the request time);
+a worker thread runs ``planner.replan(problem, Deadline(budget) | Cancelled())`` on the
+monotonic clock and leaves a :class:`PlanOutcome` stamped with the request it answers. The loop
+picks it up with :meth:`PlannerWorker.poll` and asks :func:`judge` whether it may use it:
+
+- an outcome for an older picture than the current one is ``STALE_PICTURE`` (thrown away);
+- one whose request is older than ``max_age_s`` (one cycle) is ``TOO_OLD``;
+- an APPROXIMATE (best-so-far) result is never uploaded: ``APPROXIMATE``; planning simply
+  continues next cycle (an incremental planner keeps what it learned);
+- a planner that raised, or returned INFEASIBLE / INVALID_*, is ``FAILED`` (a state to report,
+  never an exception in the loop);
+- otherwise ``USABLE``: an EXACT route, still to be checked by :mod:`.decision`.
+
+One request runs at a time and at most one waits: a newer submit replaces a waiting one
+(counted in ``superseded``). Results not collected before the next one are replaced too.
+Cycle times (planning wall time per request, monotonic) are kept for p50 / p99 / max, and
+requests whose planning took longer than the budget are counted (``over_budget``).
+
+Times are ``time.monotonic()`` seconds: the caller stamps requests with the same clock.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, replace
+from enum import Enum
+
+import numpy as np
+
+from ..planning.base import Planner
+from ..planning.problem import PlanningProblem
+from ..planning.result import PlannerStatus, PlanResult
+from ..planning.termination import Cancelled, Deadline
+
+__all__ = [
+    "CycleTimes",
+    "PlanOutcome",
+    "PlanRequest",
+    "PlannerWorker",
+    "Verdict",
+    "WorkerStats",
+    "copy_problem",
+    "judge",
+]
+
+log = logging.getLogger(__name__)
+
+
+def copy_problem(problem: PlanningProblem) -> PlanningProblem:
+    """A copy the caller cannot change under the worker: fresh, read-only arrays."""
+    start = np.array(problem.start_km, dtype=float)
+    goal = np.array(problem.goal_km, dtype=float)
+    start.setflags(write=False)
+    goal.setflags(write=False)
+    copied = replace(problem, start_km=start, goal_km=goal,
+                     active=np.array(problem.active, dtype=bool))
+    # __post_init__ re-wraps with asarray (no copy): keep the arrays read-only.
+    copied.start_km.setflags(write=False)
+    copied.goal_km.setflags(write=False)
+    return copied
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """What one cycle asks for. ``request_s`` is the monotonic time of the request."""
+
+    problem: PlanningProblem
+    picture_id: int
+    request_s: float
+    cycle: int = 0
+
+    @classmethod
+    def of(cls, problem: PlanningProblem, request_s: float | None = None, cycle: int = 0
+           ) -> PlanRequest:
+        """A request for a copy of ``problem`` (its ``picture_id``), stamped now by default."""
+        return cls(copy_problem(problem), problem.picture_id,
+                   time.monotonic() if request_s is None else request_s, cycle)
+
+
+@dataclass(frozen=True)
+class PlanOutcome:
+    """A finished request: the result (None if the planner raised), timings, the error."""
+
+    request: PlanRequest
+    result: PlanResult | None
+    started_s: float
+    finished_s: float
+    over_budget: bool
+    error: str = ""  # "TypeError: ..." when the planner raised
+    cancelled: bool = False
+
+    @property
+    def picture_id(self) -> int:
+        return self.request.picture_id
+
+    @property
+    def request_s(self) -> float:
+        return self.request.request_s
+
+    @property
+    def elapsed_s(self) -> float:
+        return self.finished_s - self.started_s
+
+
+class Verdict(Enum):
+    """What the loop may do with an outcome."""
+
+    USABLE = "usable"  # EXACT, current picture, fresh: hand it to decision.should_upload
+    APPROXIMATE = "approximate"  # best so far: never uploaded, plan again next cycle
+    STALE_PICTURE = "stale_picture"  # computed for an older threat picture
+    TOO_OLD = "too_old"  # requested longer ago than a cycle
+    FAILED = "failed"  # raised, INFEASIBLE, INVALID_START / INVALID_GOAL
+
+
+def judge(outcome: PlanOutcome, current_picture_id: int, now_s: float, max_age_s: float
+          ) -> Verdict:
+    """Whether the loop may use ``outcome`` now (see the module docstring). Pure."""
+    if outcome.picture_id != current_picture_id:
+        return Verdict.STALE_PICTURE
+    if now_s - outcome.request_s > max_age_s:
+        return Verdict.TOO_OLD
+    result = outcome.result
+    if result is None:
+        return Verdict.FAILED
+    if result.status is PlannerStatus.APPROXIMATE:
+        return Verdict.APPROXIMATE
+    if result.status is not PlannerStatus.EXACT:
+        return Verdict.FAILED
+    return Verdict.USABLE
+
+
+@dataclass(frozen=True)
+class CycleTimes:
+    """Planning time per request, s: count, p50 and p99 over the last ``window``, max ever."""
+
+    count: int
+    p50_s: float
+    p99_s: float
+    max_s: float
+
+    @classmethod
+    def of(cls, recent: list[float], count: int, max_s: float) -> CycleTimes:
+        if not recent:
+            return cls(count, math.nan, math.nan, max_s if count else math.nan)
+        a = np.asarray(recent)
+        return cls(count, float(np.percentile(a, 50)), float(np.percentile(a, 99)), max_s)
+
+
+@dataclass(frozen=True)
+class WorkerStats:
+    submitted: int
+    finished: int
+    over_budget: int  # requests whose planning took longer than the budget
+    superseded: int  # waiting requests replaced by a newer one before they started
+    uncollected: int  # finished outcomes replaced before poll() took them
+    errors: int  # planner calls that raised
+    times: CycleTimes
+
+
+class PlannerWorker:
+    """A thread that plans one :class:`PlanRequest` at a time with ``planner``.
+
+    ``budget_s`` is the planning time per request. The first request (and the first after
+    :meth:`reset` or a change of goal or region) calls ``planner.plan``, later ones
+    ``planner.replan``, so incremental planners keep what they learned. Use as a context
+    manager, or :meth:`start` / :meth:`stop`.
+    """
+
+    def __init__(self, planner: Planner, budget_s: float, *, window: int = 1000,
+                 name: str = "planner-worker"):
+        if not budget_s > 0:
+            raise ValueError(f"budget_s must be > 0, got {budget_s}")
+        self.planner = planner
+        self.budget_s = float(budget_s)
+        self._cond = threading.Condition()
+        self._pending: PlanRequest | None = None
+        self._outcome: PlanOutcome | None = None
+        self._running: Cancelled | None = None
+        self._stop = False
+        self._reset_wanted = False
+        self._last_frame: tuple | None = None  # (goal, region) of the last plan
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+        self._times: deque[float] = deque(maxlen=window)
+        self._max_s = 0.0
+        self._n = {"submitted": 0, "finished": 0, "over_budget": 0, "superseded": 0,
+                   "uncollected": 0, "errors": 0}
+
+    # -- lifetime ---------------------------------------------------------------------------
+
+    def start(self) -> PlannerWorker:
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> bool:
+        """Cancel the running request, stop the thread; True if it ended within the time."""
+        with self._cond:
+            self._stop = True
+            self._pending = None
+            if self._running is not None:
+                self._running.cancel()
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+        return not self._thread.is_alive()
+
+    def __enter__(self) -> PlannerWorker:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    # -- the loop's side (never blocks for long) --------------------------------------------
+
+    def submit(self, request: PlanRequest) -> None:
+        """Queue ``request`` (replacing one still waiting). Returns at once."""
+        with self._cond:
+            if self._stop:
+                raise RuntimeError("the planner worker is stopped")
+            if self._pending is not None:
+                self._n["superseded"] += 1
+            self._pending = request
+            self._n["submitted"] += 1
+            self._cond.notify_all()
+
+    def poll(self) -> PlanOutcome | None:
+        """The newest finished outcome not collected yet, or None. Never blocks."""
+        with self._cond:
+            out, self._outcome = self._outcome, None
+            return out
+
+    def wait(self, timeout_s: float) -> PlanOutcome | None:
+        """Like :meth:`poll` but waits up to ``timeout_s`` for an outcome (tests, shutdown)."""
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while self._outcome is None:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+            out, self._outcome = self._outcome, None
+            return out
+
+    def cancel(self) -> None:
+        """Stop the running request early (its outcome still arrives, marked cancelled)."""
+        with self._cond:
+            if self._running is not None:
+                self._running.cancel()
+
+    def reset(self) -> None:
+        """Make the next request start from scratch (``planner.reset()``, then ``plan``)."""
+        with self._cond:
+            self._reset_wanted = True
+
+    @property
+    def busy(self) -> bool:
+        with self._cond:
+            return self._running is not None or self._pending is not None
+
+    @property
+    def stats(self) -> WorkerStats:
+        with self._cond:
+            return WorkerStats(**self._n, times=CycleTimes.of(list(self._times),
+                                                               self._n["finished"], self._max_s))
+
+    # -- the worker thread ------------------------------------------------------------------
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                while self._pending is None and not self._stop:
+                    self._cond.wait()
+                if self._stop:
+                    return
+                request, self._pending = self._pending, None
+                cancel = Cancelled()
+                self._running = cancel
+                fresh = self._reset_wanted
+                self._reset_wanted = False
+            outcome = self._plan(request, cancel, fresh)
+            with self._cond:
+                self._running = None
+                if self._outcome is not None:
+                    self._n["uncollected"] += 1
+                self._outcome = outcome
+                self._n["finished"] += 1
+                self._n["over_budget"] += outcome.over_budget
+                self._n["errors"] += bool(outcome.error)
+                self._times.append(outcome.elapsed_s)
+                self._max_s = max(self._max_s, outcome.elapsed_s)
+                self._cond.notify_all()
+
+    def _plan(self, request: PlanRequest, cancel: Cancelled, fresh: bool) -> PlanOutcome:
+        problem = request.problem
+        frame = (tuple(problem.goal_km), problem.goal_radius_km, problem.region)
+        started = time.monotonic()
+        termination = Deadline(self.budget_s, start=started) | cancel
+        result, error = None, ""
+        try:
+            if fresh or frame != self._last_frame:
+                if self._last_frame is not None or fresh:
+                    self.planner.reset()
+                result = self.planner.plan(problem, termination)
+            else:
+                result = self.planner.replan(problem, termination)
+            self._last_frame = frame
+        except Exception as exc:  # the worker must outlive a failing planner: report it
+            log.exception("planner %s raised on picture %d", getattr(self.planner, "name", "?"),
+                          request.picture_id)
+            error = f"{type(exc).__name__}: {exc}"
+            self._last_frame = None  # start from scratch next time
+        finished = time.monotonic()
+        return PlanOutcome(request, result, started, finished,
+                           over_budget=finished - started > self.budget_s, error=error,
+                           cancelled=cancel.should_stop())

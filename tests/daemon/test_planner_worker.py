@@ -1,0 +1,239 @@
+"""PlannerWorker with a stand-in planner: stamps, verdicts, budget, plan/replan, failures."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from stealth_onboard.daemon.planner_worker import (
+    PlannerWorker,
+    PlanOutcome,
+    PlanRequest,
+    Verdict,
+    copy_problem,
+    judge,
+)
+from stealth_onboard.physics.detection import NettedRadar
+from stealth_onboard.physics.limits import VehicleLimits
+from stealth_onboard.physics.rcs import ConstantRcs
+from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.problem import PlanningProblem
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.scenario import Region
+
+REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
+
+
+def problem(picture_id: int = 0, start=(5.0, 5.0, 2.0), goal=(20.0, 20.0, 2.0)):
+    return PlanningProblem(start_km=np.array(start), start_course_rad=math.pi / 4,
+                           goal_km=np.array(goal), limits=VehicleLimits(), region=REGION,
+                           net=NettedRadar((), ConstantRcs(1.0)), active=np.zeros(0, bool),
+                           picture_id=picture_id)
+
+
+class StandIn:
+    """Counts expansions until ``work`` (EXACT) or until told to stop (APPROXIMATE).
+
+    ``overrun_s`` sleeps after the termination says stop (a planner late to check it);
+    ``fail`` raises. Records every call and the problems it saw.
+    """
+
+    name = "stand-in"
+
+    def __init__(self, work: int = 10, overrun_s: float = 0.0, fail: bool = False):
+        self.work, self.overrun_s, self.fail = work, overrun_s, fail
+        self.calls: list[str] = []
+        self.seen: list[PlanningProblem] = []
+        self.started = threading.Event()
+
+    def _solve(self, kind, problem, termination):
+        self.calls.append(kind)
+        self.seen.append(problem)
+        self.started.set()
+        if self.fail:
+            raise RuntimeError("stand-in failure")
+        n = 0
+        while not termination:
+            termination.count()
+            n += 1
+            if n >= self.work:
+                return make_result(problem, self.name, PlannerStatus.EXACT,
+                                   [problem.start_km, problem.goal_km])
+            time.sleep(0.001)
+        time.sleep(self.overrun_s)
+        return make_result(problem, self.name, PlannerStatus.APPROXIMATE, [problem.start_km])
+
+    def plan(self, problem, termination):
+        return self._solve("plan", problem, termination)
+
+    def replan(self, problem, termination):
+        return self._solve("replan", problem, termination)
+
+    def reset(self):
+        self.calls.append("reset")
+
+
+def test_exact_result_stamped_and_usable():
+    planner = StandIn(work=3)
+    with PlannerWorker(planner, budget_s=0.5) as w:
+        req = PlanRequest.of(problem(picture_id=4), cycle=9)
+        w.submit(req)
+        out = w.wait(5.0)
+    assert isinstance(out, PlanOutcome) and out.request is req
+    assert out.picture_id == 4 and out.request.cycle == 9 and out.request_s == req.request_s
+    assert out.result.status is PlannerStatus.EXACT and not out.over_budget and not out.error
+    assert out.started_s >= req.request_s and out.elapsed_s < 0.5
+    assert judge(out, current_picture_id=4, now_s=time.monotonic(), max_age_s=1.0) \
+        is Verdict.USABLE
+
+
+def test_budget_gives_approximate_which_is_never_usable():
+    planner = StandIn(work=10**9)
+    with PlannerWorker(planner, budget_s=0.05) as w:
+        w.submit(PlanRequest.of(problem()))
+        out = w.wait(5.0)
+        stats = w.stats
+    assert out.result.status is PlannerStatus.APPROXIMATE
+    assert 0.05 <= out.elapsed_s < 0.5
+    assert judge(out, 0, time.monotonic(), 1.0) is Verdict.APPROXIMATE
+    assert stats.finished == 1 and stats.times.count == 1
+
+
+def test_over_budget_counted_and_cycle_times():
+    planner = StandIn(work=10**9, overrun_s=0.05)  # checks the deadline late
+    with PlannerWorker(planner, budget_s=0.02) as w:
+        for i in range(3):
+            w.submit(PlanRequest.of(problem(), cycle=i))
+            assert w.wait(5.0) is not None
+        planner.overrun_s, planner.work = 0.0, 1
+        w.submit(PlanRequest.of(problem()))
+        fast = w.wait(5.0)
+        stats = w.stats
+    assert not fast.over_budget
+    assert stats.over_budget == 3 and stats.finished == 4
+    t = stats.times
+    assert t.count == 4 and t.max_s >= 0.07 and t.p50_s <= t.p99_s <= t.max_s
+
+
+def test_judge_drops_stale_and_old_outcomes():
+    planner = StandIn(work=1)
+    with PlannerWorker(planner, budget_s=0.5) as w:
+        req = PlanRequest.of(problem(picture_id=1), request_s=time.monotonic())
+        w.submit(req)
+        out = w.wait(5.0)
+    now = time.monotonic()
+    assert judge(out, 1, now, 1.0) is Verdict.USABLE
+    assert judge(out, 2, now, 1.0) is Verdict.STALE_PICTURE  # the picture moved on
+    assert judge(out, 1, req.request_s + 1.5, 1.0) is Verdict.TOO_OLD  # older than its cycle
+
+
+def test_failing_planner_is_a_state_and_the_worker_goes_on():
+    planner = StandIn(fail=True)
+    with PlannerWorker(planner, budget_s=0.2) as w:
+        w.submit(PlanRequest.of(problem()))
+        out = w.wait(5.0)
+        assert out.result is None and "stand-in failure" in out.error
+        assert judge(out, 0, time.monotonic(), 1.0) is Verdict.FAILED
+        planner.fail, planner.work = False, 1
+        w.submit(PlanRequest.of(problem()))
+        again = w.wait(5.0)
+        assert again.result.status is PlannerStatus.EXACT
+        assert w.stats.errors == 1
+    assert planner.calls == ["plan", "plan"]  # after a failure it starts from scratch
+
+
+def test_infeasible_is_failed():
+    out = PlanOutcome(PlanRequest.of(problem()), make_result(
+        problem(), "x", PlannerStatus.INFEASIBLE, [problem().start_km]), 0.0, 0.1, False)
+    assert judge(out, 0, out.request_s, 1.0) is Verdict.FAILED
+
+
+def test_plan_then_replan_reset_on_new_goal_or_request():
+    planner = StandIn(work=1)
+    with PlannerWorker(planner, budget_s=0.5) as w:
+        for p in (problem(0), problem(1, start=(6, 6, 2)), problem(2, goal=(22, 22, 2)),
+                  problem(3)):
+            w.submit(PlanRequest.of(p))
+            assert w.wait(5.0) is not None
+        w.reset()
+        w.submit(PlanRequest.of(problem(3)))
+        assert w.wait(5.0) is not None
+    assert planner.calls == ["plan", "replan", "reset", "plan", "reset", "plan",
+                             "reset", "plan"]
+
+
+def test_request_is_a_copy():
+    start = np.array([5.0, 5.0, 2.0])
+    p = problem()
+    p = PlanningProblem(start_km=start, start_course_rad=0.0, goal_km=p.goal_km,
+                        limits=p.limits, region=p.region, net=p.net, active=p.active)
+    assert np.shares_memory(p.start_km, start)  # the frozen problem still shares the array
+    req = PlanRequest.of(p)
+    start[:] = 99.0  # the caller reuses its array
+    assert list(req.problem.start_km) == [5.0, 5.0, 2.0]
+    with pytest.raises(ValueError):
+        req.problem.start_km[0] = 1.0
+    assert list(copy_problem(p).active) == []
+
+
+def test_submit_never_waits_and_newest_request_wins():
+    planner = StandIn(work=10**9)
+    with PlannerWorker(planner, budget_s=0.3) as w:
+        w.submit(PlanRequest.of(problem(0)))
+        assert planner.started.wait(5.0)
+        t0 = time.monotonic()
+        w.submit(PlanRequest.of(problem(1)))
+        w.submit(PlanRequest.of(problem(2)))
+        assert time.monotonic() - t0 < 0.1  # the loop is never held by the planner
+        assert w.busy
+        first = w.wait(5.0)
+        second = w.wait(5.0)
+        stats = w.stats
+    assert (first.picture_id, second.picture_id) == (0, 2)
+    assert stats.superseded == 1 and stats.submitted == 3
+
+
+def test_uncollected_outcome_replaced_by_newer():
+    planner = StandIn(work=1)
+    with PlannerWorker(planner, budget_s=0.5) as w:
+        w.submit(PlanRequest.of(problem(0)))
+        deadline = time.monotonic() + 5
+        while w.stats.finished < 1 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        w.submit(PlanRequest.of(problem(1)))
+        while w.stats.finished < 2 and time.monotonic() < deadline:
+            time.sleep(0.005)
+        out = w.poll()
+        assert w.poll() is None
+        assert out.picture_id == 1 and w.stats.uncollected == 1
+
+
+def test_stop_is_bounded_and_cancels():
+    planner = StandIn(work=10**9)
+    w = PlannerWorker(planner, budget_s=30.0).start()
+    w.submit(PlanRequest.of(problem()))
+    assert planner.started.wait(5.0)
+    t0 = time.monotonic()
+    assert w.stop(timeout_s=2.0)
+    assert time.monotonic() - t0 < 1.0
+    with pytest.raises(RuntimeError, match="stopped"):
+        w.submit(PlanRequest.of(problem()))
+
+
+def test_cancel_marks_outcome():
+    planner = StandIn(work=10**9)
+    with PlannerWorker(planner, budget_s=30.0) as w:
+        w.submit(PlanRequest.of(problem()))
+        assert planner.started.wait(5.0)
+        w.cancel()
+        out = w.wait(5.0)
+    assert out.cancelled and out.result.status is PlannerStatus.APPROXIMATE
+
+
+def test_bad_budget():
+    with pytest.raises(ValueError):
+        PlannerWorker(StandIn(), budget_s=0)
