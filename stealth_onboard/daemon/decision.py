@@ -1,0 +1,152 @@
+"""Whether a freshly planned route should replace the mission being flown.
+
+Uploading a mission in flight is not free (ArduPilot's upload is not atomic; every swap is a
+chance of a hybrid mission), so a candidate replaces the flown mission only when it is valid
+and there is a reason:
+
+1. the candidate is a **complete** route (PlannerStatus EXACT) of finite points that starts at
+   the vehicle (``problem.start_km``) and ends within the goal radius;
+2. it passes :func:`~stealth_onboard.physics.limits.check_route` (eq. 3-5, from the vehicle's
+   course) and stays in the region;
+3. and either there is no flown mission, or the flown mission has become **unsafe** under the
+   new picture (its peak P_net, eq. 12, above ``unsafe_p_net``) and the candidate's peak is
+   lower, or the candidate is **clearly better**: its cost (eq. 18) lower by
+   ``min_improvement`` of the flown mission's cost, without being unsafe itself.
+
+Both routes are judged under the same (new) picture and from the vehicle's position: the
+flown mission's remaining waypoints get ``problem.start_km`` put in front. P_net is sampled
+along each leg at the attitude flown there (the cost model's turn-then-level legs),
+``samples_per_km`` per km. Pure functions, no I/O.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from ..config import DecisionConfig
+from ..physics.limits import check_route
+from ..planning.cost import CostModel, route_cost
+from ..planning.problem import PlanningProblem
+from ..planning.result import PlanResult
+
+__all__ = ["Assessment", "Reason", "assess", "route_peak_p_net", "should_upload"]
+
+_SAME_POINT_KM = 1e-3  # 1 m: the flown mission already starts at the vehicle
+
+
+class Reason(Enum):
+    # upload
+    NO_CURRENT_MISSION = "no_current_mission"
+    CURRENT_UNSAFE = "current_unsafe"
+    CLEARLY_BETTER = "clearly_better"
+    # keep the flown mission
+    NOT_COMPLETE = "candidate_not_complete"
+    BAD_ROUTE = "candidate_bad_route"  # too short, not finite, not from the vehicle
+    NOT_AT_GOAL = "candidate_not_at_goal"
+    LIMITS = "candidate_breaks_limits"  # eq. 3-5 or the region
+    CANDIDATE_UNSAFE = "candidate_unsafe"
+    NOT_SAFER = "candidate_not_safer"
+    NOT_BETTER_ENOUGH = "candidate_not_better_enough"
+
+
+@dataclass(frozen=True)
+class Assessment:
+    """The decision with its figures (NaN where not computed)."""
+
+    upload: bool
+    reason: Reason
+    detail: str = ""
+    current_peak_p_net: float = math.nan
+    candidate_peak_p_net: float = math.nan
+    current_cost: float = math.nan
+    candidate_cost: float = math.nan
+
+
+def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0
+                     ) -> float:
+    """Highest P_net (eq. 12) of the problem's picture along a waypoint route, flown from
+    ``problem.start_course_rad`` (turns at the bank limit, then level), 0 for < 2 points."""
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if len(wp) < 2 or len(problem.net) == 0:
+        return 0.0
+    model = CostModel(problem)
+    d = np.diff(wp, axis=0)
+    courses = np.arctan2(d[:, 1], d[:, 0])
+    course_in = np.concatenate([[problem.start_course_rad], courses[:-1]])
+    peak = 0.0
+    for i in range(len(d)):
+        length = float(np.hypot(d[i, 0], d[i, 1]))
+        n = max(3, math.ceil(length * samples_per_km))
+        e = model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1], n_samples=n)
+        peak = max(peak, float(e.p_max[0]))
+    return peak
+
+
+def _from_vehicle(problem: PlanningProblem, waypoints_km) -> np.ndarray:
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if len(wp) and np.linalg.norm(wp[0] - problem.start_km) <= _SAME_POINT_KM:
+        return wp
+    return np.vstack([problem.start_km[None, :], wp])
+
+
+def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
+           config: DecisionConfig | None = None, samples_per_km: float = 10.0) -> Assessment:
+    """The full decision (see the module docstring). ``current_mission_km``: the flown
+    mission's remaining waypoints (N, 3) km, None or empty when nothing is flown;
+    ``problem``: the problem of the current picture the candidate was planned for."""
+    cfg = config or DecisionConfig()
+    if not candidate.complete:
+        return Assessment(False, Reason.NOT_COMPLETE, f"status {candidate.status.value}")
+    wp = np.asarray(candidate.waypoints_km, dtype=float)
+    if wp.ndim != 2 or wp.shape[1] != 3 or len(wp) < 2 or not np.all(np.isfinite(wp)):
+        return Assessment(False, Reason.BAD_ROUTE, f"waypoints of shape {wp.shape}")
+    if np.linalg.norm(wp[0] - problem.start_km) > _SAME_POINT_KM:
+        return Assessment(False, Reason.BAD_ROUTE, "does not start at the vehicle")
+    if not problem.at_goal(wp[-1])[0]:
+        return Assessment(False, Reason.NOT_AT_GOAL, f"ends at {wp[-1].round(3).tolist()} km")
+    violations = check_route(wp, problem.limits, problem.region,
+                             start_course_rad=problem.start_course_rad)
+    if violations:
+        more = f" (+{len(violations) - 1} more)" if len(violations) > 1 else ""
+        return Assessment(False, Reason.LIMITS, violations[0].message + more)
+    cand_peak = route_peak_p_net(problem, wp, samples_per_km)
+    cand_cost = route_cost(problem, wp)
+    current = (None if current_mission_km is None
+               else np.asarray(current_mission_km, dtype=float).reshape(-1, 3))
+    if current is None or len(current) == 0:
+        return Assessment(True, Reason.NO_CURRENT_MISSION, "", math.nan, cand_peak, math.nan,
+                          cand_cost)
+    cur = _from_vehicle(problem, current)
+    cur_peak = route_peak_p_net(problem, cur, samples_per_km)
+    cur_cost = route_cost(problem, cur)
+    figures = dict(current_peak_p_net=cur_peak, candidate_peak_p_net=cand_peak,
+                   current_cost=cur_cost, candidate_cost=cand_cost)
+    if cur_peak > cfg.unsafe_p_net:
+        if cand_peak < cur_peak:
+            return Assessment(True, Reason.CURRENT_UNSAFE,
+                              f"flown peak P_net {cur_peak:.3f} > {cfg.unsafe_p_net:g}, "
+                              f"candidate {cand_peak:.3f}", **figures)
+        return Assessment(False, Reason.NOT_SAFER,
+                          f"flown peak P_net {cur_peak:.3f}, candidate {cand_peak:.3f}",
+                          **figures)
+    if cand_peak > cfg.unsafe_p_net:
+        return Assessment(False, Reason.CANDIDATE_UNSAFE,
+                          f"candidate peak P_net {cand_peak:.3f} > {cfg.unsafe_p_net:g}",
+                          **figures)
+    if cand_cost < cur_cost * (1.0 - cfg.min_improvement):
+        return Assessment(True, Reason.CLEARLY_BETTER,
+                          f"cost {cand_cost:.3f} < {cur_cost:.3f} by more than "
+                          f"{cfg.min_improvement:.0%}", **figures)
+    return Assessment(False, Reason.NOT_BETTER_ENOUGH,
+                      f"cost {cand_cost:.3f} vs flown {cur_cost:.3f}", **figures)
+
+
+def should_upload(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
+                  config: DecisionConfig | None = None) -> tuple[bool, Reason]:
+    """``(upload, reason)``: :func:`assess` without the figures."""
+    a = assess(current_mission_km, candidate, problem, config)
+    return a.upload, a.reason

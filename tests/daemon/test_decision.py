@@ -1,0 +1,125 @@
+"""should_upload / assess: complete, flyable candidates only; swap when the flown mission is
+unsafe under the new picture or the candidate is clearly cheaper."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stealth_onboard.config import DecisionConfig
+from stealth_onboard.daemon.decision import Reason, assess, route_peak_p_net, should_upload
+from stealth_onboard.physics.detection import NettedRadar, RadarSite
+from stealth_onboard.physics.limits import VehicleLimits
+from stealth_onboard.physics.rcs import ConstantRcs
+from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.problem import PlanningProblem
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.scenario import Region
+
+REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
+START, GOAL = (5.0, 5.0, 2.0), (20.0, 20.0, 2.0)
+DIRECT = [START, GOAL]  # over the radar
+DETOUR = [START, (15.0, 5.0, 2.0), (20.0, 10.0, 2.0), GOAL]  # 45 deg turns, 7+ km from it
+# P_t = 0.5 at 4 km against 1 m^2: overhead at 2 km it sees us, at 7 km hardly.
+RADAR = RadarSite("R", 12.0, 12.0, 0.0, 1.5, 1.0 / 4000.0**4)
+
+
+def problem(radars=(RADAR,)) -> PlanningProblem:
+    net = NettedRadar(tuple(radars), ConstantRcs(1.0), scans=3)
+    return PlanningProblem(start_km=np.array(START), start_course_rad=math.pi / 4,
+                           goal_km=np.array(GOAL), limits=VehicleLimits(), region=REGION,
+                           net=net, active=np.ones(len(radars), bool), picture_id=3)
+
+
+def cand(p, wp, status=PlannerStatus.EXACT):
+    return make_result(p, "stand-in", status, wp)
+
+
+def test_peak_p_net_along_routes():
+    p = problem()
+    assert route_peak_p_net(p, DIRECT) > 0.9
+    assert route_peak_p_net(p, DETOUR) < 0.4
+    assert route_peak_p_net(problem(radars=()), DIRECT) == 0.0
+    assert route_peak_p_net(p, [START]) == 0.0
+
+
+def test_incomplete_candidate_never_uploaded():
+    p = problem()
+    assert should_upload(None, cand(p, DETOUR, PlannerStatus.APPROXIMATE), p) == \
+        (False, Reason.NOT_COMPLETE)
+    assert should_upload(DIRECT, cand(p, [START], PlannerStatus.INFEASIBLE), p)[1] \
+        is Reason.NOT_COMPLETE
+
+
+def test_bad_candidate_routes():
+    p = problem()
+    nan = cand(p, DETOUR)
+    nan.waypoints_km = np.array([START, (math.nan, 5.0, 2.0), GOAL])
+    assert should_upload(None, nan, p) == (False, Reason.BAD_ROUTE)
+    assert should_upload(None, cand(p, DETOUR[1:]), p) == (False, Reason.BAD_ROUTE)
+    assert should_upload(None, cand(p, [START, (15.0, 5.0, 2.0)]), p) == \
+        (False, Reason.NOT_AT_GOAL)
+
+
+def test_candidate_breaking_limits_or_region_rejected():
+    p = problem()
+    sharp = [START, (20.0, 5.0, 2.0), GOAL]  # 90 deg at (20, 5): eq. 3 (phi_max 60)
+    a = assess(None, cand(p, sharp), p)
+    assert (a.upload, a.reason) == (False, Reason.LIMITS) and "heading change" in a.detail
+    outside = [START, (15.0, 5.0, 2.0), (20.0, 10.0, 3.5), GOAL]  # above the region
+    a = assess(None, cand(p, outside), p)
+    assert a.reason is Reason.LIMITS and "region" in a.detail
+    steep = [START, (5.3, 5.3, 3.0), GOAL]  # 1 km up over 0.42 km: 67 deg (eq. 4: 60)
+    a = assess(None, cand(p, steep), p)
+    assert a.reason is Reason.LIMITS and "pitch" in a.detail
+
+
+def test_no_current_mission_uploads_a_valid_candidate():
+    p = problem()
+    a = assess(None, cand(p, DETOUR), p)
+    assert (a.upload, a.reason) == (True, Reason.NO_CURRENT_MISSION)
+    assert a.candidate_peak_p_net < 0.4 and math.isfinite(a.candidate_cost)
+    assert should_upload(np.zeros((0, 3)), cand(p, DETOUR), p) == \
+        (True, Reason.NO_CURRENT_MISSION)
+
+
+def test_current_unsafe_under_new_picture_is_replaced():
+    p = problem()
+    a = assess(DIRECT, cand(p, DETOUR), p)
+    assert (a.upload, a.reason) == (True, Reason.CURRENT_UNSAFE)
+    assert a.current_peak_p_net > 0.9 > 0.4 > a.candidate_peak_p_net
+    # the remaining mission without the vehicle's position in front means the same
+    assert should_upload([GOAL], cand(p, DETOUR), p) == (True, Reason.CURRENT_UNSAFE)
+
+
+def test_unsafe_current_not_replaced_by_no_safer_candidate():
+    p = problem()
+    assert should_upload(DIRECT, cand(p, DIRECT), p) == (False, Reason.NOT_SAFER)
+
+
+def test_unsafe_candidate_does_not_replace_a_safe_mission():
+    p = problem()
+    cfg = DecisionConfig(unsafe_p_net=0.4, min_improvement=0.0)
+    assert should_upload(DETOUR, cand(p, DIRECT), p, cfg) == (False, Reason.CANDIDATE_UNSAFE)
+
+
+def test_clearly_better_margin():
+    p = problem(radars=())  # no radar: cost is mostly length (27.1 km vs 21.2 km)
+    a = assess(DETOUR, cand(p, DIRECT), p, DecisionConfig(min_improvement=0.1))
+    assert (a.upload, a.reason) == (True, Reason.CLEARLY_BETTER)
+    assert a.candidate_cost < 0.9 * a.current_cost
+    # 22 % cheaper is not enough at a 30 % margin
+    assert should_upload(DETOUR, cand(p, DIRECT), p, DecisionConfig(min_improvement=0.3)) \
+        == (False, Reason.NOT_BETTER_ENOUGH)
+    # the same route again is never "better"
+    assert should_upload(DIRECT, cand(p, DIRECT), p) == (False, Reason.NOT_BETTER_ENOUGH)
+    assert should_upload(DIRECT, cand(p, DETOUR), p) == (False, Reason.NOT_BETTER_ENOUGH)
+
+
+def test_figures_reported():
+    p = problem()
+    a = assess(DETOUR, cand(p, DETOUR), p)
+    assert a.current_cost == pytest.approx(a.candidate_cost)
+    assert a.current_peak_p_net == pytest.approx(a.candidate_peak_p_net)
