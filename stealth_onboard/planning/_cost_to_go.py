@@ -1,0 +1,193 @@
+"""A coarse backward Dijkstra over a grid of the eq. 18 threat cost field (private helper).
+
+Used by the improved A* (``initial_h="grid"``) as a better-informed initial heuristic than the
+straight-line bound: the cost to the goal of the cheapest 8/16-connected grid path, with each
+grid edge priced by the same eq. 18 terms as :class:`CostModel.edges` (length, mean and peak
+P_Net flown level on the edge's course, goal distance) but without turns. It is not a lower
+bound (a grid path can be shorter than a flyable one or thread a gap a 3 km step cannot), which
+the docs say. Computed once per threat picture and goal (the planner caches it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+# 16-connected moves: the 8 king moves and the 8 knight moves (finer course resolution)
+_MOVES = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1),
+                   (2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)])
+
+
+class GridCostToGo:
+    """Cost-to-goal on an (nx, ny) grid at the goal's altitude, bilinearly interpolated."""
+
+    def __init__(self, problem, cell_km: float = 1.0, max_cells: int = 64,
+                 connectivity: int = 16):
+        region, w = problem.region, problem.weights
+        lo, hi = region.lo, region.hi
+        ext = max(hi[0] - lo[0], hi[1] - lo[1])
+        cell = max(cell_km, ext / max_cells)
+        nx = max(int(np.ceil((hi[0] - lo[0]) / cell - 1e-9)), 1) + 1
+        ny = max(int(np.ceil((hi[1] - lo[1]) / cell - 1e-9)), 1) + 1
+        xs = np.linspace(lo[0], hi[0], nx)
+        ys = np.linspace(lo[1], hi[1], ny)
+        self.lo = lo[:2].copy()
+        self.dx = (xs[1] - xs[0]) if nx > 1 else 1.0
+        self.dy = (ys[1] - ys[0]) if ny > 1 else 1.0
+        self.nx, self.ny = nx, ny
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        z = float(np.clip(problem.goal_km[2], lo[2], hi[2]))
+        nodes = np.column_stack([gx.ravel(), gy.ravel(), np.full(gx.size, z)])
+        moves = _MOVES[:connectivity]
+        courses = np.arctan2(moves[:, 1] * self.dy, moves[:, 0] * self.dx)
+        n, m = len(nodes), len(moves)
+        # P_Net at every node flown level on every move's course: (m, n)
+        pts = np.broadcast_to(nodes, (m, n, 3)).reshape(-1, 3)
+        p = problem.p_net(pts, np.repeat(courses, n), np.zeros(m * n)).reshape(m, n)
+        ix, iy = np.divmod(np.arange(n), ny)
+        rows, cols, vals = [], [], []
+        for k, (mx, my) in enumerate(moves):
+            jx, jy = ix + mx, iy + my
+            ok = (jx >= 0) & (jx < nx) & (jy >= 0) & (jy < ny)
+            u = np.flatnonzero(ok)
+            v = jx[ok] * ny + jy[ok]
+            length = float(np.hypot(mx * self.dx, my * self.dy))
+            pu, pv = p[k, u], p[k, v]
+            p_mean, p_max = 0.5 * (pu + pv), np.maximum(pu, pv)
+            b1 = np.sum((nodes[v] - problem.goal_km) ** 2, axis=1)
+            steps = length / w.l_ref_km
+            cost = (w.length * length
+                    + steps * (w.goal_distance * b1 + w.threat * p_mean
+                               + w.peak * np.maximum(p_max - w.p_limit, 0.0)))
+            rows.append(u)
+            cols.append(v)
+            vals.append(cost)
+        graph = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(n, n))
+        # cost-to-go: distances from the goal on the reversed graph
+        gxi = int(np.clip(np.rint((problem.goal_km[0] - lo[0]) / self.dx), 0, nx - 1))
+        gyi = int(np.clip(np.rint((problem.goal_km[1] - lo[1]) / self.dy), 0, ny - 1))
+        dist = dijkstra(graph.T.tocsr(), directed=True, indices=gxi * ny + gyi)
+        # from the goal's grid node to the goal itself: its straight distance
+        off = float(np.hypot(*(nodes[gxi * ny + gyi, :2] - problem.goal_km[:2])))
+        self.values = (dist + w.length * off).reshape(nx, ny)
+        self.values[~np.isfinite(self.values)] = 1e12
+
+    def __call__(self, xyz_km) -> np.ndarray:
+        """Bilinear interpolation of the grid cost-to-go at points (P, 3)."""
+        p = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
+        fx = np.clip((p[:, 0] - self.lo[0]) / self.dx, 0.0, self.nx - 1.0)
+        fy = np.clip((p[:, 1] - self.lo[1]) / self.dy, 0.0, self.ny - 1.0)
+        x0 = np.minimum(fx.astype(int), max(self.nx - 2, 0))
+        y0 = np.minimum(fy.astype(int), max(self.ny - 2, 0))
+        tx, ty = fx - x0, fy - y0
+        x1 = np.minimum(x0 + 1, self.nx - 1)
+        y1 = np.minimum(y0 + 1, self.ny - 1)
+        v = self.values
+        return ((1 - tx) * (1 - ty) * v[x0, y0] + tx * (1 - ty) * v[x1, y0]
+                + (1 - tx) * ty * v[x0, y1] + tx * ty * v[x1, y1])
+
+
+class LatticeCostToGo:
+    """Cost-to-goal over a (x, y, course) lattice: a backward Dijkstra whose moves are the
+    planner's own steps (length ``step_km``, turns of ``turns`` rad from course bins centred on
+    ``ref_course`` + k 2 pi / n_bins), endpoints snapped to the nearest grid node.
+
+    Each move is priced with eq. 18's length, mean-P and peak-P terms from tables of P_Net at
+    the grid nodes flown level and banked at the roll limit on every course bin (three samples
+    per move; the first lead = r_min tan(turn / 2) of a move is flown banked), so the field
+    knows that a broadside leg or a turn near the radars is expensive. A state within
+    ``goal_reach_km`` of the goal ends with a straight leg priced by length. Not a lower bound.
+    """
+
+    def __init__(self, problem, step_km: float, turns, ref_course: float, n_bins: int = 12,
+                 cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5):
+        region, w, lim = problem.region, problem.weights, problem.limits
+        lo, hi = region.lo, region.hi
+        ext = max(hi[0] - lo[0], hi[1] - lo[1])
+        cell = max(cell_km, ext / max_cells)
+        nx = max(int(np.ceil((hi[0] - lo[0]) / cell - 1e-9)), 1) + 1
+        ny = max(int(np.ceil((hi[1] - lo[1]) / cell - 1e-9)), 1) + 1
+        xs, ys = np.linspace(lo[0], hi[0], nx), np.linspace(lo[1], hi[1], ny)
+        self.lo = lo[:2].copy()
+        self.dx = (xs[1] - xs[0]) if nx > 1 else 1.0
+        self.dy = (ys[1] - ys[0]) if ny > 1 else 1.0
+        self.nx, self.ny, self.nb = nx, ny, n_bins
+        self.bin = 2 * np.pi / n_bins
+        self.ref = ref_course
+        gx, gy = np.meshgrid(xs, ys, indexing="ij")
+        n = gx.size
+        z = float(np.clip(problem.goal_km[2], lo[2], hi[2]))
+        nodes = np.column_stack([gx.ravel(), gy.ravel(), np.full(n, z)])
+        courses = ref_course + self.bin * np.arange(n_bins)
+        bank = lim.max_roll_rad
+        pts = np.broadcast_to(nodes, (n_bins, n, 3)).reshape(-1, 3)
+        crs = np.repeat(courses, n)
+        level = problem.p_net(pts, crs, 0.0).reshape(n_bins, n)
+        left = problem.p_net(pts, crs, -bank).reshape(n_bins, n)  # left turn: left wing down
+        right = problem.p_net(pts, crs, bank).reshape(n_bins, n)
+        r_min = lim.min_turn_radius_km
+        turn_bins = np.rint(np.asarray(turns, dtype=float) / self.bin).astype(int)
+        rows, cols, vals = [], [], []
+        f = np.array([1 / 6, 1 / 2, 5 / 6])
+        for k in range(n_bins):
+            for tb in np.unique(turn_bins):
+                k2 = (k + tb) % n_bins
+                turn = tb * self.bin
+                c = courses[k2]
+                ex = nodes[:, 0] + step_km * np.cos(c)
+                ey = nodes[:, 1] + step_km * np.sin(c)
+                jx = np.rint((ex - lo[0]) / self.dx).astype(int)
+                jy = np.rint((ey - lo[1]) / self.dy).astype(int)
+                ok = ((ex >= lo[0] - 1e-9) & (ex <= hi[0] + 1e-9) & (ey >= lo[1] - 1e-9)
+                      & (ey <= hi[1] + 1e-9))
+                u = np.flatnonzero(ok)
+                v = (jx[ok] * ny + jy[ok]) * n_bins + k2
+                lead = r_min * np.tan(abs(turn) / 2)
+                # samples along the move: nearest node of each sample point
+                sx = nodes[u, 0][:, None] + f * step_km * np.cos(c)
+                sy = nodes[u, 1][:, None] + f * step_km * np.sin(c)
+                si = (np.clip(np.rint((sx - lo[0]) / self.dx), 0, nx - 1).astype(int) * ny
+                      + np.clip(np.rint((sy - lo[1]) / self.dy), 0, ny - 1).astype(int))
+                in_turn = f * step_km < lead
+                banked = left if turn > 0 else right
+                kt = (k + tb // 2) % n_bins if tb else k2  # course half-way through the turn
+                p = np.where(in_turn, banked[kt, si], level[k2, si])
+                p_mean, p_max = p.mean(axis=1), p.max(axis=1)
+                b1 = np.sum((nodes[v // n_bins] - problem.goal_km) ** 2, axis=1)
+                steps = step_km / w.l_ref_km
+                cost = (w.length * step_km
+                        + steps * (w.goal_distance * b1 + w.threat * p_mean
+                                   + w.peak * np.maximum(p_max - w.p_limit, 0.0)))
+                rows.append(u * n_bins + k)
+                cols.append(v)
+                vals.append(cost)
+        sink = n * n_bins
+        d_goal = np.hypot(nodes[:, 0] - problem.goal_km[0], nodes[:, 1] - problem.goal_km[1])
+        near = np.flatnonzero(d_goal <= max(goal_reach_km, 0.75 * max(self.dx, self.dy)))
+        for k in range(n_bins):
+            rows.append(near * n_bins + k)
+            cols.append(np.full(len(near), sink))
+            vals.append(w.length * d_goal[near] + 1e-6)
+        graph = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                           shape=(sink + 1, sink + 1))
+        dist = dijkstra(graph.T.tocsr(), directed=True, indices=sink)[:sink]
+        dist[~np.isfinite(dist)] = 1e12
+        self.values = dist.reshape(nx, ny, n_bins)
+
+    def __call__(self, xyz_km, course_rad) -> np.ndarray:
+        """Cost-to-go at states: bilinear in position, nearest course bin."""
+        p = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
+        rel = np.mod(np.asarray(course_rad, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin,
+                     2 * np.pi)
+        kb = np.minimum((rel / self.bin).astype(int), self.nb - 1)
+        fx = np.clip((p[:, 0] - self.lo[0]) / self.dx, 0.0, self.nx - 1.0)
+        fy = np.clip((p[:, 1] - self.lo[1]) / self.dy, 0.0, self.ny - 1.0)
+        x0 = np.minimum(fx.astype(int), max(self.nx - 2, 0))
+        y0 = np.minimum(fy.astype(int), max(self.ny - 2, 0))
+        tx, ty = fx - x0, fy - y0
+        x1, y1 = np.minimum(x0 + 1, self.nx - 1), np.minimum(y0 + 1, self.ny - 1)
+        v = self.values
+        return ((1 - tx) * (1 - ty) * v[x0, y0, kb] + tx * (1 - ty) * v[x1, y0, kb]
+                + (1 - tx) * ty * v[x0, y1, kb] + tx * ty * v[x1, y1, kb])

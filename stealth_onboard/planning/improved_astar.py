@@ -1,0 +1,510 @@
+"""The paper's improved A*: LRTA* with an N-step MPC look-ahead (section IV.D, eq. 18-20, Table 3).
+
+From the vehicle's state the planner runs *trials*: at each step it enumerates control sequences
+of N steps (course change, climb) that respect eq. 3-5, prices them with J(k) of eq. 18
+(:meth:`CostModel.edges`, one vectorised call per look-ahead depth), picks the sequence with the
+lowest f = omega h(leaf) + (1 - omega) J (eq. 20), applies its first control (receding horizon),
+and learns h(n) <- max(h(n), min(J + h(leaf))) (Table 3, line 8). Sequences may end early with a
+*goal leg* straight onto ``goal_km`` when that leg is flyable: this is the search closure, so
+the route always ends exactly at the goal with a turn the vehicle can fly.
+
+Completeness (the paper's "dead loops" remark): look-ahead sequences that leave the region or
+break a limit are infeasible; a state with no feasible continuation gets h = inf and the trial
+backs up one step; when a trial returns to a (cell, course-bin) key it already visited on its
+own route, the loop is cut out of the route (the trial continues from the earlier visit, whose
+h has since been raised); a trial longer than ``max_trial_steps`` restarts from the start with
+the learned h (repeated trials). The learned h table persists across :meth:`replan` calls and
+an APPROXIMATE (budget-limited) trial resumes where it stopped. See docs/planners.md.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..physics.kinematics import wrap_pi
+from ._cost_to_go import GridCostToGo, LatticeCostToGo
+from .base import invalid_result, make_result
+from .cost import CostModel
+from .problem import PlanningProblem
+from .result import PlannerStatus, PlanResult
+from .termination import Never, Termination
+
+VARIANTS = ("improved", "paper")
+
+# defaults per variant; every key is a constructor keyword (docs/planners.md lists them)
+_DEFAULTS = {
+    "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
+                  climbs_km=(0.0,), glide_deg=10.0, beam_width=None, initial_h="admissible",
+                  h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
+                  short_step_within_km=0.0),
+    "improved": dict(step_km=3.0, horizon=4, omega=0.5,
+                     turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), glide_deg=10.0,
+                     beam_width=48, initial_h="lattice", h_grid_km=1.0, h_grid_weight=1.0,
+                     update_children=True, short_step_km=None, short_step_within_km=0.0),
+}
+
+_GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
+
+
+@dataclass
+class _Node:
+    pos: np.ndarray  # (3,) km
+    course: float  # rad, the paper's phi
+    leg_km: float  # horizontal length of the leg that led here (inf at the start)
+
+
+@dataclass
+class _Trial:
+    """One LRTA* trial: the route flown so far (the search's executed trajectory)."""
+
+    start: _Node
+    nodes: list = field(default_factory=list)
+    keys: list = field(default_factory=list)
+    visited: dict = field(default_factory=dict)  # key -> index in nodes
+    steps: int = 0
+    done: bool = False
+
+    def __post_init__(self):
+        if not self.nodes:
+            self.nodes.append(self.start)
+
+    def waypoints(self) -> np.ndarray:
+        return np.array([n.pos for n in self.nodes])
+
+    def truncate(self, n: int) -> None:
+        """Keep the first ``n`` nodes."""
+        for k in self.keys[n:]:
+            self.visited.pop(k, None)
+        del self.nodes[n:]
+        del self.keys[n:]
+
+
+class _HTable:
+    """The learned h, dense over (x cell, y cell, z cell, course bin); -inf where nothing is
+    learned yet (the initial h is used there), +inf for a dead end.
+
+    Course bins are ``bin_deg`` wide and centred on ``ref_course`` + k bin_deg, where
+    ``ref_course`` is the start course of the first plan: the look-ahead's courses are the
+    start course plus multiples of the turn step, so they fall in the middle of their bins.
+    """
+
+    def __init__(self, region, cell_km: float, cell_z_km: float, bin_deg: float,
+                 ref_course: float, max_cells: int = 256):
+        lo, hi = region.lo, region.hi
+        ext = max(hi[0] - lo[0], hi[1] - lo[1])
+        self.cell = max(cell_km, ext / max_cells)
+        self.cell_z = cell_z_km
+        self.lo = lo.copy()
+        self.n = np.array([int(np.floor((hi[0] - lo[0]) / self.cell)) + 1,
+                           int(np.floor((hi[1] - lo[1]) / self.cell)) + 1,
+                           int(np.floor((hi[2] - lo[2]) / self.cell_z)) + 1])
+        self.bin = math.radians(bin_deg)
+        self.nb = max(round(2 * math.pi / self.bin), 1)
+        self.ref = ref_course
+        self.values = np.full(int(np.prod(self.n)) * self.nb, -np.inf)
+
+    def keys(self, pos, course) -> np.ndarray:
+        p = np.asarray(pos, dtype=float).reshape(-1, 3)
+        ix = np.clip(((p[:, 0] - self.lo[0]) / self.cell).astype(int), 0, self.n[0] - 1)
+        iy = np.clip(((p[:, 1] - self.lo[1]) / self.cell).astype(int), 0, self.n[1] - 1)
+        iz = np.clip(((p[:, 2] - self.lo[2]) / self.cell_z).astype(int), 0, self.n[2] - 1)
+        rel = np.mod(np.asarray(course, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin,
+                     2 * math.pi)
+        ib = np.minimum((rel / self.bin).astype(int), self.nb - 1)
+        return ((ix * self.n[1] + iy) * self.n[2] + iz) * self.nb + ib
+
+    def raise_to(self, keys, values) -> None:
+        """h(key) <- max(h(key), value): the learning rule never lowers h."""
+        np.maximum.at(self.values, np.asarray(keys, dtype=np.int64),
+                      np.asarray(values, dtype=float))
+
+
+@dataclass
+class _Lookahead:
+    first: int | None  # chosen control index, _GOAL, or None when nothing is feasible
+    min_total: float  # min over sequences of J + h(leaf)
+    child_pos: np.ndarray  # (b, 3) the root's children
+    child_course: np.ndarray
+    child_leg: np.ndarray
+    child_ok: np.ndarray  # (b,) feasible first steps with a feasible continuation
+    child_backed: np.ndarray  # (b,) min over continuations of (J - first edge + h(leaf))
+    edges: int
+
+
+class ImprovedAStar:
+    """LRTA* + MPC multi-step search (the paper's improved A*). See the module docstring.
+
+    ``variant="paper"`` is the rule as written: fixed step ``step_km``, exhaustive N-step
+    look-ahead over the turn set, f = omega h + (1 - omega) k, initial h the CostModel's
+    admissible heuristic, only the current state's h learned. ``variant="improved"`` (the
+    product planner) adds, as keyword options: an initial h from a coarse backward Dijkstra over
+    the threat cost field (``initial_h="grid"``, cached per picture), a beam in the look-ahead
+    (``beam_width``), learning of the root's children's h from the same look-ahead
+    (``update_children``) and optional shorter steps near the goal (``short_step_km``).
+    Any keyword overrides the variant's default.
+
+    Options (defaults: paper / improved):
+
+    - ``step_km`` 3 / 3: the step length (the paper's l_min).
+    - ``horizon`` 4 / 4: N, the look-ahead depth in steps.
+    - ``omega`` 0.5 / 0.5: eq. 20's weight of h against the sequence cost.
+    - ``turns_deg`` (-60, -30, 0, 30, 60): course changes per step (|turn| <= phi_max).
+    - ``climbs_km`` (0,): altitude changes per step on top of the glide (pitch <= beta_max and
+      the region's altitude band are enforced).
+    - ``glide_deg`` 10: each step also moves the altitude toward the goal's at this slope at
+      most, so the last leg needs no steep pitch (0 disables).
+    - ``beam_width`` None / 48: partial sequences kept per look-ahead depth (None: exhaustive);
+      if the beam finds nothing feasible the step is redone exhaustively.
+    - ``initial_h`` "admissible" / "grid": the initial h; "grid" is
+      max(admissible, h_grid_weight * grid Dijkstra cost-to-go) on a ``h_grid_km`` grid.
+    - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
+    - ``short_step_km`` None: an extra, shorter step length offered within
+      ``short_step_within_km`` of the goal (None: off).
+    - ``goal_leg_max_km`` 2 step_km: the longest closure leg onto the goal.
+    - ``cell_km`` 0.5, ``cell_z_km`` 0.5, ``course_bin_deg`` 30: the discretised state that keys
+      the learned h and the loop detection.
+    - ``max_trial_steps`` None: a trial's step cap before it restarts (None: 4 x the region's
+      diagonal in steps + 20).
+    - ``max_expansions`` 200000: give up (APPROXIMATE) after so many look-aheads in one call.
+    """
+
+    def __init__(self, variant: str = "improved", *, name: str | None = None,
+                 goal_leg_max_km: float | None = None, cell_km: float = 0.5,
+                 cell_z_km: float = 0.5, course_bin_deg: float = 30.0,
+                 max_trial_steps: int | None = None, max_expansions: int = 200_000, **options):
+        if variant not in VARIANTS:
+            raise ValueError(f"unknown variant {variant!r}: expected one of {VARIANTS}")
+        unknown = set(options) - set(_DEFAULTS[variant])
+        if unknown:
+            raise TypeError(f"unknown option(s) {sorted(unknown)} for ImprovedAStar")
+        opt = {**_DEFAULTS[variant], **options}
+        self.variant = variant
+        self.name = name or ("improved-astar" if variant == "improved" else "improved-astar-paper")
+        self.step_km = float(opt["step_km"])
+        self.horizon = int(opt["horizon"])
+        self.omega = float(opt["omega"])
+        self.turns = np.deg2rad(np.asarray(opt["turns_deg"], dtype=float))
+        self.climbs = np.asarray(opt["climbs_km"], dtype=float)
+        self.glide = math.radians(float(opt["glide_deg"]))
+        self.beam_width = opt["beam_width"]
+        self.initial_h = opt["initial_h"]
+        if self.initial_h not in ("admissible", "grid", "lattice"):
+            raise ValueError("initial_h must be 'admissible', 'grid' or 'lattice'")
+        self.h_grid_km = float(opt["h_grid_km"])
+        self.h_grid_weight = float(opt["h_grid_weight"])
+        self.update_children = bool(opt["update_children"])
+        self.short_step_km = opt["short_step_km"]
+        self.short_step_within_km = float(opt["short_step_within_km"])
+        self.goal_leg_max_km = (2.0 * self.step_km if goal_leg_max_km is None
+                                else float(goal_leg_max_km))
+        self.cell_km, self.cell_z_km = float(cell_km), float(cell_z_km)
+        self.course_bin_deg = float(course_bin_deg)
+        self.max_trial_steps = max_trial_steps
+        self.max_expansions = int(max_expansions)
+        if self.horizon < 1 or self.step_km <= 0 or not 0.0 <= self.omega <= 1.0:
+            raise ValueError("need horizon >= 1, step_km > 0 and 0 <= omega <= 1")
+        self._grid_cache: dict = {}
+        self.reset()
+
+    # ------------------------------------------------------------------ session state
+    def reset(self) -> None:
+        """Forget the learned h and any unfinished trial."""
+        self.table: _HTable | None = None
+        self._ctx = None  # (goal, radius, region, limits, weights)
+        self._net = None
+        self._active = None
+        self._picture = None
+        self._trial: _Trial | None = None
+        self._trial_id = None
+        self._route: np.ndarray | None = None  # the last complete route (for the same trial)
+
+    def plan(self, problem: PlanningProblem, termination: Termination | None = None
+             ) -> PlanResult:
+        """A fresh plan: forgets what was learned, then searches."""
+        self.reset()
+        return self.replan(problem, termination)
+
+    def replan(self, problem: PlanningProblem, termination: Termination | None = None
+               ) -> PlanResult:
+        """Search from the problem's start, reusing the learned h when the goal, region, limits
+        and weights are unchanged and the threat picture only gained threats (a removal or
+        anything else forgets). Same picture and start as an unfinished (APPROXIMATE) trial:
+        that trial continues."""
+        termination = Never() if termination is None else termination
+        t0 = time.perf_counter()
+        bad = problem.validate()
+        if bad is not None:
+            return invalid_result(problem, self.name, bad)
+        self._adopt(problem)
+        trial_id = (problem.picture_id, problem.active.tobytes(),
+                    tuple(np.round(problem.start_km, 9)), round(problem.start_course_rad, 12))
+        if self._trial is None or self._trial_id != trial_id:
+            start = _Node(problem.start_km.copy(), float(problem.start_course_rad), math.inf)
+            self._trial = _Trial(start)
+            self._trial.keys.append(int(self._keys(start.pos, start.course)[0]))
+            self._trial.visited[self._trial.keys[0]] = 0
+            self._trial_id = trial_id
+            self._route = None
+            self._stats = dict(trials=1, loops_cut=0, backtracks=0, restarts=0)
+        stats = self._stats
+        if self._trial.done and self._route is not None:
+            return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, 0, 0,
+                                "cached: the same problem was solved")
+        return self._search(problem, termination, t0, stats)
+
+    def _adopt(self, problem: PlanningProblem) -> None:
+        """Keep or forget the learned h for ``problem`` (see :meth:`replan`)."""
+        ctx = (tuple(problem.goal_km), problem.goal_radius_km, problem.region, problem.limits,
+               problem.weights)
+        keep = self.table is not None and ctx == self._ctx
+        if keep and problem.net is not self._net:
+            old, new = self._net, problem.net
+            keep = (len(new.sites) >= len(old.sites)
+                    and tuple(new.sites[:len(old.sites)]) == tuple(old.sites)
+                    and new.rcs is old.rcs and new.scans == old.scans
+                    and new.fusion == old.fusion)
+        if keep:
+            old_act = self._active
+            new_act = problem.active[:len(old_act)]
+            keep = bool(np.all(new_act | ~old_act))  # nothing that was on went off
+        if not keep:
+            self.reset()
+            self.table = _HTable(problem.region, self.cell_km, self.cell_z_km,
+                                 self.course_bin_deg, float(problem.start_course_rad))
+            self._ctx = ctx
+        self._net, self._active = problem.net, problem.active.copy()
+        self._picture = problem.picture_id
+        self._model = CostModel(problem)
+        self._problem = problem
+        self._h_grid = self._grid(problem) if self.initial_h != "admissible" else None
+
+    def _grid(self, problem):
+        """The initial-h field of this picture and goal (cached: computed once per picture)."""
+        key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
+               problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref)
+        hit = self._grid_cache.get(key)
+        if hit is not None:
+            return hit[0]
+        if len(self._grid_cache) >= 4:
+            self._grid_cache.pop(next(iter(self._grid_cache)))
+        if self.initial_h == "grid":
+            field = GridCostToGo(problem, self.h_grid_km)
+        else:
+            nb = max(round(360.0 / self.course_bin_deg), 1)
+            field = LatticeCostToGo(problem, self.step_km, self.turns, self.table.ref, nb,
+                                    self.h_grid_km)
+        self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
+        return field
+
+    # ------------------------------------------------------------------ heuristic
+    def _keys(self, pos, course) -> np.ndarray:
+        return self.table.keys(pos, course)
+
+    def _h(self, pos, course) -> np.ndarray:
+        """h = max(initial h, learned h) at states (P, 3), (P,)."""
+        h0 = self._model.heuristic(pos)
+        if self.initial_h == "grid":
+            h0 = np.maximum(h0, self.h_grid_weight * self._h_grid(pos))
+        elif self.initial_h == "lattice":
+            h0 = np.maximum(h0, self.h_grid_weight * self._h_grid(pos, course))
+        return np.maximum(h0, self.table.values[self._keys(pos, course)])
+
+    def learned_h(self, pos, course) -> np.ndarray:
+        """The learned part of h at states (for tests and reports): -inf where unlearned."""
+        return self.table.values[self._keys(pos, course)]
+
+    # ------------------------------------------------------------------ the search
+    def _trial_cap(self, problem) -> int:
+        if self.max_trial_steps is not None:
+            return int(self.max_trial_steps)
+        diag = float(np.linalg.norm(problem.region.hi[:2] - problem.region.lo[:2]))
+        return int(4 * math.ceil(diag / self.step_km) + 20)
+
+    def _search(self, problem, termination, t0, stats) -> PlanResult:
+        trial = self._trial
+        table = self.table
+        cap = self._trial_cap(problem)
+        expansions = edges = 0
+        retried_dead_ends = False
+        while True:
+            if termination:
+                return self._result(problem, PlannerStatus.APPROXIMATE, trial.waypoints(), t0,
+                                    stats, expansions, edges,
+                                    f"stopped early ({termination.reason}): the route so far")
+            if expansions >= self.max_expansions:
+                return self._result(problem, PlannerStatus.APPROXIMATE, trial.waypoints(), t0,
+                                    stats, expansions, edges,
+                                    f"gave up after {expansions} look-aheads")
+            node = trial.nodes[-1]
+            if np.linalg.norm(node.pos - problem.goal_km) < 1e-9:
+                trial.done = True
+                break
+            la = self._lookahead(node)
+            expansions += 1
+            edges += la.edges
+            termination.count()
+            key = trial.keys[-1]
+            if la.first is None:  # a dead end: h = inf, back up one step
+                table.raise_to([key], [math.inf])
+                if len(trial.nodes) == 1:
+                    if not retried_dead_ends and np.isinf(table.values).any():
+                        # dead-end marks are per (cell, course bin): forget them and retry once
+                        table.values[np.isposinf(table.values)] = -np.inf
+                        retried_dead_ends = True
+                        continue
+                    return self._result(problem, PlannerStatus.INFEASIBLE, trial.waypoints(),
+                                        t0, stats, expansions, edges,
+                                        "no feasible control sequence from the start")
+                trial.truncate(len(trial.nodes) - 1)
+                stats["backtracks"] += 1
+                continue
+            table.raise_to([key], [la.min_total])
+            if self.update_children and la.child_ok.any():
+                ok = la.child_ok
+                table.raise_to(self._keys(la.child_pos[ok], la.child_course[ok]),
+                               la.child_backed[ok])
+            if la.first == _GOAL:
+                goal_leg = float(np.hypot(*(problem.goal_km[:2] - node.pos[:2])))
+                trial.nodes.append(_Node(problem.goal_km.copy(), node.course, goal_leg))
+                trial.keys.append(-1)
+                trial.done = True
+                break
+            i = la.first
+            child = _Node(la.child_pos[i].copy(), float(la.child_course[i]),
+                          float(la.child_leg[i]))
+            ckey = int(self._keys(child.pos, child.course)[0])
+            trial.steps += 1
+            if ckey in trial.visited:  # a loop on the executed route: cut it out
+                trial.truncate(trial.visited[ckey] + 1)
+                stats["loops_cut"] += 1
+            else:
+                trial.visited[ckey] = len(trial.nodes)
+                trial.nodes.append(child)
+                trial.keys.append(ckey)
+            if trial.steps > cap:  # repeated trials: start over with what was learned
+                trial.truncate(1)
+                trial.steps = 0
+                stats["restarts"] += 1
+                stats["trials"] += 1
+        self._route = trial.waypoints()
+        return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, expansions,
+                            edges, "")
+
+    def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
+        s = dict(stats, expansions=expansions, edges_evaluated=edges,
+                 elapsed_s=time.perf_counter() - t0, variant=self.variant,
+                 learned_states=int(np.isfinite(self.table.values).sum()))
+        return make_result(problem, self.name, status, wp, s, message)
+
+    # ------------------------------------------------------------------ the look-ahead
+    def _controls(self, dist_goal_km: float):
+        """(turn, climb, length) of every control, each (b,)."""
+        lengths = [self.step_km]
+        if (self.short_step_km is not None and dist_goal_km <= self.short_step_within_km):
+            lengths.append(float(self.short_step_km))
+        t, c, L = np.meshgrid(self.turns, self.climbs, np.asarray(lengths), indexing="ij")
+        return t.ravel(), c.ravel(), L.ravel()
+
+    def _lookahead(self, root: _Node) -> _Lookahead:
+        la = self._lookahead_once(root, self.beam_width)
+        if la.first is None and self.beam_width is not None:
+            la = self._lookahead_once(root, None)  # the beam lost every feasible sequence
+        return la
+
+    def _lookahead_once(self, root: _Node, beam) -> _Lookahead:
+        prob, model = self._problem, self._model
+        lim, region = prob.limits, prob.region
+        goal = prob.goal_km
+        phi_max = math.radians(lim.max_heading_change_deg) + 1e-9
+        tan_beta = math.tan(math.radians(lim.max_pitch_deg))
+        r_min = lim.min_turn_radius_km
+        w = self.omega
+        turns, climbs, lengths = self._controls(
+            float(np.hypot(*(goal[:2] - root.pos[:2]))))
+        b = len(turns)
+        # frontier arrays
+        P = root.pos[None, :].copy()
+        C = np.array([root.course])
+        Lp = np.array([root.leg_km])
+        J = np.zeros(1)
+        first = np.full(1, -1)
+        best_f, best_first, min_total = math.inf, None, math.inf
+        backed = np.full(b + 1, math.inf)  # per first move: min J + h(leaf); index b: goal
+        first_cost = np.zeros(b)
+        root_ok = np.zeros(b, dtype=bool)
+        root_pos = np.zeros((b, 3))
+        root_course = np.zeros(b)
+        root_leg = np.zeros(b)
+        n_edges = 0
+        for depth in range(1, self.horizon + 1):
+            # --- closure: straight legs onto the goal from every frontier node
+            g = goal[None, :] - P
+            dh = np.hypot(g[:, 0], g[:, 1])
+            gturn = wrap_pi(np.arctan2(g[:, 1], g[:, 0]) - C)
+            gok = ((dh > 1e-9) & (dh <= self.goal_leg_max_km) & (np.abs(gturn) <= phi_max)
+                   & (r_min * np.tan(np.abs(gturn) / 2) <= np.minimum(Lp, dh) / 2 + 1e-9)
+                   & (np.abs(g[:, 2]) <= tan_beta * dh + 1e-9))
+            if gok.any():
+                idx = np.flatnonzero(gok)
+                ec = model.edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx]).cost
+                n_edges += len(idx)
+                tot = J[idx] + ec
+                f = (1.0 - w) * tot
+                k = int(np.argmin(f))
+                fid = first[idx] if depth > 1 else np.full(len(idx), _GOAL)
+                if f[k] < best_f:
+                    best_f, best_first = float(f[k]), int(fid[k])
+                min_total = min(min_total, float(tot.min()))
+                np.minimum.at(backed, np.where(fid == _GOAL, b, fid), tot)
+            # --- expand every control from every frontier node
+            n = len(P)
+            par = np.repeat(np.arange(n), b)
+            tt, cc, ll = np.tile(turns, n), np.tile(climbs, n), np.tile(lengths, n)
+            crs = C[par] + tt
+            z0 = P[par, 2]
+            glide = np.clip(goal[2] - z0, -ll * math.tan(self.glide), ll * math.tan(self.glide))
+            dz = glide + cc
+            Q = np.column_stack([P[par, 0] + ll * np.cos(crs), P[par, 1] + ll * np.sin(crs),
+                                 z0 + dz])
+            ok = (region.contains(Q)
+                  & (r_min * np.tan(np.abs(tt) / 2) <= np.minimum(Lp[par], ll) / 2 + 1e-9)
+                  & (np.abs(dz) <= tan_beta * ll + 1e-9))
+            if not ok.any():
+                break
+            idx = np.flatnonzero(ok)
+            par, Q, crs, ll = par[idx], Q[idx], crs[idx], ll[idx]
+            ec = model.edges(P[par], Q, C[par], n_samples=model.samples_for(float(ll.max()))).cost
+            n_edges += len(idx)
+            Jc = J[par] + ec
+            if depth == 1:
+                fc = idx  # control index (n == 1 at the root)
+                root_ok[idx] = True
+                root_pos[idx], root_course[idx], root_leg[idx] = Q, crs, ll
+                first_cost[idx] = ec
+            else:
+                fc = first[par]
+            hc = self._h(Q, crs)
+            live = np.isfinite(hc)
+            if depth == self.horizon or not live.any():
+                if live.any():
+                    tot = Jc[live] + hc[live]
+                    f = w * hc[live] + (1.0 - w) * Jc[live]
+                    k = int(np.argmin(f))
+                    if f[k] < best_f:
+                        best_f, best_first = float(f[k]), int(fc[live][k])
+                    min_total = min(min_total, float(tot.min()))
+                    np.minimum.at(backed, fc[live], tot)
+                break
+            sel = np.flatnonzero(live)
+            if beam is not None and len(sel) > beam:
+                f = w * hc[sel] + (1.0 - w) * Jc[sel]
+                sel = sel[np.argpartition(f, beam - 1)[:beam]]
+            P, C, Lp, J, first = Q[sel], crs[sel], ll[sel], Jc[sel], fc[sel]
+        ok_first = root_ok & np.isfinite(backed[:b])
+        child_backed = np.where(ok_first, backed[:b] - first_cost, math.inf)
+        return _Lookahead(best_first, min_total, root_pos, root_course, root_leg, ok_first,
+                          child_backed, n_edges)
