@@ -58,14 +58,18 @@ class SparseAStar:
     - ``cell_xy_km`` (1.0), ``cell_z_km`` (0.5), ``course_bin_deg`` (None: the heading
       spacing 2 rho / (n_headings - 1)): the duplicate-detection discretisation;
     - ``final_leg_km`` (None: 2 step_km): how close (horizontally) a state must be to try the
-      final leg to the goal.
+      final leg to the goal;
+    - ``price_batch`` (16): states whose children one ``edges`` call prices: the state being
+      expanded and, speculatively, the next ones on OPEN (1: one call per expansion). It
+      changes the time only: costs, expansion order and routes are the same for every value.
     """
 
     name = "sas"
 
     def __init__(self, step_km: float = 3.0, rho_deg: float = 30.0, n_headings: int = 7,
                  climb_km=(-0.5, 0.0, 0.5), cell_xy_km: float = 1.0, cell_z_km: float = 0.5,
-                 course_bin_deg: float | None = None, final_leg_km: float | None = None):
+                 course_bin_deg: float | None = None, final_leg_km: float | None = None,
+                 price_batch: int = 16):
         if step_km <= 0 or cell_xy_km <= 0 or cell_z_km <= 0:
             raise ValueError("step and cell sizes must be positive")
         if not 0 < rho_deg < 180:
@@ -81,6 +85,7 @@ class SparseAStar:
         spacing = 2 * rho_deg / (n_headings - 1) if n_headings > 1 else 2 * rho_deg
         self.course_bin = math.radians(spacing if course_bin_deg is None else course_bin_deg)
         self.final_leg_km = 2 * self.step_km if final_leg_km is None else float(final_leg_km)
+        self.price_batch = max(int(price_batch), 1)
         self.turns = (np.linspace(-self.rho, self.rho, self.n_headings) if self.n_headings > 1
                       else np.zeros(1))
 
@@ -151,6 +156,66 @@ class SparseAStar:
             keys.append(key)
             return len(px) - 1
 
+        n_reg = model.samples_for(step)  # P_Net samples per step (fixed: batch-independent)
+        n_fin = model.samples_for(self.final_leg_km)  # ... per final leg
+        final_turn = min(self.rho, phi_max)
+        priced: dict = {}  # node id -> its children, priced (see price())
+
+        def valid(m) -> bool:
+            return keys[m] not in closed and gs[m] <= best_g[keys[m]]
+
+        def price(batch) -> None:
+            """Children of every node in ``batch`` (Fig. 5: the sector and the final leg),
+            priced with one ``edges`` call for the steps (and one for the final legs)."""
+            bx = np.array([px[m] for m in batch])
+            by = np.array([py[m] for m in batch])
+            bz = np.array([pz[m] for m in batch])
+            bc = np.array([crs[m] for m in batch])
+            room = np.minimum(np.array([leg_in[m] for m in batch]), step) / 2.0
+            heads = bc[:, None] + p_turn[None, :]
+            cx = bx[:, None] + step * np.cos(heads)
+            cy = by[:, None] + step * np.sin(heads)
+            czz = bz[:, None] + p_dz[None, :]
+            ok = ((p_lead[None, :] <= room[:, None] + 1e-9)  # eq. 5: the turn's lead fits
+                  & (cx >= lo[0] - 1e-9) & (cx <= hi[0] + 1e-9)
+                  & (cy >= lo[1] - 1e-9) & (cy <= hi[1] + 1e-9)
+                  & (czz >= lo[2] - 1e-9) & (czz <= hi[2] + 1e-9))
+            owner = np.nonzero(ok)[0]
+            kids = np.column_stack([cx[ok], cy[ok], czz[ok]])
+            kcrs = heads[ok]
+            p0 = np.column_stack([bx, by, bz])
+            cost = model.edges(p0[owner], kids, bc[owner], n_samples=n_reg).cost
+            hk = h_of(kids)
+            kk = keys_of(kids, kcrs)
+            counts = np.bincount(owner, minlength=len(batch))
+            # final legs straight onto the goal, where flyable
+            fin = []
+            for j, m in enumerate(batch):
+                dgx, dgy = goal[0] - px[m], goal[1] - py[m]
+                dh = math.hypot(dgx, dgy)
+                if not 1e-9 < dh <= self.final_leg_km + 1e-9:
+                    continue
+                gcourse = math.atan2(dgy, dgx)
+                turn = (gcourse - crs[m] + math.pi) % (2 * math.pi) - math.pi
+                if (abs(turn) <= final_turn + 1e-9
+                        and abs(goal[2] - pz[m]) <= tan_pitch * dh + 1e-12
+                        and r_min * math.tan(abs(turn) / 2.0) <= min(leg_in[m], dh) / 2.0
+                        + 1e-9):
+                    fin.append((j, gcourse, dh))
+            fcost = {}
+            if fin:
+                fj = [f[0] for f in fin]
+                c_fin = model.edges(p0[fj], np.broadcast_to(goal, (len(fin), 3)), bc[fj],
+                                    n_samples=n_fin).cost
+                fcost = {f[0]: (f[1], f[2], float(c)) for f, c in zip(fin, c_fin, strict=True)}
+            lo_i = 0
+            for j, m in enumerate(batch):
+                hi_i = lo_i + int(counts[j])
+                sl = slice(lo_i, hi_i)
+                priced[m] = (kids[sl].tolist(), kcrs[sl].tolist(), cost[sl].tolist(),
+                             hk[sl].tolist(), kk[sl].tolist(), fcost.get(j))
+                lo_i = hi_i
+
         s = problem.start_km
         h0 = float(h_of(s)[0])
         at_goal = bool(np.linalg.norm(s - goal) <= 1e-9)
@@ -165,75 +230,65 @@ class SparseAStar:
         expansions = 0
         found = -1
         stopped = ""
-        while open_heap:
+        batches = 0
+        while open_heap:  # step 2
             if termination:
                 stopped = termination.reason or "terminated"
                 break
-            _, _, n = heapq.heappop(open_heap)
-            key = keys[n]
-            if key in closed or gs[n] > best_g[key]:
+            _, _, n = heapq.heappop(open_heap)  # step 3: the lowest f
+            if not valid(n):
+                priced.pop(n, None)
                 continue  # stale: this state was closed or reached more cheaply since
             if is_goal[n]:  # step 4
                 found = n
                 break
-            closed.add(key)  # step 3
+            closed.add(keys[n])
             termination.count()
             expansions += 1
-            # step 5: the children in the sector, and the final leg when the goal is near
-            x, y, z, c, g, lin = px[n], py[n], pz[n], crs[n], gs[n], leg_in[n]
-            room = min(lin, step) / 2.0
-            heads = c + p_turn
-            cx = x + step * np.cos(heads)
-            cy = y + step * np.sin(heads)
-            czz = z + p_dz
-            ok = ((p_lead <= room + 1e-9) & (cx >= lo[0] - 1e-9) & (cx <= hi[0] + 1e-9)
-                  & (cy >= lo[1] - 1e-9) & (cy <= hi[1] + 1e-9)
-                  & (czz >= lo[2] - 1e-9) & (czz <= hi[2] + 1e-9))
-            kids = np.column_stack([cx[ok], cy[ok], czz[ok]])
-            kid_course = heads[ok]
-            dgx, dgy = goal[0] - x, goal[1] - y
-            dh = math.hypot(dgx, dgy)
-            goal_kid = False
-            if 1e-9 < dh <= self.final_leg_km + 1e-9:
-                gcourse = math.atan2(dgy, dgx)
-                turn = (gcourse - c + math.pi) % (2 * math.pi) - math.pi
-                if (abs(turn) <= min(self.rho, phi_max) + 1e-9
-                        and abs(goal[2] - z) <= tan_pitch * dh + 1e-12
-                        and r_min * math.tan(abs(turn) / 2.0) <= min(lin, dh) / 2.0 + 1e-9):
-                    kids = np.vstack([kids, goal[None, :]])
-                    kid_course = np.append(kid_course, gcourse)
-                    goal_kid = True
-            if not len(kids):
-                continue
-            p0 = np.broadcast_to(np.array([x, y, z]), kids.shape)
-            cost = model.edges(p0, kids, np.full(len(kids), c)).cost
-            hk = h_of(kids)
-            kk_all = keys_of(kids, kid_course)
-            if goal_kid:
-                hk[-1] = 0.0
-                kk_all[-1] = _GOAL
+            if n not in priced:
+                # price n's children, and speculatively those of the next states on OPEN
+                # (they are likely expanded soon; the order of expansion is unchanged)
+                batch, held = [n], []
+                while open_heap and len(batch) < self.price_batch:
+                    e = heapq.heappop(open_heap)
+                    held.append(e)
+                    m = e[2]
+                    if m not in priced and not is_goal[m] and valid(m) and m not in batch:
+                        batch.append(m)
+                for e in held:
+                    heapq.heappush(open_heap, e)
+                price(batch)
+                batches += 1
+            # step 5: children in neither list go on OPEN; on OPEN, a lower g replaces
+            kids, kcrs, cost, hk, kk, fin = priced.pop(n)
+            g = gs[n]
+            if fin is not None:
+                kids = [*kids, goal.tolist()]
+                kcrs = [*kcrs, fin[0]]
+                cost = [*cost, fin[2]]
+                hk = [*hk, 0.0]
+                kk = [*kk, _GOAL]
             nk = len(kids)
-            kl = kids.tolist()
-            gl = (g + cost).tolist()
-            hl = hk.tolist()
-            cl = kid_course.tolist()
-            for i, kk in enumerate(kk_all.tolist()):
-                if kk in closed:
+            for i in range(nk):
+                key = kk[i]
+                if key in closed:
                     continue
-                gk = gl[i]
-                old = best_g.get(kk)
+                gk = g + cost[i]
+                old = best_g.get(key)
                 if old is not None and old <= gk:
                     continue
-                best_g[kk] = gk
-                last = goal_kid and i == nk - 1
-                kx, ky, kz = kl[i]
-                m = add(kx, ky, kz, cl[i], gk, hl[i], n, dh if last else step, last, kk)
-                if hs[m] < hs[best]:
+                best_g[key] = gk
+                last = fin is not None and i == nk - 1
+                kx, ky, kz = kids[i]
+                m = add(kx, ky, kz, kcrs[i], gk, hk[i], n, fin[1] if last else step, last,
+                        key)
+                if hk[i] < hs[best]:
                     best = m
-                heapq.heappush(open_heap, (gk + hs[m], tie, m))
+                heapq.heappush(open_heap, (gk + hk[i], tie, m))
                 tie += 1
         stats = {"expansions": expansions, "generated": len(px), "closed": len(closed),
                  "open": len(open_heap), "edges_evaluated": model.evaluated,
+                 "pricing_batches": batches,
                  "elapsed_s": time.perf_counter() - t0, "stopped": stopped}
 
         def route_to(n):
