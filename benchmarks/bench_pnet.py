@@ -11,11 +11,11 @@ import time
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from stealth_onboard.physics.detection import NettedRadar, RadarSite  # noqa: E402
-from stealth_onboard.physics.radar import c2_for_r50  # noqa: E402
-from stealth_onboard.physics.rcs import EllipsoidRcs  # noqa: E402
+from stealth_onboard.physics.detection import NettedRadar, RadarSite
+from stealth_onboard.physics.radar import c2_for_r50
+from stealth_onboard.physics.rcs import EllipsoidRcs
 
 
 def main(points: int = 100_000, radars: int = 13, repeats: int = 7) -> None:

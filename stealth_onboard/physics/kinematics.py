@@ -20,7 +20,7 @@ G_M_S2 = 9.80665
 
 
 def compass_deg_to_course(heading_deg):
-    """Compass heading (deg, 0 = north, clockwise) -> the paper's course phi (rad, from east, CCW)."""
+    """Compass heading (deg, 0 = north, clockwise) -> the paper's course phi (rad, east, CCW)."""
     return np.deg2rad(90.0 - np.asarray(heading_deg, dtype=float))
 
 
