@@ -40,7 +40,7 @@ detection:
 # threats_file: known_threats.yaml   # optional: known radars, scenario format (`threats:` list)
 
 reports:                             # a THREAT_REPORT outside these is rejected and counted
-  max_distance_km: 300               # horizontal distance of the radar from the origin
+  max_distance_km: 300               # straight-line distance of the radar from the origin
   alt_m: [-500.0, 10000.0]           # radar altitude AMSL
   c1: [0.01, 20.0]
   c2_per_m2: [1.0e-26, 1.0e-9]       # write 1.0e-9, not 1e-9 (YAML 1.1 reads that as text)

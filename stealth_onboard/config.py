@@ -141,7 +141,7 @@ class DetectionConfig:
 class ReportBounds:
     """What a THREAT_REPORT must satisfy to touch the threat picture (see ThreatStore)."""
 
-    max_distance_km: float = 300.0  # horizontal distance of the radar from the origin, km
+    max_distance_km: float = 300.0  # straight-line distance of the radar from the origin, km
     alt_m: tuple[float, float] = (-500.0, 10000.0)  # radar altitude AMSL, m, inclusive
     c1: tuple[float, float] = (0.01, 20.0)  # eq. 7 exponent, inclusive
     c2_per_m2: tuple[float, float] = (1e-26, 1e-9)  # eq. 7 constant, m^-2, inclusive

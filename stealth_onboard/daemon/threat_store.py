@@ -11,8 +11,8 @@ comes back with its :class:`RejectReason`. Checks, in order:
 3. ``kind`` one of KNOWN / POPUP / WITHDRAWN -> ``UNKNOWN_KIND``;
 4. for KNOWN / POPUP only (a WITHDRAWN's other fields may be zero): latitude -90..90 and
    longitude -180..180 (``LAT_LON``), altitude in the configured range (``ALTITUDE``), c1 and c2
-   positive and in their ranges (``C1`` / ``C2``), ``radius_m`` >= 0 (``RADIUS``), horizontal
-   distance from the origin at most ``max_distance_km`` (``TOO_FAR``);
+   positive and in their ranges (``C1`` / ``C2``), ``radius_m`` >= 0 (``RADIUS``), straight-
+   line distance from the origin at most ``max_distance_km`` (``TOO_FAR``);
 5. ``seq`` newer than the last accepted one (``REPLAYED``, see below);
 6. a new radar beyond ``max_threats`` -> ``TOO_MANY``.
 
@@ -397,7 +397,7 @@ class ThreatStore:
         x, y, z = geodetic_to_enu_km(lat, lon, alt, self.origin)
         if not all(math.isfinite(v) for v in (x, y, z)):
             raise _Rejected(RejectReason.NOT_FINITE, "position in the local frame")
-        dist = math.hypot(x, y)
+        dist = math.sqrt(x * x + y * y + z * z)  # straight line: the antipode is far too
         if dist > b.max_distance_km:
             raise _Rejected(RejectReason.TOO_FAR, f"{dist:.1f} km from the origin, limit "
                             f"{b.max_distance_km:g} km")

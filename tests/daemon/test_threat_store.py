@@ -218,6 +218,13 @@ def test_bounds_are_inclusive_and_configurable():
     assert res.reason is RejectReason.TOO_FAR
 
 
+def test_antipode_is_too_far():
+    s = store()
+    lat, lon = -ORIGIN.lat_deg, ORIGIN.lon_deg - 180.0  # straight below, 12 700 km away
+    res = s.ingest(report(lat_deg=lat, lon_deg=lon), 0)
+    assert res.reason is RejectReason.TOO_FAR and "km from the origin" in res.detail
+
+
 def test_name_is_made_printable():
     s = store()
     s.ingest(report(name="a\x00b\ufffd" + "x" * 30), 0)
@@ -296,8 +303,8 @@ def wild_reports(draw):
         threat_id=pick(st.integers(0, 5), _ints),
         seq=pick(st.integers(0, 50), _ints),
         time_observed_usec=pick(st.integers(0, 2**64 - 1), _ints),
-        lat_deg=pick(st.just(lat), _floats),
-        lon_deg=pick(st.just(lon), _floats),
+        lat_deg=pick(st.just(lat), st.one_of(st.floats(-90, 90), _floats)),  # anywhere on
+        lon_deg=pick(st.just(lon), st.one_of(st.floats(-180, 180), _floats)),  # Earth, or not
         alt_m=pick(st.floats(-1000, 12000), _floats),
         c1=pick(st.floats(0.0, 30.0), _floats),
         c2_per_m2=pick(st.sampled_from([C2, 1e-20, 1e-10, 1e-5, 0.0]), _floats),
@@ -316,7 +323,7 @@ def _assert_valid_picture(s: ThreatStore, bounds: ReportBounds) -> None:
         assert bounds.c1[0] <= r.c1 <= bounds.c1[1]
         assert bounds.c2_per_m2[0] <= r.c2_per_m2 <= bounds.c2_per_m2[1]
         assert bounds.alt_m[0] <= r.alt_m <= bounds.alt_m[1]
-        assert math.hypot(r.x_km, r.y_km) <= bounds.max_distance_km
+        assert math.hypot(r.x_km, r.y_km, r.z_km) <= bounds.max_distance_km
         assert r.kind in (ThreatKind.KNOWN, ThreatKind.POPUP)
 
 
