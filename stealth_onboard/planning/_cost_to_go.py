@@ -99,6 +99,11 @@ class LatticeCostToGo:
     per move; the first lead = r_min tan(turn / 2) of a move is flown banked), so the field
     knows that a broadside leg or a turn near the radars is expensive. A state within
     ``goal_reach_km`` of the goal ends with a straight leg priced by length. Not a lower bound.
+
+    ``values`` is the *threat excess*: the lattice cost-to-go minus the same lattice's
+    threat-free cost-to-go (a second Dijkstra on the same moves priced by length only). The
+    planner adds it to the straight-line bound, so snapping errors of the lattice cancel and in
+    threat-free space h is exactly the admissible heuristic.
     """
 
     def __init__(self, problem, step_km: float, turns, ref_course: float, n_bins: int = 12,
@@ -129,7 +134,7 @@ class LatticeCostToGo:
         right = problem.p_net(pts, crs, bank).reshape(n_bins, n)
         r_min = lim.min_turn_radius_km
         turn_bins = np.rint(np.asarray(turns, dtype=float) / self.bin).astype(int)
-        rows, cols, vals = [], [], []
+        rows, cols, vals, lens = [], [], [], []
         f = np.array([1 / 6, 1 / 2, 5 / 6])
         for k in range(n_bins):
             for tb in np.unique(turn_bins):
@@ -163,6 +168,7 @@ class LatticeCostToGo:
                 rows.append(u * n_bins + k)
                 cols.append(v)
                 vals.append(cost)
+                lens.append(np.full(len(u), w.length * step_km))
         sink = n * n_bins
         d_goal = np.hypot(nodes[:, 0] - problem.goal_km[0], nodes[:, 1] - problem.goal_km[1])
         near = np.flatnonzero(d_goal <= max(goal_reach_km, 0.75 * max(self.dx, self.dy)))
@@ -170,11 +176,16 @@ class LatticeCostToGo:
             rows.append(near * n_bins + k)
             cols.append(np.full(len(near), sink))
             vals.append(w.length * d_goal[near] + 1e-6)
-        graph = csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                           shape=(sink + 1, sink + 1))
-        dist = dijkstra(graph.T.tocsr(), directed=True, indices=sink)[:sink]
-        dist[~np.isfinite(dist)] = 1e12
-        self.values = dist.reshape(nx, ny, n_bins)
+            lens.append(w.length * d_goal[near] + 1e-6)
+        rows, cols = np.concatenate(rows), np.concatenate(cols)
+        out = []
+        for weights in (np.concatenate(vals), np.concatenate(lens)):
+            graph = csr_matrix((weights, (cols, rows)), shape=(sink + 1, sink + 1))  # reversed
+            out.append(dijkstra(graph, directed=True, indices=sink)[:sink])
+        full, free = out
+        with np.errstate(invalid="ignore"):
+            excess = np.where(np.isfinite(full) & np.isfinite(free), full - free, 1e12)
+        self.values = np.maximum(excess, 0.0).reshape(nx, ny, n_bins)
 
     def __call__(self, xyz_km, course_rad) -> np.ndarray:
         """Cost-to-go at states: bilinear in position, nearest course bin."""

@@ -28,7 +28,7 @@ import numpy as np
 from ..physics.kinematics import wrap_pi
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
-from .cost import CostModel
+from .cost import CostModel, route_cost
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .termination import Never, Termination
@@ -40,11 +40,12 @@ _DEFAULTS = {
     "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
                   climbs_km=(0.0,), glide_deg=10.0, beam_width=None, initial_h="admissible",
                   h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
-                  short_step_within_km=0.0),
+                  short_step_within_km=0.0, trials=1),
     "improved": dict(step_km=3.0, horizon=4, omega=0.5,
                      turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), glide_deg=10.0,
                      beam_width=48, initial_h="lattice", h_grid_km=1.0, h_grid_weight=1.0,
-                     update_children=True, short_step_km=None, short_step_within_km=0.0),
+                     update_children=True, short_step_km=None, short_step_within_km=0.0,
+                     trials=1),
 }
 
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
@@ -164,6 +165,8 @@ class ImprovedAStar:
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
     - ``short_step_km`` None: an extra, shorter step length offered within
       ``short_step_within_km`` of the goal (None: off).
+    - ``trials`` 1: complete trials to run (LRTA* converges over repeated trials); the
+      cheapest complete route is returned. Later trials only run while the budget lasts.
     - ``goal_leg_max_km`` 2 step_km: the longest closure leg onto the goal.
     - ``cell_km`` 0.5, ``cell_z_km`` 0.5, ``course_bin_deg`` 30: the discretised state that keys
       the learned h and the loop detection.
@@ -199,6 +202,7 @@ class ImprovedAStar:
         self.update_children = bool(opt["update_children"])
         self.short_step_km = opt["short_step_km"]
         self.short_step_within_km = float(opt["short_step_within_km"])
+        self.trials = max(int(opt["trials"]), 1)
         self.goal_leg_max_km = (2.0 * self.step_km if goal_leg_max_km is None
                                 else float(goal_leg_max_km))
         self.cell_km, self.cell_z_km = float(cell_km), float(cell_z_km)
@@ -249,6 +253,7 @@ class ImprovedAStar:
             self._trial.visited[self._trial.keys[0]] = 0
             self._trial_id = trial_id
             self._route = None
+            self._best = None
             self._stats = dict(trials=1, loops_cut=0, backtracks=0, restarts=0)
         stats = self._stats
         if self._trial.done and self._route is not None:
@@ -309,8 +314,8 @@ class ImprovedAStar:
         h0 = self._model.heuristic(pos)
         if self.initial_h == "grid":
             h0 = np.maximum(h0, self.h_grid_weight * self._h_grid(pos))
-        elif self.initial_h == "lattice":
-            h0 = np.maximum(h0, self.h_grid_weight * self._h_grid(pos, course))
+        elif self.initial_h == "lattice":  # straight-line bound + the lattice's threat excess
+            h0 = h0 + self.h_grid_weight * self._h_grid(pos, course)
         return np.maximum(h0, self.table.values[self._keys(pos, course)])
 
     def learned_h(self, pos, course) -> np.ndarray:
@@ -332,6 +337,11 @@ class ImprovedAStar:
         retried_dead_ends = False
         while True:
             if termination:
+                if self._best is not None:  # a complete route exists: later trials are extras
+                    trial.done = True
+                    self._route = self._best[1]
+                    return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats,
+                                        expansions, edges, "budget ended before all trials")
                 return self._result(problem, PlannerStatus.APPROXIMATE, trial.waypoints(), t0,
                                     stats, expansions, edges,
                                     f"stopped early ({termination.reason}): the route so far")
@@ -371,8 +381,18 @@ class ImprovedAStar:
                 goal_leg = float(np.hypot(*(problem.goal_km[:2] - node.pos[:2])))
                 trial.nodes.append(_Node(problem.goal_km.copy(), node.course, goal_leg))
                 trial.keys.append(-1)
-                trial.done = True
-                break
+                wp = trial.waypoints()
+                cost = route_cost(problem, wp)
+                if self._best is None or cost < self._best[0]:
+                    self._best = (cost, wp)
+                stats["completed_trials"] = stats.get("completed_trials", 0) + 1
+                if stats["completed_trials"] >= self.trials or termination:
+                    trial.done = True
+                    break
+                trial.truncate(1)  # another trial from the start with what was learned
+                trial.steps = 0
+                stats["trials"] += 1
+                continue
             i = la.first
             child = _Node(la.child_pos[i].copy(), float(la.child_course[i]),
                           float(la.child_leg[i]))
@@ -390,7 +410,7 @@ class ImprovedAStar:
                 trial.steps = 0
                 stats["restarts"] += 1
                 stats["trials"] += 1
-        self._route = trial.waypoints()
+        self._route = self._best[1] if self._best is not None else trial.waypoints()
         return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, expansions,
                             edges, "")
 
