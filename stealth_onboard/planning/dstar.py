@@ -113,8 +113,9 @@ class DStar:
     ``horizontal`` 8 or 16 horizontal arc directions, ``simplify`` (True) drops collinear grid
     points from the returned route (the raw back-pointer chain is in ``stats['raw_route_km']``),
     ``chunk_edges`` arcs per ``CostModel.edges`` call when pricing a picture, and
-    ``cost_change_rtol`` (0.0: exact) -- an arc counts as changed when its cost moved by more
-    than this relative amount.
+    ``cost_change_rtol`` (0.0: exact) -- an arc counts as changed (gets its new cost and goes
+    to MODIFY-COST) only when its cost moved by more than this relative amount; the others keep
+    their old cost, so the search stays consistent with the costs it holds.
 
     ``plan`` forgets everything and searches from scratch; ``replan`` keeps the states and
     repairs them (MODIFY-COST on the arcs whose cost changed, then PROCESS-STATE until the new
@@ -214,6 +215,8 @@ class DStar:
             with np.errstate(invalid="ignore"):
                 diff = np.abs(new_cost - old) > self.cost_change_rtol * np.abs(old)
             diff &= g.nbr >= 0
+            if self.cost_change_rtol > 0:  # an arc below the tolerance keeps its old cost
+                new_cost = np.where(diff, new_cost, old)
             tails, ds = np.nonzero(diff)
             n_changed = len(tails)
             # Stentz's MODIFY-COST(X, Y, cval) for the arc Y -> X: c(X, Y) = cval; if X is
