@@ -1,1 +1,11 @@
+"""The onboard replanning daemon's parts (no pymavlink here: the link layer speaks our types).
 
+- :mod:`.threat_store` — ``ThreatStore``: THREAT_REPORTs validated, the picture and its id.
+- :mod:`.problem` — ``problem_for``: configuration + picture + vehicle state -> problem.
+- :mod:`.planner_worker` — ``PlannerWorker``: planning off the loop; ``judge`` drops stale,
+  old, approximate and failed outcomes.
+- :mod:`.decision` — ``should_upload`` / ``assess``: when a route replaces the flown mission.
+- :mod:`.status` — ``StatusReporter``: rate-limited STATUSTEXT.
+
+The configuration is :mod:`stealth_onboard.config` (docs/configuration.md).
+"""
