@@ -17,7 +17,8 @@ picks it up with :meth:`PlannerWorker.poll` and asks :func:`judge` whether it ma
 One request runs at a time and at most one waits: a newer submit replaces a waiting one
 (counted in ``superseded``). Results not collected before the next one are replaced too.
 Cycle times (planning wall time per request, monotonic) are kept for p50 / p99 / max, and
-requests whose planning took longer than the budget are counted (``over_budget``).
+requests whose planning took longer than the budget (plus a small tolerance for the last
+expansion of an anytime planner) are counted (``over_budget``).
 
 Times are ``time.monotonic()`` seconds: the caller stamps requests with the same clock.
 """
@@ -174,11 +175,15 @@ class PlannerWorker:
     """
 
     def __init__(self, planner: Planner, budget_s: float, *, window: int = 1000,
-                 name: str = "planner-worker"):
+                 tolerance_s: float | None = None, name: str = "planner-worker"):
         if not budget_s > 0:
             raise ValueError(f"budget_s must be > 0, got {budget_s}")
         self.planner = planner
         self.budget_s = float(budget_s)
+        # An anytime planner stops at the deadline plus its last expansion: that is not an
+        # overrun. Over budget means later than budget + tolerance (default 10 %, >= 5 ms).
+        self.tolerance_s = (max(0.005, 0.1 * self.budget_s) if tolerance_s is None
+                            else float(tolerance_s))
         self._cond = threading.Condition()
         self._pending: PlanRequest | None = None
         self._outcome: PlanOutcome | None = None
@@ -317,5 +322,6 @@ class PlannerWorker:
             self._last_frame = None  # start from scratch next time
         finished = time.monotonic()
         return PlanOutcome(request, result, started, finished,
-                           over_budget=finished - started > self.budget_s, error=error,
+                           over_budget=finished - started > self.budget_s + self.tolerance_s,
+                           error=error,
                            cancelled=cancel.should_stop())

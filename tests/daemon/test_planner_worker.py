@@ -93,19 +93,20 @@ def test_exact_result_stamped_and_usable():
 
 def test_budget_gives_approximate_which_is_never_usable():
     planner = StandIn(work=10**9)
-    with PlannerWorker(planner, budget_s=0.05) as w:
+    with PlannerWorker(planner, budget_s=0.1) as w:
         w.submit(PlanRequest.of(problem()))
         out = w.wait(5.0)
         stats = w.stats
     assert out.result.status is PlannerStatus.APPROXIMATE
-    assert 0.05 <= out.elapsed_s < 0.5
+    assert 0.1 <= out.elapsed_s < 0.5
+    assert not out.over_budget and stats.over_budget == 0  # stopping at the deadline is fine
     assert judge(out, 0, time.monotonic(), 1.0) is Verdict.APPROXIMATE
     assert stats.finished == 1 and stats.times.count == 1
 
 
 def test_over_budget_counted_and_cycle_times():
     planner = StandIn(work=10**9, overrun_s=0.05)  # checks the deadline late
-    with PlannerWorker(planner, budget_s=0.02) as w:
+    with PlannerWorker(planner, budget_s=0.02, tolerance_s=0.01) as w:
         for i in range(3):
             w.submit(PlanRequest.of(problem(), cycle=i))
             assert w.wait(5.0) is not None
