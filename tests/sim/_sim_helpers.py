@@ -123,17 +123,42 @@ def track_km(positions: list[GlobalPositionInt], scenario: Scenario) -> np.ndarr
     return np.column_stack([x, y, z])
 
 
+def closest_approach_km(track: np.ndarray, point) -> float:
+    """Distance from ``point`` to the polyline through the track samples (so a lost or coarse
+    telemetry sample does not inflate it), km."""
+    p = np.asarray(point, dtype=float)
+    if len(track) == 1:
+        return float(np.linalg.norm(track[0] - p))
+    a, b = track[:-1], track[1:]
+    ab = b - a
+    den = np.einsum("ij,ij->i", ab, ab)
+    f = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.where(den > 0, den, 1.0), 0.0, 1.0)
+    return float(np.min(np.linalg.norm(a + ab * f[:, None] - p, axis=1)))
+
+
 def passing_report(track: np.ndarray, route_km, start_km, limits: AirframeLimits,
-                   sample_spacing_km: float = 0.0) -> list[tuple[int, float, float]]:
+                   ) -> list[tuple[int, float, float]]:
     """(index, closest approach km, bound km) per waypoint of ``route_km`` flown from
-    ``start_km``; the bound gets half the sample spacing added (telemetry is sampled)."""
+    ``start_km`` (the bound of :func:`sim.guidance.passing_distance_bound_km`)."""
     pts = [tuple(start_km), *[tuple(p) for p in route_km]]
     out = []
     for i, w in enumerate(route_km):
-        d = float(np.min(np.linalg.norm(track - np.asarray(w), axis=1)))
+        d = closest_approach_km(track, w)
         th = turn_angle_rad(pts[i], pts[i + 1], pts[i + 2]) if i + 2 < len(pts) else 0.0
-        out.append((i, d, passing_distance_bound_km(th, limits) + sample_spacing_km / 2))
+        out.append((i, d, passing_distance_bound_km(th, limits)))
     return out
+
+
+def quiet_streams(w: Watcher, target_system: int, names=("ATTITUDE", "VFR_HUD", "SYS_STATUS"),
+                  ) -> None:
+    """Ask the vehicle to stop streams a test does not need (SET_MESSAGE_INTERVAL -1): at a
+    high speed-up the flood can overflow the test's socket buffer when the machine is busy."""
+    from sim.autopilot import MSG_ID
+    from stealth_onboard.link.messages import set_message_interval
+
+    for name in names:
+        w.conn.send(set_message_interval(target_system=target_system, target_component=1,
+                                         message_id=MSG_ID[name], interval_s=None))
 
 
 def max_abs_deg(values) -> float:

@@ -9,6 +9,8 @@ the telemetry sample spacing).
 Timing: the vehicle loiters near its start until the upload is accepted (the time that takes
 depends on the machine, not on the test); the route's first leg is long (about 10 km) so the
 vehicle has converged onto it from wherever it was circling, as the passing bound assumes.
+Streams the test does not need are switched off (SET_MESSAGE_INTERVAL) to keep the flood into
+the test process small; closest approaches are measured to the polyline of the samples.
 The turn at the first waypoint is measured from the position where the mission was accepted.
 """
 
@@ -37,15 +39,16 @@ from tests.sim._sim_helpers import (
     REPO,
     SCENARIO1,
     passing_report,
+    quiet_streams,
     sim_process,
     track_km,
     watcher,
 )
 
 SPEEDUP = 40.0
-#: Long first leg (convergence from a loiter anywhere near the start), then three turns.
-E2E_ROUTE_KM = [(13.0, 13.0, 2.0), (18.0, 11.0, 2.2), (22.0, 16.0, 2.0), (23.0, 21.0, 2.0)]
-SAMPLE_KM = 0.1 * 500 / 3.6 / 1000  # GLOBAL_POSITION_INT every 0.1 s sim
+#: A first leg of about 20 km (convergence onto it from anywhere on the loiter circle near
+#: the start, after at most a half turn), then turns of about 70, 65 and 40 deg.
+E2E_ROUTE_KM = [(6.0, 26.0, 2.0), (11.0, 25.0, 2.2), (13.0, 30.0, 2.0), (17.0, 32.0, 2.0)]
 
 
 def vehicle_args(peer_port, watch_port, flavour, speedup=SPEEDUP):
@@ -55,7 +58,7 @@ def vehicle_args(peer_port, watch_port, flavour, speedup=SPEEDUP):
             "--speedup", str(speedup), "-v"]
 
 
-def check_flight(w, scenario, items, flavour, timeout_s=60.0):
+def check_flight(w, scenario, items, flavour, timeout_s=90.0):
     nav_seqs = [it.seq for it in items if not (flavour == "ardupilot" and it.seq == 0)]
     w.wait_for(lambda w: {m.seq for m in w.of(MissionItemReached)} >= set(nav_seqs), timeout_s,
                f"MISSION_ITEM_REACHED {nav_seqs}")
@@ -67,7 +70,7 @@ def check_flight(w, scenario, items, flavour, timeout_s=60.0):
     before = track_km(w.of(GlobalPositionInt, until=accepted), scenario)
     track = track_km(w.of(GlobalPositionInt, since=accepted), scenario)
     limits = AirframeLimits.from_vehicle_limits(scenario.limits)
-    for i, d, bound in passing_report(track, E2E_ROUTE_KM, before[-1], limits, SAMPLE_KM):
+    for i, d, bound in passing_report(track, E2E_ROUTE_KM, before[-1], limits):
         assert d <= bound, f"waypoint {i}: {d * 1000:.0f} m > {bound * 1000:.0f} m"
 
 
@@ -91,6 +94,8 @@ def test_mavsdk_mission_raw_upload_download_and_flight(free_udp_port, tmp_path, 
         assert gcs.add_any_connection(f"udpin://127.0.0.1:{peer}") == \
             mavsdk.ConnectionResult.SUCCESS
         with sim_process(vehicle_args(peer, watch, flavour), tmp_path / "vehicle.log"):
+            w.wait_for(lambda w: w.of(Heartbeat), 30, "a heartbeat")
+            quiet_streams(w, w.of(Heartbeat)[-1].src_system)
             system = gcs.first_autopilot(20.0)
             assert system is not None, "MAVSDK saw no autopilot"
             mission = MissionRaw(system)
@@ -142,6 +147,8 @@ def test_mavproxy_wp_upload_download_and_flight(free_udp_port, tmp_path):
     peer, watch = free_udp_port(), free_udp_port()
     with watcher(f"udpin:127.0.0.1:{watch}") as w, sim_process(
             vehicle_args(peer, watch, "ardupilot"), tmp_path / "vehicle.log"):
+        w.wait_for(lambda w: w.of(Heartbeat), 30, "a heartbeat")
+        quiet_streams(w, w.of(Heartbeat)[-1].src_system)
         # --cmd runs before a udpin link knows its peer: 'repeat add 2' delays (and repeats) it
         up = mavproxy(peer, f"repeat add 2 wp load {up_file}", tmp_path / "mavproxy_up.log")
         try:

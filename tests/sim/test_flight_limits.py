@@ -22,7 +22,13 @@ from stealth_onboard.link.messages import (
 )
 from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
 from stealth_onboard.scenario import load_scenario
-from tests.sim._sim_helpers import SCENARIO1, max_abs_deg, sim_process, watcher
+from tests.sim._sim_helpers import (
+    SCENARIO1,
+    max_abs_deg,
+    quiet_streams,
+    sim_process,
+    watcher,
+)
 
 #: From scenario 1's start (5, 5, 2) km heading north-east: an immediate 90 deg right turn with
 #: a climb, then a 67 deg left turn with a descent, then a right turn.
@@ -36,6 +42,15 @@ def write_wpl(path, items):
         it.seq, 0, int(it.frame), int(it.command), 0, 0, 0, 0, f"{it.lat_deg:.8f}",
         f"{it.lon_deg:.8f}", f"{it.alt_m:.3f}", 1)) for it in items]
     path.write_text("\n".join(lines) + "\n")
+
+
+def request_until(w, send, done, what, attempts=5, each_s=2.0):
+    for _ in range(attempts):
+        send()
+        with contextlib.suppress(AssertionError):
+            w.wait_for(done, each_s, what)
+            return
+    raise AssertionError(f"no answer: {what}")
 
 
 def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
@@ -92,17 +107,22 @@ def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, fl
         w.wait_for(lambda w: w.of(Heartbeat), 30, "a heartbeat")
         hb = w.of(Heartbeat)[-1]
         tgt = dict(target_system=hb.src_system, target_component=hb.src_component)
-        w.conn.send(ParamRequestList(**tgt))
-        w.wait_for(lambda w: any(p.param_id == name for p in w.of(ParamValue)), 10, name)
-        w.conn.send(ParamRequestRead(param_id=name, **tgt))
-        w.wait_for(lambda w: len([p for p in w.of(ParamValue) if p.param_id == name]) >= 2, 10,
-                   f"{name} read")
-        assert next(p for p in w.of(ParamValue) if p.param_id == name).param_value == \
-            pytest.approx(45.0)
-        w.conn.send(ParamSet(param_id=name, param_value=25.0, param_type=MavParamType.REAL32,
-                             **tgt))
-        w.wait_for(lambda w: any(p.param_id == name and p.param_value == pytest.approx(25.0)
-                                 for p in w.of(ParamValue)), 10, f"{name} = 25")
+        quiet_streams(w, hb.src_system, ("GLOBAL_POSITION_INT", "VFR_HUD", "SYS_STATUS"))
+
+        def values(w):
+            return [p for p in w.of(ParamValue) if p.param_id == name]
+
+        # as a GCS does: ask again until answered (UDP; a busy machine may drop a datagram)
+        request_until(w, lambda: w.conn.send(ParamRequestList(**tgt)), lambda w: values(w),
+                      f"{name} in the list")
+        n = len(values(w))
+        request_until(w, lambda: w.conn.send(ParamRequestRead(param_id=name, **tgt)),
+                      lambda w: len(values(w)) > n, f"{name} read")
+        assert values(w)[-1].param_value == pytest.approx(45.0)
+        request_until(w, lambda: w.conn.send(ParamSet(param_id=name, param_value=25.0,
+                                                      param_type=MavParamType.REAL32, **tgt)),
+                      lambda w: values(w)[-1].param_value == pytest.approx(25.0),
+                      f"{name} = 25")
         set_at = time.monotonic()
         # a mission with sharp turns, flown after the change
         client = MissionClient(w.conn, **tgt, timeouts=MissionTimeouts(response_s=1.0,
@@ -113,8 +133,10 @@ def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, fl
         while time.monotonic() < set_at + 5.0:  # 200 s of sim time: turns
             att += [m for m in w.conn.poll() if isinstance(m, Attitude)]
             time.sleep(0.01)
-        # roll is rate limited (90 deg/s): from 45 to 25 deg takes 0.22 s of sim time, long
-        # gone by the time the upload is done; every sample here is after the change
+        # every sample here was received after the change was confirmed; roll is rate limited
+        # (90 deg/s: 45 -> 25 deg in 0.22 s of sim time), so skip the first sim second
+        assert att, "no ATTITUDE"
+        att = [a for a in att if a.time_boot_ms >= att[0].time_boot_ms + 1000]
         roll = max_abs_deg(a.roll_rad for a in att)
         assert roll <= 25.0 + ENC_TOL_DEG, roll
         assert roll >= 24.9, roll  # and the turns are flown at the new limit
