@@ -290,30 +290,35 @@ _floats = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
 _ints = st.one_of(st.integers(-5, 2**33), st.integers(-(2**70), 2**70), st.floats(), _garbage)
 
 
+_FIELDS = ("threat_id", "seq", "time_observed_usec", "lat_deg", "lon_deg", "alt_m", "c1",
+           "c2_per_m2", "kind", "radius_m", "name", "src_system", "src_component")
+
+
 @st.composite
 def wild_reports(draw):
-    """A THREAT_REPORT whose every field is either plausible or wild."""
-    x, y = draw(st.floats(-500, 500)), draw(st.floats(-500, 500))
+    """A THREAT_REPORT that is plausible, or has a few wild fields, or is wild all over."""
+    x, y = draw(st.floats(-400, 400)), draw(st.floats(-400, 400))
     lat, lon, _ = enu_km_to_geodetic(x, y, 0.0, ORIGIN)
-
-    def pick(plausible, wild):
-        return draw(st.one_of(plausible, wild) if draw(st.booleans()) else plausible)
-
-    return ThreatReport(
-        threat_id=pick(st.integers(0, 5), _ints),
-        seq=pick(st.integers(0, 50), _ints),
-        time_observed_usec=pick(st.integers(0, 2**64 - 1), _ints),
-        lat_deg=pick(st.just(lat), st.one_of(st.floats(-90, 90), _floats)),  # anywhere on
-        lon_deg=pick(st.just(lon), st.one_of(st.floats(-180, 180), _floats)),  # Earth, or not
-        alt_m=pick(st.floats(-1000, 12000), _floats),
-        c1=pick(st.floats(0.0, 30.0), _floats),
-        c2_per_m2=pick(st.sampled_from([C2, 1e-20, 1e-10, 1e-5, 0.0]), _floats),
-        kind=pick(st.sampled_from(list(ThreatKind)), st.one_of(st.integers(-3, 300), _garbage)),
-        radius_m=pick(st.floats(0, 1e5), _floats),
-        name=pick(st.text(max_size=20), _garbage),
-        src_system=pick(st.integers(1, 3), _ints),
-        src_component=pick(st.integers(1, 3), _ints),
-    )
+    mode = draw(st.sampled_from(["plausible", "some", "all"]))
+    wild = {"plausible": set(), "all": set(_FIELDS),
+            "some": draw(st.sets(st.sampled_from(_FIELDS), min_size=1, max_size=3))}[mode]
+    strategies = {
+        "threat_id": (st.integers(0, 5), _ints),
+        "seq": (st.integers(0, 50), _ints),
+        "time_observed_usec": (st.integers(0, 2**64 - 1), _ints),
+        "lat_deg": (st.just(lat), st.one_of(st.floats(-90, 90), _floats)),  # anywhere on
+        "lon_deg": (st.just(lon), st.one_of(st.floats(-180, 180), _floats)),  # Earth, or not
+        "alt_m": (st.floats(-1000, 12000), _floats),
+        "c1": (st.floats(0.0, 30.0), _floats),
+        "c2_per_m2": (st.sampled_from([C2, 1e-20, 1e-10, 1e-5, 0.0]), _floats),
+        "kind": (st.sampled_from(list(ThreatKind)), st.one_of(st.integers(-3, 300), _garbage)),
+        "radius_m": (st.floats(0, 1e5), _floats),
+        "name": (st.text(max_size=20), _garbage),
+        "src_system": (st.integers(1, 3), _ints),
+        "src_component": (st.integers(1, 3), _ints),
+    }
+    values = {f: draw(strategies[f][1] if f in wild else strategies[f][0]) for f in _FIELDS}
+    return ThreatReport(**values)
 
 
 def _assert_valid_picture(s: ThreatStore, bounds: ReportBounds) -> None:
@@ -347,17 +352,27 @@ def _ingest_checked(s: ThreatStore, rep, now_s: float) -> IngestResult:
     return res
 
 
-@settings(max_examples=200, deadline=None)
-@given(st.lists(wild_reports(), min_size=1, max_size=8),
-       st.sampled_from(["threat", "sender"]))
-def test_fuzz_ingest_never_raises_never_applies_invalid(reports, scope):
-    bounds = ReportBounds(seq_scope=scope, max_threats=4)
-    s = ThreatStore(ORIGIN, bounds)
-    for i, rep in enumerate(reports):
-        _ingest_checked(s, rep, float(i))
-        _assert_valid_picture(s, bounds)
-    total = s.stats
-    assert total.accepted + total.rejected_total == len(reports)
+def test_fuzz_ingest_never_raises_never_applies_invalid():
+    seen = {"accepted": 0, "reasons": set()}
+
+    @settings(max_examples=200, deadline=None)
+    @given(st.lists(wild_reports(), min_size=1, max_size=8),
+           st.sampled_from(["threat", "sender"]))
+    def run(reports, scope):
+        bounds = ReportBounds(seq_scope=scope, max_threats=4)
+        s = ThreatStore(ORIGIN, bounds)
+        for i, rep in enumerate(reports):
+            res = _ingest_checked(s, rep, float(i))
+            _assert_valid_picture(s, bounds)
+            seen["accepted"] += res.accepted
+            seen["reasons"].add(res.reason)
+        total = s.stats
+        assert total.accepted + total.rejected_total == len(reports)
+
+    run()
+    # not vacuous: good reports got in, and bad ones were refused for many reasons
+    assert seen["accepted"] > 20
+    assert len(seen["reasons"] - {None}) >= 6, seen["reasons"]
 
 
 # -- property-based: raw bytes and random frames through a real Connection --------------------
