@@ -148,6 +148,16 @@ class ReportBounds:
     max_threats: int = 100  # radars from reports held at once; a new one beyond is rejected
     seq_scope: str = "threat"  # "threat": seq per (sender, threat_id); "sender": per sender
 
+    def __post_init__(self):  # for bounds made in code; load_config names the field instead
+        if self.seq_scope not in SEQ_SCOPES:
+            raise ValueError(f"seq_scope must be one of {SEQ_SCOPES}, got {self.seq_scope!r}")
+        for name in ("alt_m", "c1", "c2_per_m2"):
+            lo, hi = getattr(self, name)
+            if not lo <= hi:
+                raise ValueError(f"{name}: expected (min, max) with min <= max, got {(lo, hi)}")
+        if not (self.max_distance_km > 0 and self.max_threats >= 1):
+            raise ValueError("max_distance_km must be > 0 and max_threats >= 1")
+
 
 @dataclass(frozen=True, slots=True)
 class BankLimitConfig:

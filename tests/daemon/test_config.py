@@ -268,3 +268,14 @@ def test_build_planner_names_options_field(tmp_path):
     with pytest.raises(ConfigError) as err:
         build_planner(cfg, refusing)
     assert err.value.field == "planner.options" and "horizon" in str(err.value)
+
+
+def test_report_bounds_made_in_code_are_checked():
+    from stealth_onboard.config import ReportBounds
+
+    with pytest.raises(ValueError, match="seq_scope"):
+        ReportBounds(seq_scope="global")
+    with pytest.raises(ValueError, match="c1"):
+        ReportBounds(c1=(2.0, 1.0))
+    with pytest.raises(ValueError):
+        ReportBounds(max_threats=0)
