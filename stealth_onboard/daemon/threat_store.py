@@ -37,6 +37,7 @@ owner: the MAVLink loop). Positions go to the local ENU km frame through :mod:`.
 from __future__ import annotations
 
 import math
+import numbers
 from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
@@ -198,12 +199,12 @@ class StoreStats:
 _MISSING = object()
 
 
-def _is_int(v: Any) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
+def _is_int(v: Any) -> bool:  # Python and numpy integers, not booleans
+    return isinstance(v, numbers.Integral) and not isinstance(v, bool)
 
 
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool)
+def _is_number(v: Any) -> bool:  # Python and numpy reals, not booleans
+    return isinstance(v, numbers.Real) and not isinstance(v, bool)
 
 
 def _clean_name(name: str) -> str:
@@ -360,7 +361,7 @@ class ThreatStore:
                                 f"{_short(v)}")
             try:
                 f = float(v)
-            except OverflowError:  # an int too large for a float
+            except (OverflowError, ValueError, TypeError):  # an int too large for a float
                 f = math.inf
             if not math.isfinite(f):
                 raise _Rejected(RejectReason.NOT_FINITE, f"{name}: {_short(v)}")

@@ -190,6 +190,17 @@ def test_bad_report_rejected_and_counted(change, reason):
     assert s.ingest(report(seq=5), 2.0).accepted
 
 
+def test_numpy_numbers_are_numbers():
+    s = store()
+    r = report(seq=np.int64(3), threat_id=np.uint32(9), c1=np.float32(1.5),
+               alt_m=np.float64(600.0), kind=np.int8(1))
+    res = s.ingest(r, 0)
+    assert res.accepted and res.radar_id == "42/158/9"
+    radar = s.snapshot().radars[0]
+    assert type(radar.c1) is float and type(radar.seq) is int and radar.kind is ThreatKind.POPUP
+    assert s.ingest(report(seq=4, c1=np.bool_(True)), 0).reason is RejectReason.MALFORMED
+
+
 def test_not_a_report_at_all():
     s = store()
     for thing in (None, object(), 42, "THREAT_REPORT", {"seq": 1}):
