@@ -126,7 +126,7 @@ class DStar:
     name = "dstar"
 
     def __init__(self, res_xy_km: float = 1.0, res_z_km: float = 0.5, horizontal: int = 8,
-                 simplify: bool = True, chunk_edges: int = 8000,
+                 simplify: bool = True, chunk_edges: int = 2000,
                  cost_change_rtol: float = 0.0):
         if res_xy_km <= 0 or res_z_km <= 0:
             raise ValueError("grid resolutions must be positive")
