@@ -88,3 +88,29 @@ def test_no_goal_is_a_state(tmp_path):
     store = ThreatStore(cfg.origin, cfg.reports)
     with pytest.raises(NoGoalError, match="no goal"):
         problem_for(cfg, store.snapshot(), START, 0.0)
+
+
+def test_with_the_registry_planner_on_scenario1():
+    """Smoke test with the real planner (another engineer's; skipped if it is not there)."""
+    from stealth_onboard.planning.registry import make_planner
+    from stealth_onboard.scenario import load_scenario
+
+    try:
+        planner = make_planner("improved-astar")
+    except ImportError as exc:  # still in progress
+        pytest.skip(f"improved-astar not importable: {exc}")
+    cfg = load_config(EXAMPLE)
+    scenario = load_scenario(EXAMPLE.parent / "scenario1.yaml")
+    store = ThreatStore(cfg.origin, cfg.reports, [t for t in scenario.threats if not t.popup])
+    pic = store.snapshot()
+    p = problem_for(cfg, pic, START, math.pi / 4)
+    with PlannerWorker(planner, cfg.cycle.budget_s) as worker:
+        for cycle in range(3):
+            worker.submit(PlanRequest.of(p, cycle=cycle))
+            out = worker.wait(10.0)
+            assert out is not None and not out.error, out.error
+            verdict = judge(out, store.picture_id, time.monotonic(), 10.0)
+            assert verdict in (Verdict.USABLE, Verdict.APPROXIMATE)
+            if verdict is Verdict.USABLE:
+                a = assess(None, out.result, p, cfg.decision)
+                assert a.reason in (Reason.NO_CURRENT_MISSION, Reason.LIMITS), a.detail
