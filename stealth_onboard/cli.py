@@ -142,7 +142,13 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-_EXTRA_COMMANDS: list = []
+def _register_compare(sub) -> None:
+    from .compare import register_compare
+
+    register_compare(sub)
+
+
+_EXTRA_COMMANDS: list = [_register_compare]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -174,17 +174,20 @@ def evaluate_track(scenario: Scenario, track: Track, all_threats: bool = False,
 
 
 def evaluate_route(scenario: Scenario, waypoints_km, all_threats: bool = False,
-                   spacing_km: float = 0.1, t0_s: float = 0.0) -> Evaluation:
+                   spacing_km: float = 0.1, t0_s: float = 0.0,
+                   start_course_rad: float | None = None) -> Evaluation:
     """Evaluate the track flown along waypoints, sampled every ``spacing_km`` at most.
 
     Breaches of eq. 3-5 are those of the waypoint route (:func:`limits.check_route`, with turn
-    flyability) plus any of the sampled track.
+    flyability, and the first turn from ``start_course_rad`` when given) plus any of the sampled
+    track (roll, region). The track starts with the turn from ``start_course_rad``.
     """
     from .physics.limits import check_route
 
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
-    track = sample_route(wp, scenario.limits, spacing_km=spacing_km, t0_s=t0_s)
-    route_v = check_route(wp, scenario.limits, None)
+    track = sample_route(wp, scenario.limits, spacing_km=spacing_km, t0_s=t0_s,
+                         start_course_rad=start_course_rad)
+    route_v = check_route(wp, scenario.limits, None, start_course_rad=start_course_rad)
     return evaluate_track(scenario, track, all_threats, route_v)
 
 

@@ -50,14 +50,36 @@ def _unit(v):
 
 
 def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
-                 turn_roll_deg: float | None = None, t0_s: float = 0.0) -> Track:
+                 turn_roll_deg: float | None = None, t0_s: float = 0.0,
+                 start_course_rad: float | None = None) -> Track:
     """Sample the track flown along ``waypoints_km`` (N, 3) every ``spacing_km`` at most.
 
     ``turn_roll_deg`` is the bank the autopilot turns at (default: the roll limit theta_max).
     Every waypoint's turn point and every arc end is a sample; the spacing between samples never
-    exceeds ``spacing_km``.
+    exceeds ``spacing_km``. With ``start_course_rad`` (the vehicle's course at the first
+    waypoint, e.g. where a replanned route takes over) the track begins with the turn from that
+    course onto the line to the second waypoint: an arc at the turn bank from the first
+    waypoint to the tangent point, then straight on (when the second waypoint lies inside that
+    turn circle no arc can reach it and the course changes at once; ``check_route`` with the
+    same start course reports the breach).
     """
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if start_course_rad is not None and len(wp) >= 2:
+        arc = _start_turn(wp, start_course_rad, limits, spacing_km, turn_roll_deg)
+        if arc is not None:
+            pts, course, roll = arc
+            step = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+            s_arc = np.concatenate([[0.0], np.cumsum(step)])
+            rest = sample_route(np.vstack([pts[-1], wp[1:]]), limits, spacing_km,
+                                turn_roll_deg, t0_s + s_arc[-1] * 1000.0 / limits.speed_m_s)
+            n = len(pts) - 1  # the tangent point starts the rest
+            return Track(
+                np.vstack([pts[:n], rest.xyz_km]), np.concatenate([s_arc[:n], rest.s_km + s_arc[-1]]),
+                np.concatenate([t0_s + s_arc[:n] * 1000.0 / limits.speed_m_s, rest.t_s]),
+                np.concatenate([course[:n], rest.course_rad]),
+                np.concatenate([np.zeros(n), rest.pitch_rad]),
+                np.concatenate([roll[:n], rest.roll_rad]),
+                np.concatenate([np.zeros(n, dtype=int), rest.leg]))
     if len(wp) == 0:
         raise ValueError("a route needs at least one waypoint")
     if len(wp) == 1:
@@ -147,6 +169,39 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
     return Track(xyz, s, t0_s + s * 1000.0 / limits.speed_m_s,
                  np.array(course, dtype=float), pitch_leg[zl], np.array(roll, dtype=float),
                  leg_idx)
+
+
+def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):
+    """Points, course and roll of the arc from wp[0] on ``course0`` to the tangent to wp[1]."""
+    bank = np.deg2rad(limits.max_roll_deg if turn_roll_deg is None else turn_roll_deg)
+    r = limits.speed_m_s**2 / (limits.g_m_s2 * np.tan(bank)) / 1000.0
+    u0 = np.array([np.cos(course0), np.sin(course0)])
+    to = wp[1, :2] - wp[0, :2]
+    if np.hypot(*to) < 1e-9:
+        return None
+    cross = u0[0] * to[1] - u0[1] * to[0]
+    if abs(np.arctan2(cross, np.dot(u0, to))) < np.deg2rad(0.5):
+        return None  # already on the line
+    left = cross > 0
+    normal = np.array([-u0[1], u0[0]]) if left else np.array([u0[1], -u0[0]])
+    center = wp[0, :2] + normal * r
+    rel = wp[1, :2] - center
+    d = np.hypot(*rel)
+    if d <= r * (1 + 1e-9):
+        return None  # the second waypoint is inside the turn circle
+    a_start = np.arctan2(wp[0, 1] - center[1], wp[0, 0] - center[0])
+    # tangent point T: (W1 - T) is perpendicular to (T - C), on the side the turn goes to
+    a_t = np.arctan2(rel[1], rel[0]) + (-1.0 if left else 1.0) * np.arccos(r / d)
+    sweep = np.mod(a_t - a_start, 2 * np.pi) if left else -np.mod(a_start - a_t, 2 * np.pi)
+    n = max(int(np.ceil(abs(sweep) * r / spacing_km - 1e-9)), 1)
+    f = np.arange(n + 1) / n
+    ang = a_start + sweep * f
+    pts = np.column_stack([center[0] + r * np.cos(ang), center[1] + r * np.sin(ang),
+                           np.full(n + 1, wp[0, 2])])
+    course = course0 + sweep * f
+    roll_mag = float(np.arctan(limits.speed_m_s**2 / (limits.g_m_s2 * r * 1000.0)))
+    roll = np.full(n + 1, -roll_mag if left else roll_mag)
+    return pts, course, roll
 
 
 def resample_polyline(points_km, spacing_km: float = 0.1) -> np.ndarray:

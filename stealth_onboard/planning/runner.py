@@ -52,5 +52,6 @@ def plan_scenario(scenario: Scenario, algorithm: str, *, all_threats: bool = Fal
     result = planner.plan(problem, termination or Never())
     runtime = time.perf_counter() - t0
     evaluation = evaluate_route(scenario, result.waypoints_km, all_threats=all_threats,
-                                spacing_km=spacing_km)
+                                spacing_km=spacing_km,
+                                start_course_rad=problem.start_course_rad)
     return PlannedRoute(result, evaluation, runtime)

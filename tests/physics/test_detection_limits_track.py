@@ -94,3 +94,22 @@ def test_sampled_track_spacing_roll_and_waypoints():
         dmin = np.min(np.linalg.norm(tr.xyz_km[:, :2] - wp[i, :2], axis=1))
         assert dmin <= bound + 0.06
     assert tr.t_s[-1] == pytest.approx(tr.s_km[-1] * 1000 / LIM.speed_m_s)
+
+
+@pytest.mark.parametrize("course_deg", [90.0, -90.0, 45.0, 150.0])
+def test_track_starts_with_the_turn_from_the_vehicle_course(course_deg):
+    wp = np.array([[0, 0, 2], [6, 0, 2], [9, 4, 2]])
+    c0 = math.radians(course_deg)
+    tr = sample_route(wp, LIM, spacing_km=0.1, start_course_rad=c0)
+    assert tr.course_rad[0] == pytest.approx(c0)
+    assert tr.xyz_km[0] == pytest.approx(wp[0]) and tr.xyz_km[-1] == pytest.approx(wp[-1])
+    assert np.linalg.norm(np.diff(tr.xyz_km, axis=0), axis=1).max() <= 0.1 + 1e-9
+    # the first samples are on the arc: banked at the roll limit
+    assert abs(tr.roll_rad[1]) == pytest.approx(LIM.max_roll_rad)
+    # the flown direction never jumps by more than the arc's step angle
+    d = np.diff(tr.xyz_km[:, :2], axis=0)
+    heading = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+    step_angle = 0.1 / LIM.min_turn_radius_km
+    jumps = np.abs(np.diff(heading))
+    assert jumps[: len(jumps) // 3].max() <= step_angle * 1.5 + 1e-6
+    assert np.all(np.diff(tr.t_s) > 0)
