@@ -74,7 +74,8 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
                                 turn_roll_deg, t0_s + s_arc[-1] * 1000.0 / limits.speed_m_s)
             n = len(pts) - 1  # the tangent point starts the rest
             return Track(
-                np.vstack([pts[:n], rest.xyz_km]), np.concatenate([s_arc[:n], rest.s_km + s_arc[-1]]),
+                np.vstack([pts[:n], rest.xyz_km]),
+                np.concatenate([s_arc[:n], rest.s_km + s_arc[-1]]),
                 np.concatenate([t0_s + s_arc[:n] * 1000.0 / limits.speed_m_s, rest.t_s]),
                 np.concatenate([course[:n], rest.course_rad]),
                 np.concatenate([np.zeros(n), rest.pitch_rad]),
