@@ -304,7 +304,8 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
                                     res.status, secs, idx, res.message))
         route = np.vstack([given, new_wp[1:]])
         segments.append(_Segment(new_wp, problem.start_course_rad, idx))
-        rest = sample_route(new_wp, scenario.limits, spacing_km=spacing_km, t0_s=t_event)
+        rest = sample_route(new_wp, scenario.limits, spacing_km=spacing_km, t0_s=t_event,
+                            start_course_rad=problem.start_course_rad)
         track = _append(flown, rest, idx)
     return _outcome(scenario, name, route, track, results, replans, original_s, problem,
                     segments)
