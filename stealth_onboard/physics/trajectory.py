@@ -8,9 +8,8 @@ limit) shows up in the track's roll, where :func:`limits.check_track` reports it
 
 On a turn arc the course changes at the constant rate phi' = v / r (eq. 1) and the roll is
 atan(v^2 / (g r)) (eq. 2): this is where turning changes the RCS the radars see. On straight legs
-the roll is 0. Altitude changes linearly along each leg; the first half of a turn arc belongs to
-the incoming leg, the second half to the outgoing one, so the arc passes the waypoint's altitude
-at its middle.
+the roll is 0. Altitude changes linearly along each leg, and on a turn arc linearly from where
+it leaves the incoming leg to where it joins the outgoing one.
 """
 
 from __future__ import annotations
@@ -106,7 +105,13 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
         lead[i] = r * np.tan(turns[i] / 2.0)
 
     xs, legs, roll, course = [], [], [], []
-    zfrac = []  # (leg index, fraction along that leg) for altitude
+    zs, pitches = [], []  # altitude and pitch of each sample
+    with np.errstate(invalid="ignore", divide="ignore"):
+        pitch_leg = np.arctan2(np.diff(wp[:, 2]), leg_len)
+
+    def z_on_leg(i, dist):
+        frac = dist / leg_len[i] if leg_len[i] > 1e-12 else 1.0
+        return wp[i, 2] + (wp[i + 1, 2] - wp[i, 2]) * min(max(frac, 0.0), 1.0)
 
     def add_straight(i, a_dist, b_dist):
         # along leg i from a_dist to b_dist km past waypoint i
@@ -122,7 +127,8 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
             legs.append(i)
             roll.append(0.0)
             course.append(crs)
-            zfrac.append((i, d / leg_len[i] if leg_len[i] > 1e-12 else 1.0))
+            zs.append(z_on_leg(i, d))
+            pitches.append(pitch_leg[i])
 
     def add_arc(i):
         # turn at waypoint i from leg i-1 onto leg i
@@ -133,7 +139,13 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
         center = start + normal * radius[i]
         a0 = np.arctan2(start[1] - center[1], start[0] - center[0])
         sweep = turns[i] * (1.0 if left else -1.0)
-        length = radius[i] * turns[i] * max(stretch[i - 1], stretch[i])
+        # altitude changes linearly along the arc, from where it leaves leg i-1 to where it
+        # joins leg i (the waypoint's own altitude lies between the two)
+        z_start = z_on_leg(i - 1, leg_len[i - 1] - lead[i])
+        z_end = z_on_leg(i, lead[i])
+        arc_len = radius[i] * turns[i]
+        length = np.hypot(arc_len, z_end - z_start)
+        arc_pitch = float(np.arctan2(z_end - z_start, arc_len))
         n = max(int(np.ceil(length / spacing_km - 1e-9)), 1)
         c_in = np.arctan2(u_in[1], u_in[0])
         bank_i = float(roll_for_turn_radius(limits.speed_m_s, radius[i] * 1000.0, limits.g_m_s2))
@@ -144,10 +156,8 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
             legs.append(i - 1 if f < 0.5 else i)
             roll.append(-bank_i if left else bank_i)
             course.append(c_in + sweep * f)
-            if f < 0.5:
-                zfrac.append((i - 1, 1.0 - lead[i] * (1.0 - 2.0 * f) / leg_len[i - 1]))
-            else:
-                zfrac.append((i, lead[i] * (2.0 * f - 1.0) / leg_len[i]))
+            zs.append(z_start + (z_end - z_start) * f)
+            pitches.append(arc_pitch)
 
     for i in range(len(wp) - 1):
         a = lead[i] if i > 0 else 0.0
@@ -159,17 +169,12 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
 
     xy = np.array(xs)
     leg_idx = np.array(legs, dtype=int)
-    fr = np.array([f for _, f in zfrac])
-    zl = np.array([i for i, _ in zfrac], dtype=int)
-    z = wp[zl, 2] + (wp[zl + 1, 2] - wp[zl, 2]) * np.clip(fr, 0.0, 1.0)
-    xyz = np.column_stack([xy, z])
+    xyz = np.column_stack([xy, np.array(zs)])
     step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
-    with np.errstate(invalid="ignore", divide="ignore"):
-        pitch_leg = np.arctan2(np.diff(wp[:, 2]), leg_len)
     return Track(xyz, s, t0_s + s * 1000.0 / limits.speed_m_s,
-                 np.array(course, dtype=float), pitch_leg[zl], np.array(roll, dtype=float),
-                 leg_idx)
+                 np.array(course, dtype=float), np.array(pitches, dtype=float),
+                 np.array(roll, dtype=float), leg_idx)
 
 
 def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):

@@ -113,3 +113,14 @@ def test_track_starts_with_the_turn_from_the_vehicle_course(course_deg):
     jumps = np.abs(np.diff(heading))
     assert jumps[: len(jumps) // 3].max() <= step_angle * 1.5 + 1e-6
     assert np.all(np.diff(tr.t_s) > 0)
+
+
+def test_track_spacing_bound_holds_on_random_3d_routes():
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        wp = np.c_[rng.uniform(0, 25, (5, 2)), rng.uniform(0, 3, 5)]
+        for c0 in (None, rng.uniform(-math.pi, math.pi)):
+            tr = sample_route(wp, LIM, spacing_km=0.1, start_course_rad=c0)
+            assert np.linalg.norm(np.diff(tr.xyz_km, axis=0), axis=1).max() <= 0.1 + 1e-9
+            assert tr.xyz_km[-1] == pytest.approx(wp[-1])
+            assert np.all(np.diff(tr.t_s) > 0)
