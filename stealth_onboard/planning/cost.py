@@ -1,6 +1,6 @@
 """The one cost model every planner uses: eq. 18 of the paper, per step (edge) of a route.
 
-For a step of horizontal length L (km) from p0 to p1, entered on course ``course_in``:
+For a step of flown (3D) length L (km) from p0 to p1, entered on course ``course_in``:
 
     c = w_len L                                              (path length)
       + (L / l_ref) [ B1 |b1(p1)|^2                          (eq. 18-19: distance to the goal)
@@ -8,10 +8,13 @@ For a step of horizontal length L (km) from p0 to p1, entered on course ``course
                       + kappa max(0, max P_Net - P_c) ]      (soft safe-penetration limit)
       + delta u^2                                            (eq. 18: control effort)
 
-P_Net is evaluated at samples along the step *at the attitude flown there*: over the first
-r_min tan(turn / 2) of the step the vehicle is still in the turn onto it (banked at the roll
-limit, course turning), after that level on the step's course -- so turning and banking change
-the RCS the radars see (eq. 6). u = v^2 |turn| / L is the mean normal acceleration of the step
+P_Net is evaluated at samples along the step *at the attitude flown there*: the turn onto the
+step at p0 -- the arc of radius r_min that starts r_min tan(turn / 2) before p0 on the incoming
+course and ends as far after it, banked at the roll limit with the course turning -- and then
+the straight part, level on the step's course. So turning and banking change the RCS the
+radars see (eq. 6). The arc's first half overlaps the end of the previous step, which was
+priced level (that step did not know the next turn): the overlap is counted twice, which errs
+on the side of caution. u = v^2 |turn| / L is the mean normal acceleration of the step
 (eq. 1: phi' = u / v). The (L / l_ref) factors make the sum independent of how a route is cut
 into steps; l_ref is the paper's l_min. The choices behind this form are in docs/planners.md.
 """
@@ -46,6 +49,10 @@ class EdgeCosts:
     p_max: np.ndarray
 
 
+TURN_SAMPLES = 4
+"""P_Net samples on the turn at the start of each edge (both halves of the arc)."""
+
+
 class CostModel:
     """Vectorised eq. 18 over many edges of one :class:`PlanningProblem`."""
 
@@ -62,33 +69,60 @@ class CostModel:
         return max(3, int(np.ceil(length_km * self.w.samples_per_km)))
 
     def edges(self, p0, p1, course_in, n_samples: int | None = None) -> EdgeCosts:
-        """Costs of E edges: ``p0``/``p1`` (E, 3) km, ``course_in`` (E,) rad."""
+        """Costs of E edges: ``p0``/``p1`` (E, 3) km, ``course_in`` (E,) rad.
+
+        Each edge is priced on ``TURN_SAMPLES`` points of the turn at ``p0`` -- both halves:
+        the last r_min tan(turn / 2) of the incoming course and the first of the new one,
+        banked at the roll limit with the course turning -- and ``n_samples`` points of the
+        straight part after it (default: ``samples_per_km`` over l_ref, the same for every
+        edge, so an edge's cost never depends on the other edges priced with it).
+        """
         p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
         p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
         e = len(p0)
         d = p1 - p0
-        length = np.hypot(d[:, 0], d[:, 1])
+        horiz = np.hypot(d[:, 0], d[:, 1])
+        length = np.linalg.norm(d, axis=1)  # flown (3D) length
         leg_course = np.arctan2(d[:, 1], d[:, 0])
-        turn = wrap_pi(leg_course - np.asarray(course_in, dtype=float).reshape(-1))
-        turn = np.where(length > 1e-9, turn, 0.0)
-        k = n_samples or self.samples_for(float(length.max()) if e else 0.0)
-        f = (np.arange(k) + 0.5) / k  # sample fractions along each edge
-        pts = p0[:, None, :] + d[:, None, :] * f[None, :, None]  # (E, k, 3)
-        lead = self.r_min_km * np.tan(np.abs(turn) / 2.0)  # km of the step still in the turn
-        along = length[:, None] * f[None, :]
-        in_turn = along < lead[:, None]
+        c_in = np.broadcast_to(np.asarray(course_in, dtype=float).reshape(-1), (e,))
+        turn = np.where(horiz > 1e-9, wrap_pi(leg_course - c_in), 0.0)
+        lead = np.minimum(self.r_min_km * np.tan(np.abs(turn) / 2.0), horiz)
         with np.errstate(invalid="ignore", divide="ignore"):
-            left = np.where(lead[:, None] > 0, 1.0 - along / lead[:, None], 0.0)
-        course = leg_course[:, None] - turn[:, None] * 0.5 * np.where(in_turn, left, 0.0)
-        roll = np.where(in_turn, np.sign(-turn)[:, None] * self.bank, 0.0)
-        p = self.problem.p_net(pts.reshape(-1, 3), course.reshape(-1), roll.reshape(-1))
-        p = p.reshape(e, k)
-        p_mean, p_max = p.mean(axis=1), p.max(axis=1)
+            unit = np.where(horiz[:, None] > 1e-9, d / horiz[:, None], 0.0)  # per horizontal km
+        # the straight part, after the turn
+        k = n_samples or self.samples_for(self.w.l_ref_km)
+        f = (np.arange(k) + 0.5) / k
+        along = lead[:, None] + (horiz - lead)[:, None] * f[None, :]  # (E, k) km
+        pts_s = p0[:, None, :] + unit[:, None, :] * along[:, :, None]
+        course_s = np.broadcast_to(leg_course[:, None], (e, k))
+        # the turn at p0, both halves (positions along the two tangent lines)
+        g = (np.arange(TURN_SAMPLES) + 0.5) / TURN_SAMPLES
+        before = (g < 0.5)[None, :, None]
+        u_in = np.column_stack([np.cos(c_in), np.sin(c_in), np.zeros(e)])
+        back = p0[:, None, :] - u_in[:, None, :] * (lead[:, None] * (1.0 - 2.0 * g))[:, :, None]
+        ahead = p0[:, None, :] + unit[:, None, :] * (lead[:, None] * (2.0 * g - 1.0))[:, :, None]
+        pts_t = np.where(before, back, ahead)
+        course_t = c_in[:, None] + turn[:, None] * g[None, :]
+        roll_t = np.broadcast_to((-np.sign(turn) * self.bank)[:, None], (e, TURN_SAMPLES))
+        pts = np.concatenate([pts_t, pts_s], axis=1).reshape(-1, 3)
+        course = np.concatenate([course_t, course_s], axis=1).reshape(-1)
+        roll = np.concatenate([roll_t, np.zeros((e, k))], axis=1).reshape(-1)
+        p = self.problem.p_net(pts, course, roll).reshape(e, TURN_SAMPLES + k)
+        p_turn, p_straight = p[:, :TURN_SAMPLES], p[:, TURN_SAMPLES:]
+        arc_len = self.r_min_km * np.abs(turn)
+        straight_len = horiz - lead
+        total = arc_len + straight_len
+        with np.errstate(invalid="ignore", divide="ignore"):
+            p_mean = np.where(total > 1e-12, (p_turn.mean(axis=1) * arc_len
+                                              + p_straight.mean(axis=1) * straight_len) / total,
+                              p_straight.mean(axis=1))
+        p_max = np.where(np.abs(turn) > 1e-9, np.maximum(p_turn.max(axis=1), p_straight.max(
+            axis=1)), p_straight.max(axis=1))
         w = self.w
         steps = length / w.l_ref_km
         b1 = np.sum((p1 - self.problem.goal_km) ** 2, axis=1)
         with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(length > 1e-9, self.speed**2 * np.abs(turn) / (length * 1000.0), 0.0)
+            u = np.where(horiz > 1e-9, self.speed**2 * np.abs(turn) / (horiz * 1000.0), 0.0)
         cost = (w.length * length
                 + steps * (w.goal_distance * b1 + w.threat * p_mean
                            + w.peak * np.maximum(p_max - w.p_limit, 0.0))

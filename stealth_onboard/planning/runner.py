@@ -49,7 +49,7 @@ def plan_scenario(scenario: Scenario, algorithm: str, *, all_threats: bool = Fal
     problem = PlanningProblem.from_scenario(scenario, all_threats=all_threats)
     planner = make_planner(algorithm, **planner_options)
     t0 = time.perf_counter()
-    result = planner.plan(problem, termination or Never())
+    result = planner.plan(problem, Never() if termination is None else termination)
     runtime = time.perf_counter() - t0
     evaluation = evaluate_route(scenario, result.waypoints_km, all_threats=all_threats,
                                 spacing_km=spacing_km,
