@@ -170,11 +170,18 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
     xy = np.array(xs)
     leg_idx = np.array(legs, dtype=int)
     xyz = np.column_stack([xy, np.array(zs)])
+    # drop repeated points (a leg used up by the turns at both of its ends)
+    keep = np.concatenate([[True], np.linalg.norm(np.diff(xyz, axis=0), axis=1) > 1e-9])
+    if not keep[-1] and len(keep) > 2:  # keep the final point itself, not its twin before it
+        keep[-1] = True
+        twin = np.flatnonzero(keep[:-1])[-1]
+        keep[twin] = twin == 0
+    xyz = xyz[keep]
     step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     return Track(xyz, s, t0_s + s * 1000.0 / limits.speed_m_s,
-                 np.array(course, dtype=float), np.array(pitches, dtype=float),
-                 np.array(roll, dtype=float), leg_idx)
+                 np.array(course, dtype=float)[keep], np.array(pitches, dtype=float)[keep],
+                 np.array(roll, dtype=float)[keep], leg_idx[keep])
 
 
 def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):
