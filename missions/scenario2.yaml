@@ -18,9 +18,9 @@ rcs: {model: ellipsoid, a_m: 0.3172, b_m: 0.1784, c_m: 1.003}
 detection:
   scans: 3
   fusion: {k0: auto, k0_factor: 1.5, k0_rounding: ceil}
-# One radar type everywhere: P_t = 0.5 at 14 km against a 1 m^2 target (c2 = 1 / 14000^4).
+# One radar type everywhere: P_t = 0.5 at 12 km against a 1 m^2 target (c2 = 1 / 12000^4).
 templates:  # anchors reused below; the loader ignores this block
-  radar: &radar {c1: 1.5, c2: 2.6031e-17}
+  radar: &radar {c1: 2.0, c2: 4.8225e-17}
 threats:
   - {id: T1, x_km: 5, y_km: 10, z_km: 0, <<: *radar}
   - {id: T2, x_km: 10, y_km: 15, z_km: 0, <<: *radar}
