@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -30,7 +33,39 @@ from stealth_onboard.link.messages import (
 from stealth_onboard.scenario import Scenario
 
 REPO = Path(__file__).resolve().parents[2]
-SCENARIO1 = REPO / "missions" / "scenario1.yaml"
+
+
+def scenario_yaml(max_pitch_deg: float = 60.0,
+                  popup_trigger: str = "{at_time_s: 50, within_range_km: 5}") -> str:
+    """The sim tests' own scenario (the layout of missions/scenario1.yaml, fixed here so that
+    tuning the paper scenarios does not move the tests): start (5, 5, 2) km toward the goal
+    (25, 25, 2), 500 km/h, bank limit 45 deg, three known radars and pop-up T4 at (15, 10)."""
+    return f"""
+name: sim_test
+origin: {{lat_deg: -35.3632621, lon_deg: 149.1652374, alt_m: 584.0}}
+region: {{x_km: [0, 25], y_km: [0, 25], z_km: [0, 3]}}
+start: {{x_km: 5, y_km: 5, z_km: 2}}
+goal: {{x_km: 25, y_km: 25, z_km: 2, radius_km: 0.5}}
+vehicle: {{speed_km_h: 500, max_heading_change_deg: 60, max_pitch_deg: {max_pitch_deg},
+          max_roll_deg: 45}}
+rcs: {{model: ellipsoid, a_m: 0.3172, b_m: 0.1784, c_m: 1.003}}
+threats:
+  - {{id: T1, x_km: 8, y_km: 10, z_km: 0, c1: 1.5, c2: 6.25e-18}}
+  - {{id: T2, x_km: 13, y_km: 18, z_km: 0, c1: 1.5, c2: 6.25e-18}}
+  - {{id: T3, x_km: 15, y_km: 15, z_km: 0, c1: 1.5, c2: 6.25e-18}}
+  - {{id: T4, x_km: 15, y_km: 10, z_km: 0, c1: 1.5, c2: 6.25e-18, kind: popup,
+     trigger: {popup_trigger}}}
+"""
+
+
+def write_scenario(path: Path, **kw) -> Path:
+    path.write_text(scenario_yaml(**kw))
+    return path
+
+
+_DIR = Path(tempfile.mkdtemp(prefix="sim_tests_"))
+atexit.register(shutil.rmtree, _DIR, True)
+SIM_SCENARIO = write_scenario(_DIR / "sim_test.yaml")
 
 #: A route from scenario 1's start (5, 5, 2) km, first leg along the start course (to the
 #: goal), then turns of about 56 deg right, 63 deg left, 40 deg right, with altitude changes.

@@ -34,14 +34,14 @@ from stealth_onboard.link.messages import (
     ParamValue,
 )
 from stealth_onboard.scenario import load_scenario
-from tests.sim._sim_helpers import ROUTE_KM, SCENARIO1
+from tests.sim._sim_helpers import ROUTE_KM, SIM_SCENARIO
 
 PEER = dict(src_system=255, src_component=190, target_system=1, target_component=1)
 
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario(SCENARIO1)
+    return load_scenario(SIM_SCENARIO)
 
 
 def make(scenario, flavour="ardupilot"):

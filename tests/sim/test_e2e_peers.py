@@ -37,7 +37,7 @@ from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
 from stealth_onboard.scenario import load_scenario
 from tests.sim._sim_helpers import (
     REPO,
-    SCENARIO1,
+    SIM_SCENARIO,
     passing_report,
     quiet_streams,
     sim_process,
@@ -52,7 +52,7 @@ E2E_ROUTE_KM = [(6.0, 26.0, 2.0), (11.0, 25.0, 2.2), (13.0, 30.0, 2.0), (17.0, 3
 
 
 def vehicle_args(peer_port, watch_port, flavour, speedup=SPEEDUP):
-    return ["vehicle", "--scenario", str(SCENARIO1), "--flavour", flavour,
+    return ["vehicle", "--scenario", str(SIM_SCENARIO), "--flavour", flavour,
             "--connect", f"udpout:127.0.0.1:{peer_port}",
             "--connect", f"udpout:127.0.0.1:{watch_port}",
             "--speedup", str(speedup), "-v"]
@@ -80,7 +80,7 @@ def test_mavsdk_mission_raw_upload_download_and_flight(free_udp_port, tmp_path, 
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
     from mavsdk.plugins.mission_raw import MissionRaw
 
-    scenario = load_scenario(SCENARIO1)
+    scenario = load_scenario(SIM_SCENARIO)
     items = waypoint_items(scenario, E2E_ROUTE_KM, flavour)
     raw = [RawItem(seq=it.seq, frame=int(it.frame), command=int(it.command),
                    current=1 if it.seq == (1 if flavour == "ardupilot" else 0) else 0,
@@ -140,7 +140,7 @@ def stop(proc: subprocess.Popen) -> None:
 
 
 def test_mavproxy_wp_upload_download_and_flight(free_udp_port, tmp_path):
-    scenario = load_scenario(SCENARIO1)
+    scenario = load_scenario(SIM_SCENARIO)
     items = waypoint_items(scenario, E2E_ROUTE_KM, "ardupilot")
     up_file, down_file = tmp_path / "up.txt", tmp_path / "down.txt"
     write_wpl(up_file, items)

@@ -23,11 +23,12 @@ from stealth_onboard.link.messages import (
 from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
 from stealth_onboard.scenario import load_scenario
 from tests.sim._sim_helpers import (
-    SCENARIO1,
+    SIM_SCENARIO,
     max_abs_deg,
     quiet_streams,
     sim_process,
     watcher,
+    write_scenario,
 )
 
 #: From scenario 1's start (5, 5, 2) km heading north-east: an immediate 90 deg right turn with
@@ -54,10 +55,8 @@ def request_until(w, send, done, what, attempts=5, each_s=2.0):
 
 
 def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
-    text = SCENARIO1.read_text().replace("max_pitch_deg: 60", f"max_pitch_deg: {PITCH_LIMIT_DEG}")
-    assert f"max_pitch_deg: {PITCH_LIMIT_DEG}" in text
-    scen_path = tmp_path / "scenario_lowpitch.yaml"
-    scen_path.write_text(text)
+    scen_path = write_scenario(tmp_path / "scenario_lowpitch.yaml",
+                               max_pitch_deg=PITCH_LIMIT_DEG)
     scenario = load_scenario(scen_path)
     mission = tmp_path / "route.txt"
     write_wpl(mission, waypoint_items(scenario, LIMIT_ROUTE_KM, "ardupilot"))
@@ -98,10 +97,10 @@ def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
 @pytest.mark.parametrize(("flavour", "name"), [("ardupilot", "ROLL_LIMIT_DEG"),
                                                ("px4", "FW_R_LIM")])
 def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, flavour, name):
-    scenario = load_scenario(SCENARIO1)
+    scenario = load_scenario(SIM_SCENARIO)
     port = free_udp_port()
     with watcher(f"udpin:127.0.0.1:{port}") as w, sim_process(
-            ["vehicle", "--scenario", str(SCENARIO1), "--flavour", flavour,
+            ["vehicle", "--scenario", str(SIM_SCENARIO), "--flavour", flavour,
              "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "40"],
             tmp_path / "vehicle.log"):
         w.wait_for(lambda w: w.of(Heartbeat), 30, "a heartbeat")

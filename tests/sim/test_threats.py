@@ -12,12 +12,12 @@ from sim.threats import ThreatEmitter
 from stealth_onboard.geo import geodetic_to_enu_km
 from stealth_onboard.link.messages import GlobalPositionInt, ThreatKind, ThreatReport
 from stealth_onboard.scenario import Trigger, load_scenario
-from tests.sim._sim_helpers import SCENARIO1, sim_process, track_km, watcher
+from tests.sim._sim_helpers import SIM_SCENARIO, sim_process, track_km, watcher, write_scenario
 
 
 @pytest.fixture(scope="module")
 def scenario():
-    return load_scenario(SCENARIO1)
+    return load_scenario(SIM_SCENARIO)
 
 
 def test_known_at_start_popup_at_its_time(scenario):
@@ -65,7 +65,7 @@ def test_emitter_process_time_trigger(free_udp_port, tmp_path):
     port = free_udp_port()
     t0 = time.time() + 4.0  # room for the process to start (imports, dialect)
     with watcher(f"udpin:127.0.0.1:{port}") as w, sim_process(
-            ["threats", "--scenario", str(SCENARIO1), "--connect", f"udpout:127.0.0.1:{port}",
+            ["threats", "--scenario", str(SIM_SCENARIO), "--connect", f"udpout:127.0.0.1:{port}",
              "--speedup", "25", "--t0-unix", repr(t0), "-v"], tmp_path / "threats.log"):
         w.wait_for(lambda w: {r.name for r in w.of(ThreatReport)} >= {"T1", "T2", "T3"}, 20,
                    "the known threats")
@@ -85,11 +85,7 @@ def test_emitter_process_time_trigger(free_udp_port, tmp_path):
 def test_range_trigger_from_the_vehicle_position(free_udp_port, tmp_path):
     """A pop-up with only a range trigger fires when the vehicle process (flying the straight
     initial mission) comes within range; the emitter follows the vehicle's clock."""
-    text = SCENARIO1.read_text().replace("trigger: {at_time_s: 50, within_range_km: 5}",
-                                         "trigger: {within_range_km: 5}")
-    assert "trigger: {within_range_km: 5}" in text
-    scen = tmp_path / "range_trigger.yaml"
-    scen.write_text(text)
+    scen = write_scenario(tmp_path / "range_trigger.yaml", popup_trigger="{within_range_km: 5}")
     scenario = load_scenario(scen)
     tele, to_emitter, companion = free_udp_port(), free_udp_port(), free_udp_port()
     with watcher(f"udpin:127.0.0.1:{tele}") as vw, \
