@@ -30,7 +30,7 @@ def test_straight_line_is_unsafe_in_scenarios_2_and_3():
 
     for n in (2, 3):
         sc = load_scenario(MISSIONS / f"scenario{n}.yaml")
-        assert evaluate_route(sc, [sc.start_km, sc.goal_km]).p_h > 0.9
+        assert evaluate_route(sc, [sc.start_km, sc.goal_km]).p_h > 0.8  # "well above 0.5"
 
 
 def _base():

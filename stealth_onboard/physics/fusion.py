@@ -61,15 +61,16 @@ def rank_k_probability(p_d, k0):
     m = p_d.shape[-1]
     k = np.broadcast_to(np.asarray(k0), p_d.shape[:-1])
     pmf = np.moveaxis(poisson_binomial_pmf(p_d), -1, 0)  # (M + 1, ...)
-    # P(S >= k) = 1 - P(S < k): sum the lower counts, one contiguous row at a time
+    # P(S >= k) summed over the upper counts (not 1 - P(S < k), which loses all relative
+    # precision when P_Net is small), one contiguous row at a time
     k_values = np.unique(k)
     if k_values.size == 1:  # the usual case: one threshold for every point
-        below = pmf[: max(int(k_values[0]), 0)].sum(axis=0)
+        tail = pmf[max(int(k_values[0]), 0):].sum(axis=0)
     else:
-        below = np.zeros(p_d.shape[:-1])
-        for count in range(m):
-            below += np.where(count < k, pmf[count], 0.0)
-    out = np.clip(1.0 - below, 0.0, 1.0)
+        tail = np.zeros(p_d.shape[:-1])
+        for count in range(1, m + 1):
+            tail += np.where(count >= k, pmf[count], 0.0)
+    out = np.clip(tail, 0.0, 1.0)
     return np.where((k <= 0) | (k > m), 0.0, out)
 
 
