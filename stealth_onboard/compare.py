@@ -3,9 +3,11 @@
 For each scenario, situation and algorithm one row: flown distance, P_h, planning time, whether
 the goal was reached and the limit breaches. The two situations are the paper's:
 
-- ``original``: one plan on the threats known at the start, flown to its end without
-  replanning. P_h is evaluated along that route with every threat active from its trigger on
-  (pop-ups included: the route planned without them still flies past them).
+- ``original``: one plan on the threats known at the start, flown to its end: the paper's
+  static case. P_h is evaluated along that route against the threats it was planned for (the
+  known ones), as the paper's "original plan" rows are. What the same route would meet if it
+  were flown on without replanning, pop-ups active from their triggers, is ``p_h_unreplanned``
+  (shown in the text table): the reason for the replanning situation.
 - ``replanning``: :func:`~stealth_onboard.planning.replan.fly_with_replanning` -- the original
   plan, then a replan at each pop-up trigger along the way; P_h along the route actually flown.
 
@@ -95,6 +97,7 @@ class CompareRow:
     route_km: np.ndarray  # the waypoints the vehicle was given
     outcome: FlightOutcome = field(repr=False)
     evaluation: Evaluation = field(repr=False)
+    p_h_unreplanned: float | None = None  # original situation: P_h with the pop-ups on
 
     @property
     def n_replans(self) -> int:
@@ -115,11 +118,15 @@ class CompareRow:
 
 def _row(scenario: Scenario, situation: str, algorithm: str,
          outcome: FlightOutcome) -> CompareRow:
-    ev = evaluate_track(scenario, outcome.track, all_threats=False,
+    picture = scenario.without_popups() if situation == "original" else scenario
+    ev = evaluate_track(picture, outcome.track, all_threats=False,
                         extra_violations=outcome.route_violations)
+    unreplanned = None
+    if situation == "original":
+        unreplanned = evaluate_track(scenario, outcome.track, all_threats=False).p_h
     return CompareRow(scenario.name, situation, algorithm, float(ev.distance_km), ev.p_h,
                       outcome.runtime_s, outcome.replan_s, outcome.reached_goal,
-                      list(ev.violations), outcome.route_km, outcome, ev)
+                      list(ev.violations), outcome.route_km, outcome, ev, unreplanned)
 
 
 def run_one(scenario: Scenario, situation: str, algorithm: str,
@@ -210,6 +217,9 @@ def print_table(rows: Sequence[CompareRow], scenarios: dict[str, Scenario] | Non
                   f"{r.runtime_s:>7.2f} {_fmt(p[2], '.2f', 6)} {replan} {r.n_replans:>7} "
                   f"{'yes' if r.reached_goal else 'NO':>4} {len(r.violations):>4}", file=out)
         for r in group:
+            if r.p_h_unreplanned is not None:
+                print(f"  note: original {r.algorithm} flown on without replanning meets "
+                      f"P_h {r.p_h_unreplanned:.3f} once the pop-ups are on", file=out)
             for rec in r.outcome.replans:
                 if rec.message or not rec.status.complete:
                     print(f"  note: {r.situation} {r.algorithm} replan at {rec.t_s:.1f} s: "
@@ -219,9 +229,9 @@ def print_table(rows: Sequence[CompareRow], scenarios: dict[str, Scenario] | Non
                 print(f"  note: {r.situation} {r.algorithm} original plan: "
                       f"{first.status.value} {first.message}".rstrip(), file=out)
         print(file=out)
-    print("distance: flown track (turn arcs included); P_h: peak P_Net along it every <= 0.1 km, "
-          "threats active from their triggers; run_s: planner time (all plans and replans)",
-          file=out)
+    print("distance: flown track (turn arcs included); P_h: peak P_Net along it every <= 0.1 km "
+          "(original: the known threats; replanning: every threat from its trigger on); "
+          "run_s: planner time (all plans and replans)", file=out)
 
 
 def rows_to_json(rows: Sequence[CompareRow]) -> dict:

@@ -132,6 +132,10 @@ class Scenario:
         return replace(self, threats=tuple(replace(t, kind="known", trigger=None)
                                            for t in self.threats), _net=None)
 
+    def without_popups(self) -> Scenario:
+        """The same scenario with only the threats known at the start (the static picture)."""
+        return replace(self, threats=tuple(t for t in self.threats if not t.popup), _net=None)
+
     def trigger_times(self, t_s, xyz_km) -> np.ndarray:
         """Mission time each threat becomes active along a track (times ``t_s``, points
         ``xyz_km``), shape (M,): 0 for known threats, inf for a pop-up that never triggers.

@@ -75,8 +75,13 @@ def test_compare_rows_in_order_with_p_h_of_the_flown_track():
     by = {(r.scenario, r.situation, r.algorithm): r for r in rows}
     for r in rows:
         sc = scs[0] if r.scenario == "scenario1" else scs[1]
-        ev = evaluate_track(sc, r.outcome.track)  # threats active from their triggers
+        # original: the static picture it was planned for; replanning: every threat from its
+        # trigger on
+        picture = sc.without_popups() if r.situation == "original" else sc
+        ev = evaluate_track(picture, r.outcome.track)
         assert r.p_h == pytest.approx(float(ev.p_net.max()))
+        if r.situation == "original":
+            assert r.p_h_unreplanned == pytest.approx(evaluate_track(sc, r.outcome.track).p_h)
         assert r.distance_km == pytest.approx(r.outcome.track.length_km)
         assert r.violations == r.outcome.violations
         if r.situation == "original":
@@ -84,10 +89,14 @@ def test_compare_rows_in_order_with_p_h_of_the_flown_track():
         else:
             assert r.n_replans == int(sc.popup_mask.sum())
             assert r.runtime_s == pytest.approx(r.outcome.original_s + r.replan_s)
-    # the original row's P_h sees the pop-up from its trigger on although it was not planned for
+    # the original row's P_h is against the static picture it was planned for (no pop-up);
+    # flown on without replanning, the same route meets the pop-up from its trigger on
     orig = by[("scenario1", "original", "sas")]
-    assert orig.evaluation.active[:, scs[0].popup_mask].any()
-    assert not orig.evaluation.active[0, scs[0].popup_mask].any()
+    assert orig.evaluation.active.shape[1] == int((~scs[0].popup_mask).sum())
+    flown_on = evaluate_track(scs[0], orig.outcome.track)
+    assert flown_on.active[:, scs[0].popup_mask].any()
+    assert not flown_on.active[0, scs[0].popup_mask].any()
+    assert orig.p_h_unreplanned == pytest.approx(flown_on.p_h)
 
 
 def test_paper_figures():
@@ -203,7 +212,8 @@ def test_real_planners_scenario1():
         assert set(d) == JSON_KEYS
         json.dumps(d, allow_nan=False)
         assert 0.0 <= r.p_h <= 1.0
-        ev = evaluate_track(sc, r.outcome.track)
+        picture = sc.without_popups() if r.situation == "original" else sc
+        ev = evaluate_track(picture, r.outcome.track)
         assert r.p_h == pytest.approx(float(ev.p_net.max()))
         np.testing.assert_allclose(r.route_km[0], sc.start_km)
         if r.situation == "replanning":
