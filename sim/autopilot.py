@@ -432,10 +432,7 @@ class SimAutopilot:
             # ArduPilot: the leg being flown is kept (old target) until set-current or until
             # it is reached; then the new mission goes on after that seq.
             old = g.items[g.index]
-            keep = [old] + [n for n in nav if n.seq > old.seq]
-            leg_from = g._leg_from
-            g.items, g.index = keep, 0
-            g._leg_from = leg_from if leg_from is not None else self.state.xyz_km
+            g.keep_leg([old] + [n for n in nav if n.seq > old.seq], self.state)
             return
         if self._has_route:
             # PX4 flavour: the new mission at the same seq, from where the vehicle is.
@@ -464,6 +461,7 @@ class SimAutopilot:
         if self._internal_current:
             return
         self._fly_from_seq(seq)
+        self._send_mission_current()  # on every link, not only the one that asked
 
     def _fly_from_seq(self, seq: int) -> None:
         """Set-current from a peer, honoured in flight: straight to the first nav item >= seq."""

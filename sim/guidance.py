@@ -153,6 +153,15 @@ class Guidance:
         self.items = list(items)
         self.set_index(index, state)
 
+    def keep_leg(self, items: list[NavItem], state: AirState) -> None:
+        """Replace the mission but keep flying the current leg: ``items[0]`` is the target
+        being flown (kept with its leg origin), the rest follow it (ArduPilot's behaviour when
+        a mission is uploaded in flight)."""
+        frm = self._leg()[0] if (self.items and not self.complete) else state.xyz_km
+        self.items, self.index = list(items), 0
+        self._leg_from = frm
+        self.complete = not self.items
+
     def set_index(self, index: int, state: AirState) -> None:
         """Fly straight to item ``index`` from the current position (set-current in flight)."""
         self.index = max(0, min(index, len(self.items)))

@@ -182,3 +182,12 @@ def test_no_mission_loiters_in_auto(scenario):
     run(ap, clock, 120)
     x, y, _ = ap.state.xyz_km
     assert math.dist((x, y), scenario.start_km[:2]) < 2 * ap.guidance.loiter_radius_km + 0.1
+
+
+def test_cli_bad_scenario_exit_code(tmp_path, capsys):
+    from sim.__main__ import main
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("name: x\n")
+    assert main(["vehicle", "--scenario", str(bad), "--connect", "udpout:127.0.0.1:9"]) == 2
+    assert "error" in capsys.readouterr().err
