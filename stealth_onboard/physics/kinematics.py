@@ -61,8 +61,10 @@ def propagate(state: KinematicState, normal_accel_m_s2: float, dt_s: float,
     """Integrate eq. 1 exactly over ``dt_s`` for a constant normal acceleration u.
 
     ``phi' = u / v`` (eq. 1), so the horizontal path is a circular arc of radius v^2 / u;
-    ``climb_rate_m_s`` is the vertical speed (the paper's model is planar; this adds z).
-    The roll of the result is eq. 2's ``atan(u / g)``.
+    positive u turns counter-clockwise (left), with the left wing down: the roll of the result
+    is eq. 2's ``atan(u / g)`` in magnitude, negative for a left turn (roll is positive
+    right-wing-down, as in MAVLink). ``climb_rate_m_s`` is the vertical speed (the paper's
+    model is planar; this adds z).
     """
     v = state.speed_m_s
     vz = float(np.clip(climb_rate_m_s, -v, v))
@@ -82,7 +84,7 @@ def propagate(state: KinematicState, normal_accel_m_s2: float, dt_s: float,
         z_km=state.z_km + vz * dt_s / 1000.0,
         course_rad=float(wrap_pi(phi0 + rate * dt_s)),
         flight_path_rad=float(np.arcsin(vz / v)),
-        roll_rad=float(roll_from_normal_accel(normal_accel_m_s2, g)),
+        roll_rad=-float(roll_from_normal_accel(normal_accel_m_s2, g)),
         speed_m_s=v,
     )
 

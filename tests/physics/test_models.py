@@ -53,7 +53,7 @@ def test_propagate_is_exact_circle():
     half = K.propagate(s, u, period / 2)
     assert half.x_km == pytest.approx(0.0, abs=1e-9)
     assert half.y_km == pytest.approx(2 * r_km)  # left turn (CCW) goes to +y
-    assert half.roll_rad == pytest.approx(math.pi / 4)
+    assert half.roll_rad == pytest.approx(-math.pi / 4)  # a left turn: left wing down
     straight = K.propagate(s, 0.0, 10.0)
     assert straight.x_km == pytest.approx(v * 10 / 1000)
 
