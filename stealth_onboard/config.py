@@ -28,13 +28,12 @@ from .physics.fusion import FusionRule
 from .physics.limits import VehicleLimits
 from .physics.rcs import RcsModel
 from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
-from .scenario import Origin, Region, Threat
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
-# the scenario format (docs/scenarios.md). They are private to scenario.py: if they move, only
-# these two imports change.
-from .scenario import _read_rcs as _read_scenario_rcs
-from .scenario import _read_threat as _read_scenario_threat
+# the scenario format (docs/scenarios.md).
+from .scenario import Origin, Region, Threat
+from .scenario import read_rcs as _read_scenario_rcs
+from .scenario import read_threat as _read_scenario_threat
 from .validation import FieldError, Fields, load_yaml_mapping
 
 __all__ = [

@@ -167,7 +167,7 @@ class Scenario:
         return t[:, None] >= self.trigger_times(t, xyz_km)[None, :]
 
 
-def _read_rcs(f: Fields, scenario_path: Path) -> RcsModel:
+def read_rcs(f: Fields, scenario_path: Path) -> RcsModel:
     model = f.string("model", choices=("ellipsoid", "table", "constant"))
     if model == "ellipsoid":
         rcs = EllipsoidRcs(f.number("a_m", positive=True), f.number("b_m", positive=True),
@@ -194,7 +194,7 @@ def _read_point(f: Fields, region: Region, what: str) -> tuple[float, float, flo
     return p
 
 
-def _read_threat(f: Fields, region: Region) -> Threat:
+def read_threat(f: Fields, region: Region) -> Threat:
     tid = f.raw("id")
     if isinstance(tid, bool) or not isinstance(tid, (str, int)) or str(tid).strip() == "":
         raise f.error("id", "a non-empty string or integer", tid)
@@ -261,7 +261,7 @@ def load_scenario(path: str | Path) -> Scenario:
         max_roll_deg=v.number("max_roll_deg", 45.0, positive=True, max=85),
     )
     v.reject_unknown()
-    rcs = _read_rcs(top.sub("rcs"), path)
+    rcs = read_rcs(top.sub("rcs"), path)
     d = top.sub("detection", {})
     scans = d.number("scans", 3, integer=True, min=1, max=1000)
     fu = d.sub("fusion", {})
@@ -272,7 +272,7 @@ def load_scenario(path: str | Path) -> Scenario:
     fu.reject_unknown()
     d.reject_unknown()
     top.raw("templates", None)  # free-form: a place for YAML anchors such as a radar type
-    threats = tuple(_read_threat(t, region) for t in top.items("threats"))
+    threats = tuple(read_threat(t, region) for t in top.items("threats"))
     ids = [t.id for t in threats]
     for i, tid in enumerate(ids):
         if tid in ids[:i]:
