@@ -190,8 +190,8 @@ class LatticeCostToGo:
     def __call__(self, xyz_km, course_rad) -> np.ndarray:
         """Cost-to-go at states: bilinear in position, nearest course bin."""
         p = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
-        rel = np.mod(np.asarray(course_rad, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin,
-                     2 * np.pi)
+        rel = np.mod(np.asarray(course_rad, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin
+                     + 1e-7, 2 * np.pi)  # a course on a bin edge: the upper bin, always
         kb = np.minimum((rel / self.bin).astype(int), self.nb - 1)
         fx = np.clip((p[:, 0] - self.lo[0]) / self.dx, 0.0, self.nx - 1.0)
         fy = np.clip((p[:, 1] - self.lo[1]) / self.dy, 0.0, self.ny - 1.0)

@@ -38,16 +38,20 @@ VARIANTS = ("improved", "paper")
 # defaults per variant; every key is a constructor keyword (docs/planners.md lists them)
 _DEFAULTS = {
     "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
-                  climbs_km=(0.0,), glide_deg=10.0, beam_width=None, initial_h="admissible",
-                  h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
+                  climbs_km=(0.0,), climb_depth=4, glide_deg=10.0, beam_width=None,
+                  peak_weight=0.0, peak_margin=0.0, initial_h="admissible", h_grid_km=1.0,
+                  h_grid_weight=1.0, update_children=False, short_step_km=None,
                   short_step_within_km=0.0, trials=1),
     "improved": dict(step_km=3.0, horizon=4, omega=0.5,
-                     turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), glide_deg=10.0,
+                     turns_deg=(-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0),
+                     climbs_km=(-0.5, 0.0, 0.5),
+                     climb_depth=1, glide_deg=0.0, peak_weight=None, peak_margin=0.1,
                      beam_width=48, initial_h="lattice", h_grid_km=1.0, h_grid_weight=1.0,
                      update_children=True, short_step_km=None, short_step_within_km=0.0,
                      trials=1),
 }
 
+_BIN_BIAS = 1e-7  # rad: see _HTable.keys
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
 
@@ -56,6 +60,7 @@ class _Node:
     pos: np.ndarray  # (3,) km
     course: float  # rad, the paper's phi
     leg_km: float  # horizontal length of the leg that led here (inf at the start)
+    flown_course: float | None = None  # course the vehicle arrives on (None: ``course``)
 
 
 @dataclass
@@ -113,8 +118,9 @@ class _HTable:
         ix = np.clip(((p[:, 0] - self.lo[0]) / self.cell).astype(int), 0, self.n[0] - 1)
         iy = np.clip(((p[:, 1] - self.lo[1]) / self.cell).astype(int), 0, self.n[1] - 1)
         iz = np.clip(((p[:, 2] - self.lo[2]) / self.cell_z).astype(int), 0, self.n[2] - 1)
-        rel = np.mod(np.asarray(course, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin,
-                     2 * math.pi)
+        # + _BIN_BIAS: a course on a bin edge (half-bin turns) always falls in the upper bin
+        rel = np.mod(np.asarray(course, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin
+                     + _BIN_BIAS, 2 * math.pi)
         ib = np.minimum((rel / self.bin).astype(int), self.nb - 1)
         return ((ix * self.n[1] + iy) * self.n[2] + iz) * self.nb + ib
 
@@ -131,6 +137,7 @@ class _Lookahead:
     child_pos: np.ndarray  # (b, 3) the root's children
     child_course: np.ndarray
     child_leg: np.ndarray
+    child_flown: np.ndarray  # (b,) course the vehicle arrives on (differs after a start turn)
     child_ok: np.ndarray  # (b,) feasible first steps with a feasible continuation
     child_backed: np.ndarray  # (b,) min over continuations of (J - first edge + h(leaf))
     edges: int
@@ -192,6 +199,11 @@ class ImprovedAStar:
         self.omega = float(opt["omega"])
         self.turns = np.deg2rad(np.asarray(opt["turns_deg"], dtype=float))
         self.climbs = np.asarray(opt["climbs_km"], dtype=float)
+        if not (self.climbs == 0.0).any():
+            raise ValueError("climbs_km must include 0 (level flight)")
+        self.climb_depth = int(opt["climb_depth"])
+        self.peak_weight = opt["peak_weight"]
+        self.peak_margin = float(opt["peak_margin"])
         self.glide = math.radians(float(opt["glide_deg"]))
         self.beam_width = opt["beam_width"]
         self.initial_h = opt["initial_h"]
@@ -284,6 +296,8 @@ class ImprovedAStar:
         self._net, self._active = problem.net, problem.active.copy()
         self._picture = problem.picture_id
         self._model = CostModel(problem)
+        self._peak_w = (problem.weights.peak if self.peak_weight is None
+                        else float(self.peak_weight))
         self._problem = problem
         self._h_grid = self._grid(problem) if self.initial_h != "admissible" else None
 
@@ -395,7 +409,7 @@ class ImprovedAStar:
                 continue
             i = la.first
             child = _Node(la.child_pos[i].copy(), float(la.child_course[i]),
-                          float(la.child_leg[i]))
+                          float(la.child_leg[i]), float(la.child_flown[i]))
             ckey = int(self._keys(child.pos, child.course)[0])
             trial.steps += 1
             if ckey in trial.visited:  # a loop on the executed route: cut it out
@@ -446,34 +460,45 @@ class ImprovedAStar:
         turns, climbs, lengths = self._controls(
             float(np.hypot(*(goal[:2] - root.pos[:2]))))
         b = len(turns)
-        # frontier arrays
+        level = climbs == 0.0  # controls used past ``climb_depth``
+        # frontier arrays: position, planned course, course flown on arrival, leg length in
         P = root.pos[None, :].copy()
         C = np.array([root.course])
+        Cf = np.array([root.course if root.flown_course is None else root.flown_course])
         Lp = np.array([root.leg_km])
         J = np.zeros(1)
+        Pk = np.zeros(1)  # the sequence's peak P_Net so far (edges' p_max)
         first = np.full(1, -1)
+        kappa = self._peak_w
+        thr = prob.weights.p_limit - self.peak_margin
         best_f, best_first, min_total = math.inf, None, math.inf
         backed = np.full(b + 1, math.inf)  # per first move: min J + h(leaf); index b: goal
         first_cost = np.zeros(b)
         root_ok = np.zeros(b, dtype=bool)
         root_pos = np.zeros((b, 3))
         root_course = np.zeros(b)
+        root_flown = np.zeros(b)
         root_leg = np.zeros(b)
         n_edges = 0
+        at_start = not math.isfinite(root.leg_km)
         for depth in range(1, self.horizon + 1):
             # --- closure: straight legs onto the goal from every frontier node
             g = goal[None, :] - P
             dh = np.hypot(g[:, 0], g[:, 1])
-            gturn = wrap_pi(np.arctan2(g[:, 1], g[:, 0]) - C)
-            gok = ((dh > 1e-9) & (dh <= self.goal_leg_max_km) & (np.abs(gturn) <= phi_max)
-                   & (r_min * np.tan(np.abs(gturn) / 2) <= np.minimum(Lp, dh) / 2 + 1e-9)
+            gc = np.arctan2(g[:, 1], g[:, 0])
+            gok = ((dh > 1e-9) & (dh <= self.goal_leg_max_km)
+                   & _turn_ok(gc - C, gc - Cf, Lp, dh, r_min, phi_max)
                    & (np.abs(g[:, 2]) <= tan_beta * dh + 1e-9))
+            if depth == 1 and at_start and gok[0]:
+                s_leg, _ = _start_arc(P[0], C[0], gc[:1], dh[:1], r_min)
+                gok[0] = s_leg[0] > 0 and abs(g[0, 2]) <= tan_beta * s_leg[0] + 1e-9
             if gok.any():
                 idx = np.flatnonzero(gok)
-                ec = model.edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx]).cost
+                e = model.edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx])
                 n_edges += len(idx)
-                tot = J[idx] + ec
-                f = (1.0 - w) * tot
+                tot = J[idx] + e.cost
+                pk = np.maximum(Pk[idx], e.p_max)
+                f = (1.0 - w) * (tot + kappa * np.maximum(pk - thr, 0.0))
                 k = int(np.argmin(f))
                 fid = first[idx] if depth > 1 else np.full(len(idx), _GOAL)
                 if f[k] < best_f:
@@ -482,29 +507,45 @@ class ImprovedAStar:
                 np.minimum.at(backed, np.where(fid == _GOAL, b, fid), tot)
             # --- expand every control from every frontier node
             n = len(P)
-            par = np.repeat(np.arange(n), b)
-            tt, cc, ll = np.tile(turns, n), np.tile(climbs, n), np.tile(lengths, n)
+            ctl = np.arange(b) if depth <= self.climb_depth else np.flatnonzero(level)
+            m = len(ctl)
+            par = np.repeat(np.arange(n), m)
+            cid = np.tile(ctl, n)
+            tt, cc, ll = turns[cid], climbs[cid], lengths[cid]
             crs = C[par] + tt
             z0 = P[par, 2]
             glide = np.clip(goal[2] - z0, -ll * math.tan(self.glide), ll * math.tan(self.glide))
             dz = glide + cc
             Q = np.column_stack([P[par, 0] + ll * np.cos(crs), P[par, 1] + ll * np.sin(crs),
                                  z0 + dz])
+            flown = crs.copy()
+            room = ll.copy()  # the straight part of the new leg a later turn may use
             ok = (region.contains(Q)
-                  & (r_min * np.tan(np.abs(tt) / 2) <= np.minimum(Lp[par], ll) / 2 + 1e-9)
+                  & _turn_ok(tt, crs - Cf[par], Lp[par], ll, r_min, phi_max)
                   & (np.abs(dz) <= tan_beta * ll + 1e-9))
+            if depth == 1 and at_start:
+                # the vehicle turns from its course where it is (sample_route's start turn):
+                # an arc at the roll limit to the tangent to the new leg, then straight on
+                s_leg, c_t = _start_arc(P[0], C[0], crs, ll, r_min)
+                ok &= (s_leg > 0) & (np.abs(dz) <= tan_beta * np.maximum(s_leg, 0) + 1e-9)
+                flown, room = c_t, np.maximum(s_leg, 0.0)
             if not ok.any():
                 break
             idx = np.flatnonzero(ok)
-            par, Q, crs, ll = par[idx], Q[idx], crs[idx], ll[idx]
-            ec = model.edges(P[par], Q, C[par], n_samples=model.samples_for(float(ll.max()))).cost
+            par, Q, crs, ll, cid = par[idx], Q[idx], crs[idx], ll[idx], cid[idx]
+            flown, room = flown[idx], room[idx]
+            e = model.edges(P[par], Q, C[par], n_samples=model.samples_for(float(ll.max())))
+            ec = e.cost
             n_edges += len(idx)
             Jc = J[par] + ec
+            Pc = np.maximum(Pk[par], e.p_max)
+            Jf = Jc + kappa * np.maximum(Pc - thr, 0.0)  # what the choice sees
             if depth == 1:
-                fc = idx  # control index (n == 1 at the root)
-                root_ok[idx] = True
-                root_pos[idx], root_course[idx], root_leg[idx] = Q, crs, ll
-                first_cost[idx] = ec
+                fc = cid  # control index (n == 1 at the root)
+                root_ok[cid] = True
+                root_pos[cid], root_course[cid], root_leg[cid] = Q, crs, room
+                root_flown[cid] = flown
+                first_cost[cid] = ec
             else:
                 fc = first[par]
             hc = self._h(Q, crs)
@@ -512,7 +553,7 @@ class ImprovedAStar:
             if depth == self.horizon or not live.any():
                 if live.any():
                     tot = Jc[live] + hc[live]
-                    f = w * hc[live] + (1.0 - w) * Jc[live]
+                    f = w * hc[live] + (1.0 - w) * Jf[live]
                     k = int(np.argmin(f))
                     if f[k] < best_f:
                         best_f, best_first = float(f[k]), int(fc[live][k])
@@ -521,10 +562,51 @@ class ImprovedAStar:
                 break
             sel = np.flatnonzero(live)
             if beam is not None and len(sel) > beam:
-                f = w * hc[sel] + (1.0 - w) * Jc[sel]
+                f = w * hc[sel] + (1.0 - w) * Jf[sel]
                 sel = sel[np.argpartition(f, beam - 1)[:beam]]
-            P, C, Lp, J, first = Q[sel], crs[sel], ll[sel], Jc[sel], fc[sel]
+            P, C, Cf, Lp, J, first = Q[sel], crs[sel], flown[sel], room[sel], Jc[sel], fc[sel]
+            Pk = Pc[sel]
         ok_first = root_ok & np.isfinite(backed[:b])
         child_backed = np.where(ok_first, backed[:b] - first_cost, math.inf)
-        return _Lookahead(best_first, min_total, root_pos, root_course, root_leg, ok_first,
-                          child_backed, n_edges)
+        return _Lookahead(best_first, min_total, root_pos, root_course, root_leg, root_flown,
+                          ok_first, child_backed, n_edges)
+
+
+def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.ndarray:
+    """Eq. 3 and 5 at a waypoint: the planned course change within phi_max, and the turn's lead
+    r_min tan(turn / 2) within half of each leg beside it -- for the planned turn (what
+    ``check_route`` judges) and for the turn flown from the course the vehicle arrives on
+    (what ``sample_route`` flies, which differs after a start turn)."""
+    tp = np.abs(wrap_pi(turn_planned))
+    tf = np.abs(wrap_pi(turn_flown))
+    half = np.minimum(leg_in, leg_out) / 2 + 1e-9
+    return (tp <= phi_max) & (r_min * np.tan(tp / 2) <= half) & (r_min * np.tan(
+        np.minimum(tf, 3.0) / 2) <= half)
+
+
+def _start_arc(p0, course0: float, courses, lengths, r_min: float):
+    """The start turn ``sample_route`` flies from ``p0`` on ``course0`` onto legs of the given
+    courses and horizontal lengths: an arc of radius r_min from p0 to the tangent point T, then
+    straight to the leg's end W. Returns (|W - T| horizontally, course of T -> W), both (E,);
+    the length is -1 where W lies inside the turn circle (no arc reaches it)."""
+    courses = np.asarray(courses, dtype=float)
+    L = np.asarray(lengths, dtype=float)
+    u0 = np.array([math.cos(course0), math.sin(course0)])
+    wx, wy = L * np.cos(courses), L * np.sin(courses)  # W relative to p0
+    cross = u0[0] * wy - u0[1] * wx
+    ang = np.arctan2(cross, u0[0] * wx + u0[1] * wy)
+    left = cross > 0
+    sgn = np.where(left, 1.0, -1.0)
+    cx, cy = -u0[1] * r_min * sgn, u0[0] * r_min * sgn  # centre relative to p0
+    rx, ry = wx - cx, wy - cy
+    d = np.hypot(rx, ry)
+    inside = d <= r_min * (1 + 1e-9)
+    with np.errstate(invalid="ignore"):
+        a_t = np.arctan2(ry, rx) - sgn * np.arccos(np.clip(r_min / d, -1.0, 1.0))
+        tx, ty = cx + r_min * np.cos(a_t), cy + r_min * np.sin(a_t)
+        s = np.where(inside, -1.0, np.hypot(wx - tx, wy - ty))
+        c_t = np.arctan2(wy - ty, wx - tx)
+    straight = np.abs(ang) < math.radians(0.5)  # already on the line: no arc is flown
+    s = np.where(straight, L, s)
+    c_t = np.where(straight, courses, c_t)
+    return s, c_t

@@ -174,17 +174,17 @@ def test_scenarios_reach_goal_flyably(name, all_threats):
     print(f"{name} all={all_threats}: {r.length_km:.2f} km, P_h {_peak(pr, r.waypoints_km):.3f}")
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "P_h < 0.5 is not reached with the current RCS/detection model and default CostWeights: "
-    "broadside legs and banked turns are seen from >20 km, and CostModel.edges prices only "
-    "the outgoing half of each turn arc (see docs/planners.md)"))
+@pytest.mark.parametrize("situation", ["original", "replanning"])
 @pytest.mark.parametrize("name", ["scenario1", "scenario2", "scenario3"])
-def test_scenario_peak_detection_below_half(name):
-    sc = load_scenario(MISSIONS / f"{name}.yaml")
-    for all_threats in (False, True):
-        pr = PlanningProblem.from_scenario(sc, all_threats=all_threats)
-        r = ImprovedAStar().plan(pr)
-        assert _peak(pr, r.waypoints_km) < 0.5
+def test_scenario_compare_peak_detection_below_half(name, situation):
+    # the compare command's two situations (the paper's Tables 5/7/9): goal, eq. 3-5 clean
+    # (check_route on every route given and check_track on the flown track), P_h < 0.5
+    from stealth_onboard.compare import run_one
+
+    row = run_one(load_scenario(MISSIONS / f"{name}.yaml"), situation, "improved-astar")
+    assert row.reached_goal
+    assert row.violations == [], [v.message for v in row.violations][:3]
+    assert row.p_h < 0.5, row.p_h
 
 
 def test_random_layouts_always_complete(scen1):
