@@ -152,20 +152,25 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
     return out
 
 
-def check_track(points_km, roll_rad, limits: VehicleLimits, region=None) -> list[Violation]:
-    """Every breach of eq. 3-5 (and of the region) on a sampled track of points, in order."""
+def check_track(points_km, roll_rad, limits: VehicleLimits, region=None,
+                tol_deg: float = 1e-6) -> list[Violation]:
+    """Every breach of eq. 3-5 (and of the region) on a sampled track of points, in order.
+
+    ``tol_deg``: how far above a limit still counts as on it (measured telemetry is float32:
+    a roll held at exactly 45 deg reads back as 45.0000025).
+    """
     xyz = np.asarray(points_km, dtype=float).reshape(-1, 3)
     out: list[Violation] = []
     for i, val in enumerate(np.rad2deg(heading_changes_rad(xyz))):
-        if val > limits.max_heading_change_deg + 1e-9:
+        if val > limits.max_heading_change_deg + tol_deg:
             out.append(_violation("heading_change", i + 1, val, limits.max_heading_change_deg,
                                   xyz, "deg", "heading change (eq. 3)"))
     for i, val in enumerate(np.abs(np.rad2deg(pitch_angles_rad(xyz)))):
-        if val > limits.max_pitch_deg + 1e-9:
+        if val > limits.max_pitch_deg + tol_deg:
             out.append(_violation("pitch", i, val, limits.max_pitch_deg, xyz, "deg",
                                   "pitch (eq. 4)"))
     for i, val in enumerate(np.abs(np.rad2deg(np.asarray(roll_rad, dtype=float).reshape(-1)))):
-        if val > limits.max_roll_deg + 1e-6:
+        if val > limits.max_roll_deg + tol_deg:
             out.append(_violation("roll", i, val, limits.max_roll_deg, xyz, "deg",
                                   "roll (eq. 5)"))
     out.extend(check_region(xyz, region))
