@@ -17,7 +17,8 @@ picks it up with :meth:`PlannerWorker.poll` and asks :func:`judge` whether it ma
 One request runs at a time and at most one waits: a newer submit replaces a waiting one
 (counted in ``superseded``). Results not collected before the next one are replaced too.
 Cycle times (planning wall time per request, monotonic) are kept for p50 / p99 / max, and
-requests whose planning took longer than the budget (plus a small tolerance for the last
+requests whose planning took longer than the budget (the planner's own deadline is 85 % of
+the budget, leaving room for its last expansion; a tolerance can be added for the last
 expansion of an anytime planner) are counted (``over_budget``).
 
 Times are ``time.monotonic()`` seconds: the caller stamps requests with the same clock.
@@ -175,15 +176,20 @@ class PlannerWorker:
     """
 
     def __init__(self, planner: Planner, budget_s: float, *, window: int = 1000,
-                 tolerance_s: float | None = None, name: str = "planner-worker"):
+                 tolerance_s: float = 0.0, deadline_fraction: float = 0.85,
+                 name: str = "planner-worker"):
         if not budget_s > 0:
             raise ValueError(f"budget_s must be > 0, got {budget_s}")
+        if not 0 < deadline_fraction <= 1:
+            raise ValueError(f"deadline_fraction must be in (0, 1], got {deadline_fraction}")
         self.planner = planner
         self.budget_s = float(budget_s)
-        # An anytime planner stops at the deadline plus its last expansion: that is not an
-        # overrun. Over budget means later than budget + tolerance (default 10 %, >= 5 ms).
-        self.tolerance_s = (max(0.005, 0.1 * self.budget_s) if tolerance_s is None
-                            else float(tolerance_s))
+        # The planner's deadline is a fraction of the budget: an anytime planner notices the
+        # deadline only after its current expansion (and the route check follows), so the
+        # margin keeps the whole request inside the budget. Over budget means a request took
+        # longer than budget + tolerance (default: no tolerance).
+        self.deadline_s = self.budget_s * float(deadline_fraction)
+        self.tolerance_s = float(tolerance_s)
         self._cond = threading.Condition()
         self._pending: PlanRequest | None = None
         self._outcome: PlanOutcome | None = None
@@ -305,7 +311,7 @@ class PlannerWorker:
         problem = request.problem
         frame = (tuple(problem.goal_km), problem.goal_radius_km, problem.region)
         started = time.monotonic()
-        termination = Deadline(self.budget_s, start=started) | cancel
+        termination = Deadline(self.deadline_s, start=started) | cancel
         result, error = None, ""
         try:
             if fresh or frame != self._last_frame:

@@ -98,7 +98,7 @@ def test_budget_gives_approximate_which_is_never_usable():
         out = w.wait(5.0)
         stats = w.stats
     assert out.result.status is PlannerStatus.APPROXIMATE
-    assert 0.1 <= out.elapsed_s < 0.5
+    assert 0.085 <= out.elapsed_s < 0.5  # the planner's deadline: 85 % of the budget
     assert not out.over_budget and stats.over_budget == 0  # stopping at the deadline is fine
     assert judge(out, 0, time.monotonic(), 1.0) is Verdict.APPROXIMATE
     assert stats.finished == 1 and stats.times.count == 1
@@ -117,7 +117,7 @@ def test_over_budget_counted_and_cycle_times():
     assert not fast.over_budget
     assert stats.over_budget == 3 and stats.finished == 4
     t = stats.times
-    assert t.count == 4 and t.max_s >= 0.07 and t.p50_s <= t.p99_s <= t.max_s
+    assert t.count == 4 and t.max_s >= 0.017 + 0.05 and t.p50_s <= t.p99_s <= t.max_s
 
 
 def test_judge_drops_stale_and_old_outcomes():
