@@ -142,13 +142,112 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def cmd_run(args) -> int:
+    import signal
+    from pathlib import Path
+
+    from .config import load_threats_file
+    from .daemon.cli_support import config_for_run, parse_goal
+    from .daemon.service import Daemon, DaemonOptions
+
+    cfg = config_for_run(args.config, args.connect, args.tlog)
+    goal = parse_goal(args.goal) if args.goal else None
+    threats = load_threats_file(args.threats, cfg.region) if args.threats else ()
+    daemon = Daemon(cfg, DaemonOptions(goal_lla=goal, threats=threats,
+                                       summary_path=Path(args.summary) if args.summary
+                                       else None))
+    signal.signal(signal.SIGTERM, daemon.request_stop)
+    signal.signal(signal.SIGINT, daemon.request_stop)
+    return daemon.run()
+
+
+def _register_run(sub) -> None:
+    r = sub.add_parser("run", help="the companion-computer replanning daemon",
+                       description="Follow the vehicle over MAVLink, ingest THREAT_REPORTs, "
+                       "replan each cycle within the time budget and swap the vehicle's "
+                       "mission when the flown one became unsafe or a clearly better one "
+                       "exists. Stops cleanly on SIGTERM/SIGINT. See docs/operations.md.")
+    r.add_argument("--connect", metavar="URL",
+                   help="MAVLink URL (udpin:127.0.0.1:14551, udpout:..., tcp:..., /dev/ttyS1); "
+                   "overrides link.url of the configuration")
+    r.add_argument("--config", metavar="FILE", help="daemon configuration YAML "
+                   "(docs/configuration.md); default: the paper's vehicle, origin at home")
+    r.add_argument("--threats", metavar="FILE", help="known threats at start (scenario format)")
+    r.add_argument("--goal", metavar="LAT,LON,ALT",
+                   help="the goal (deg, deg, m AMSL); default: the configuration's, else the "
+                   "last waypoint of the mission found on the vehicle")
+    r.add_argument("--tlog", metavar="FILE", help="record the session's telemetry log here")
+    r.add_argument("--summary", metavar="FILE", help="write a JSON summary at exit")
+    r.set_defaults(func=cmd_run)
+
+
+def cmd_replay(args) -> int:
+    from pathlib import Path
+
+    from sim.replay import ReplayOptions, replay
+
+    opts = ReplayOptions(speedup=args.speedup, flavour=args.flavour,
+                         tlog=Path(args.tlog).resolve() if args.tlog else None,
+                         signing_key=Path(args.signing_key).resolve() if args.signing_key
+                         else None, loss=args.loss,
+                         workdir=Path(args.workdir).resolve() if args.workdir else None)
+    report = replay(args.scenario, opts, progress=lambda m: print(m, file=sys.stderr,
+                                                                  flush=True))
+    if args.plots:
+        from .plots import write_replay_plots
+
+        write_replay_plots(report, args.scenario, args.plots)
+    if args.json:
+        _print_json(report.to_dict())
+    else:
+        d = report.to_dict()
+        print(f"replay {d['scenario']} ({d['flavour']}, x{d['speedup']:g}): goal "
+              f"{'reached' if d['reached_goal'] else 'NOT reached'} after "
+              f"{d['flight_time_s']:.0f} s, {d['flown_distance_km']:.2f} km flown, "
+              f"P_h {d['p_h']:.3f}")
+        c = d["cycle_ms"]
+        def fmt(v):
+            return ("-" if v is None else f"{v:.1f}")
+        print(f"  replans {d['replans']}, uploads {d['uploads_ok']} ok / "
+              f"{d['uploads_failed']} failed; planning ms p50 {fmt(c['p50'])} p99 "
+              f"{fmt(c['p99'])} max {fmt(c['max'])} (budget {d['budget_ms']:.0f}), "
+              f"{d['over_budget_cycles']} over budget")
+        for pop in d["popups"]:
+            print(f"  pop-up {pop['id']}: on at {pop['trigger_s']} s, "
+                  f"{pop['uploads_after']} upload(s) after it")
+        print(f"  violations: {len(d['violations'])}")
+        for v in d["violations"][:10]:
+            print(f"    - {v['message']}")
+    return 0 if report.reached_goal and report.daemon_exit_code == 0 else 1
+
+
+def _register_replay(sub) -> None:
+    r = sub.add_parser("replay", help="SITL replay: fly a scenario with the daemon replanning",
+                       description="Start the SITL vehicle (holding a straight mission from "
+                       "start to goal), the threat emitter and the daemon as separate "
+                       "processes on 127.0.0.1, fly the scenario to its end and report.")
+    r.add_argument("scenario", help="scenario YAML file")
+    r.add_argument("--speedup", type=float, default=10.0,
+                   help="simulated seconds per wall second (default 10)")
+    r.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
+    r.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    r.add_argument("--tlog", metavar="FILE", help="the daemon's telemetry log")
+    r.add_argument("--plots", metavar="DIR", help="write PNG figures of the flight")
+    r.add_argument("--loss", type=float, default=0.0,
+                   help="relay the vehicle-daemon link dropping, duplicating and reordering "
+                   "this share of packets")
+    r.add_argument("--signing-key", metavar="FILE", help="sign every link with this key")
+    r.add_argument("--workdir", metavar="DIR", help="keep the processes' logs here")
+    r.set_defaults(func=cmd_replay)
+
+
 def _register_compare(sub) -> None:
     from .compare import register_compare
 
     register_compare(sub)
 
 
-_EXTRA_COMMANDS: list = [_register_compare]
+_EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -1,0 +1,122 @@
+"""The mission on the vehicle, and swapping it for a new one in flight.
+
+ArduPilot writes an upload in place (MISSION_COUNT truncates, items overwrite) while the active
+command keeps flying until the current item is set. So a swap is: upload the *whole* new
+mission while the vehicle is still well short of its current target, wait for ACCEPTED, set the
+current item to the first new waypoint, confirm it (MISSION_CURRENT), and download the mission
+back to check it is the one sent. Any failure raises :class:`SwapError`; the daemon keeps
+flying what it believes is on the vehicle and retries on a later cycle (re-uploading a whole
+mission, so a half-written one never stays).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..geo import enu_km_to_geodetic, geodetic_to_enu_km
+from ..link.messages import MavCmd, MissionItemInt
+from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts, normalized
+from ..mission.items import to_mission_item_int, waypoints_to_items
+
+
+class SwapError(Exception):
+    """A mission swap failed at ``step`` (upload, set_current, verify)."""
+
+    def __init__(self, step: str, detail: str):
+        self.step, self.detail = step, detail
+        super().__init__(f"mission swap failed at {step}: {detail}")
+
+
+@dataclass(frozen=True)
+class VehicleMission:
+    """A mission as it is on the vehicle: its items, and the waypoints in local km.
+
+    ``first_seq`` is the seq of the first route waypoint (1 for ArduPilot, whose seq 0 is home;
+    0 for PX4). ``waypoints_km[i]`` is item ``first_seq + i``.
+    """
+
+    items: tuple[MissionItemInt, ...]
+    waypoints_km: np.ndarray
+    first_seq: int
+
+    def remaining_km(self, current_seq: int | None) -> np.ndarray:
+        """The waypoints still to fly from the current item on (all if unknown)."""
+        i = 0 if current_seq is None else max(current_seq - self.first_seq, 0)
+        return self.waypoints_km[i:]
+
+    @property
+    def goal_km(self) -> np.ndarray | None:
+        return self.waypoints_km[-1] if len(self.waypoints_km) else None
+
+
+def mission_from_items(items, origin, home_first: bool) -> VehicleMission:
+    """The :class:`VehicleMission` of downloaded items (NAV_WAYPOINTs in global frames)."""
+    items = tuple(items)
+    first = 1 if home_first and items else 0
+    wps = [it for it in items[first:] if int(it.command) == MavCmd.NAV_WAYPOINT]
+    home_alt = float(items[0].alt_m) if home_first and items else float(origin.alt_m)
+    pts = []
+    for it in wps:
+        alt = float(it.alt_m)
+        if int(it.frame) in (3, 6):  # relative to home
+            alt += home_alt
+        pts.append(geodetic_to_enu_km(float(it.lat_deg), float(it.lon_deg), alt, origin))
+    return VehicleMission(items, np.array(pts, dtype=float).reshape(-1, 3), first)
+
+
+def build_mission(route_km, origin, home_first: bool, home_lla=None,
+                  target_system: int = 1, target_component: int = 1) -> VehicleMission:
+    """Items for a planned route: every waypoint after the first (the vehicle's own position),
+    in MAV_FRAME_GLOBAL_INT (altitude AMSL), with ArduPilot's home item at seq 0 if asked."""
+    route = np.asarray(route_km, dtype=float).reshape(-1, 3)
+    wp = route[1:]
+    items = waypoints_to_items(wp, origin, frame="amsl", home=home_first, home_lla=home_lla,
+                               int_frames=True)
+    msgs = tuple(to_mission_item_int(it, target_system, target_component) for it in items)
+    # the waypoints as they will read back (lat/lon on the 1e-7 deg grid)
+    back = np.array([geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, origin)
+                     for m in msgs[1 if home_first else 0:]], dtype=float).reshape(-1, 3)
+    return VehicleMission(msgs, back, 1 if home_first else 0)
+
+
+def _same(a: MissionItemInt, b: MissionItemInt) -> bool:
+    a, b = normalized(a), normalized(b)
+    return (int(a.seq) == int(b.seq) and int(a.command) == int(b.command)
+            and int(a.frame) % 5 == int(b.frame) % 5  # GLOBAL(0) ~ GLOBAL_INT(5), 3 ~ 6
+            and abs(a.lat_deg - b.lat_deg) < 2e-7 and abs(a.lon_deg - b.lon_deg) < 2e-7
+            and abs(a.alt_m - b.alt_m) < 0.05)
+
+
+def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq: int,
+                 timeouts: MissionTimeouts | None = None, verify: bool = True,
+                 skip_seq0: bool = False) -> None:
+    """Upload ``mission``, set the current item to ``first_new_seq``, confirm, verify.
+
+    ``skip_seq0``: do not compare item 0 in the check (ArduPilot rewrites its home item).
+    """
+    try:
+        client.upload(mission.items, timeouts=timeouts)
+    except MissionError as exc:
+        raise SwapError("upload", str(exc)) from exc
+    try:
+        client.set_current(first_new_seq, timeouts=timeouts)
+    except MissionError as exc:
+        raise SwapError("set_current", str(exc)) from exc
+    if not verify:
+        return
+    try:
+        got = client.download(timeouts=timeouts)
+    except MissionError as exc:
+        raise SwapError("verify", f"download: {exc}") from exc
+    if len(got) != len(mission.items):
+        raise SwapError("verify", f"{len(got)} items on the vehicle, {len(mission.items)} sent")
+    start = 1 if skip_seq0 else 0
+    for a, b in zip(got[start:], mission.items[start:], strict=True):
+        if not _same(a, b):
+            raise SwapError("verify", f"item {b.seq} on the vehicle differs from the one sent")
+
+
+def geodetic_of(point_km, origin) -> tuple[float, float, float]:
+    return enu_km_to_geodetic(float(point_km[0]), float(point_km[1]), float(point_km[2]), origin)

@@ -1,0 +1,577 @@
+"""The companion-computer daemon: ``startup() -> main_loop() -> shutdown()``.
+
+Three threads, none waiting for another:
+
+- the **main loop** owns the link's receiving side: it dispatches telemetry and THREAT_REPORTs,
+  runs the cycle (default 1 Hz), and performs mission swaps (bounded by the mission timeouts);
+- the **heartbeat** thread sends our HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, component
+  MAV_COMP_ID_PATHPLANNER) at 1 Hz whatever the main loop is doing;
+- the **planner worker** plans each cycle's copied request under the cycle's budget
+  (:mod:`.planner_worker`); its results are stamped and judged before use.
+
+Each cycle: snapshot the vehicle state and the threat picture; collect the worker's last
+result (dropped if stale, approximate or failed); if it is usable and :mod:`.decision` says
+so, swap the mission (:mod:`.mission_swap`); then submit the next request, from the vehicle's
+state predicted to when a swap would take effect. Errors are states: counted, logged, told to
+the ground station by rate-limited STATUSTEXT (:mod:`.status`), never a crash of the loop.
+Signal handlers only set a flag; shutdown is bounded.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..config import DaemonConfig, GoalConfig
+from ..link.errors import LinkError, LinkTimeout
+from ..link.mav import Connection
+from ..link.messages import (
+    CommandLong,
+    HomePosition,
+    MavCmd,
+    MavSeverity,
+    MavType,
+    Message,
+    ParamRequestRead,
+    ParamSet,
+    ParamValue,
+    ThreatReport,
+)
+from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
+from ..planning.result import PlannerStatus
+from .decision import assess
+from .mission_swap import SwapError, VehicleMission, build_mission, mission_from_items, swap_mission
+from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
+from .problem import problem_for
+from .status import StatusReporter
+from .threat_store import ThreatStore
+from .vehicle import VehicleView
+
+log = logging.getLogger(__name__)
+
+#: the bank-limit parameter of each autopilot family: (name, scale to degrees)
+BANK_PARAMS = {"ardupilot": (("ROLL_LIMIT_DEG", 1.0), ("LIM_ROLL_CD", 0.01)),
+               "px4": (("FW_R_LIM", 1.0),)}
+
+
+class StartupError(Exception):
+    """The daemon could not start (no vehicle, no origin...): the message says why."""
+
+
+@dataclass
+class Counters:
+    cycles: int = 0
+    plans_submitted: int = 0
+    plans_usable: int = 0
+    plans_approximate: int = 0  # best-so-far results, never uploaded
+    plans_stale: int = 0
+    plans_failed: int = 0
+    replans: int = 0  # complete, checked routes found for a new threat picture
+    uploads_ok: int = 0
+    uploads_failed: int = 0
+    uploads_postponed: int = 0  # the vehicle was too close to its target to swap safely
+    candidates_rejected: int = 0  # complete routes the decision kept out (limits, unsafe...)
+    reports_accepted: int = 0
+    reports_rejected: int = 0
+    vehicle_lost: int = 0
+    holds: int = 0  # cycles skipped because the vehicle was lost
+    cycle_ms: list[float] = field(default_factory=list)  # planning time per finished request
+
+
+@dataclass(frozen=True)
+class DaemonOptions:
+    """Run-time options beyond the configuration file (from the command line)."""
+
+    goal_lla: tuple[float, float, float] | None = None  # --goal LAT,LON,ALT (m AMSL)
+    threats: tuple = ()  # known threats from --threats (local km, in the config's origin)
+    summary_path: Path | None = None  # --summary: a JSON summary written at exit
+    vehicle_timeout_s: float = 30.0  # wait this long for the first vehicle heartbeat
+    heartbeat_timeout_s: float = 3.0  # the vehicle is lost after this long without one
+    mission_timeouts: MissionTimeouts = field(default_factory=lambda: MissionTimeouts(
+        response_s=1.0, item_s=1.0, max_retries=5, operation_s=15.0))
+    swap_margin_s: float = 3.0  # vehicle seconds short of its target needed to swap
+
+
+class Daemon:
+    """The replanning service (see the module docstring)."""
+
+    def __init__(self, config: DaemonConfig, options: DaemonOptions | None = None,
+                 planner=None, clock=time.monotonic):
+        self.config = config
+        self.options = options or DaemonOptions()
+        self.clock = clock
+        self.counters = Counters()
+        self.stop_requested = threading.Event()
+        self.vehicle = VehicleView(config.link.vehicle_sysid, config.link.vehicle_compid,
+                                   self.options.heartbeat_timeout_s)
+        self.status = StatusReporter.from_config(config.statustext)
+        self._planner = planner
+        self.conn: Connection | None = None
+        self.worker: PlannerWorker | None = None
+        self.store: ThreatStore | None = None
+        self.origin = config.origin
+        self.mission: VehicleMission | None = None
+        self.mission_dirty = False  # an upload failed: what is on the vehicle is unknown
+        self.bank_limit_deg: float | None = None
+        self._hb_thread: threading.Thread | None = None
+        self._last_cycle_s = -math.inf
+        self._picture_planned = -1  # picture id of the last complete route found
+        self._was_alive = False
+        self._started_s = clock()
+        self.goal_reached = False
+        self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
+
+    # -- life cycle ---------------------------------------------------------------------------
+
+    def run(self) -> int:
+        """startup, main loop, shutdown; 0 on a clean stop, 1 if the start failed."""
+        try:
+            self.startup()
+        except (StartupError, LinkError) as exc:
+            log.error("event=startup_failed reason=%r", str(exc))
+            self.shutdown()
+            return 1
+        try:
+            self.main_loop()
+        finally:
+            self.shutdown()
+        return 0
+
+    def request_stop(self, *_args) -> None:
+        """For signal handlers: only sets a flag."""
+        self.stop_requested.set()
+
+    def startup(self) -> None:
+        cfg = self.config
+        self.conn = Connection(cfg.link.url, source_system=cfg.link.sysid,
+                               source_component=cfg.link.compid, signing=cfg.link.signing,
+                               tlog_path=cfg.logs.tlog, baud=cfg.link.baud)
+        self._hb_thread = threading.Thread(target=self._heartbeats, name="heartbeat",
+                                           daemon=True)
+        self._hb_thread.start()
+        log.info("event=started url=%s sysid=%d compid=%d", cfg.link.url, cfg.link.sysid,
+                 cfg.link.compid)
+        self._wait_for_vehicle()
+        if self.origin is None:
+            self.origin = self._home_origin()
+        self.store = ThreatStore(self.origin, cfg.reports,
+                                 tuple(cfg.known_threats) + tuple(self.options.threats))
+        self._check_bank_limit()
+        self._load_vehicle_mission()
+        self._resolve_goal()
+        planner = self._planner
+        if planner is None:
+            from ..config import build_planner
+
+            planner = build_planner(cfg)
+        self.worker = PlannerWorker(planner, cfg.cycle.budget_s).start()
+
+    def main_loop(self) -> None:
+        period = self.config.cycle.period_s
+        while not self.stop_requested.is_set():
+            self._pump(0.02)
+            now = self.clock()
+            if now - self._last_cycle_s >= period:
+                self._last_cycle_s = now
+                self._cycle(now)
+            msg = self.status.tick(now)
+            if msg is not None:
+                self._send(msg)
+
+    def shutdown(self) -> None:
+        if self.worker is not None:
+            self.worker.stop(timeout_s=2.0)
+        self.stop_requested.set()
+        if self._hb_thread is not None:
+            self._hb_thread.join(timeout=2.0)
+        if self.conn is not None:
+            self.conn.close()
+        if self.options.summary_path is not None:
+            self.options.summary_path.write_text(json.dumps(self.summary(), indent=1))
+        log.info("event=stopped %s", " ".join(f"{k}={v}" for k, v in self._counts().items()))
+
+    # -- reporting ----------------------------------------------------------------------------
+
+    def _counts(self) -> dict:
+        c = asdict(self.counters)
+        c.pop("cycle_ms")
+        return c
+
+    def summary(self) -> dict:
+        """Counters and cycle times (ms) of the session, for --summary and the replay."""
+        ms = np.array(self.counters.cycle_ms, dtype=float)
+        stats = self.worker.stats if self.worker is not None else None
+        out = self._counts()
+        out.update({
+            "budget_ms": self.config.cycle.budget_ms,
+            "cycle_ms": ({"p50": float(np.percentile(ms, 50)), "p99": float(np.percentile(ms, 99)),
+                          "max": float(ms.max()), "count": int(ms.size)} if ms.size
+                         else {"p50": None, "p99": None, "max": None, "count": 0}),
+            "over_budget_cycles": stats.over_budget if stats else 0,
+            "planner_errors": stats.errors if stats else 0,
+            "bank_limit_deg": self.bank_limit_deg,
+            "link": asdict(self.conn.stats) if self.conn is not None else None,
+            "threat_store": self._store_stats(),
+            "goal_reached": self.goal_reached,
+            "events": self.events,
+        })
+        return out
+
+    def _store_stats(self) -> dict | None:
+        if self.store is None:
+            return None
+        s = self.store.stats
+        return {"accepted": s.accepted, "rejected": s.rejected_total,
+                "rejected_by_reason": {k.value if hasattr(k, "value") else str(k): v
+                                       for k, v in s.rejected.items()},
+                "picture_id": self.store.picture_id}
+
+    def _event(self, kind: str, **fields) -> None:
+        """Record an event at the vehicle's time (time_boot_ms), for the summary."""
+        self.events.append({"t_vehicle_s": self.vehicle.time_boot_ms / 1000.0, "event": kind,
+                            **fields})
+
+    def _say(self, text: str, severity: int = MavSeverity.INFO) -> None:
+        self.status.offer(text, severity, self.clock())
+
+    def _send(self, msg: Message) -> None:
+        try:
+            self.conn.send(msg)
+        except (LinkError, OSError) as exc:
+            log.warning("event=send_failed type=%s error=%r", type(msg).__name__, str(exc))
+
+    # -- link ---------------------------------------------------------------------------------
+
+    def _heartbeats(self) -> None:
+        """1 Hz HEARTBEAT until stopped; the first one at once (a udpin peer learns us)."""
+        while True:
+            try:
+                self.conn.send_heartbeat(type=MavType.ONBOARD_CONTROLLER)
+            except (LinkError, OSError) as exc:
+                log.warning("event=heartbeat_failed error=%r", str(exc))
+            if self.stop_requested.wait(1.0):
+                return
+
+    def _pump(self, timeout_s: float) -> None:
+        """Receive and dispatch what arrives within ``timeout_s`` (then all that is queued)."""
+        try:
+            first = self.conn.recv(timeout_s)
+        except LinkTimeout:
+            return
+        for msg in [first, *self.conn.poll()]:
+            self._dispatch(msg)
+
+    def _dispatch(self, msg: Message) -> None:
+        now = self.clock()
+        if isinstance(msg, ThreatReport):
+            self._ingest(msg, now)
+            return
+        self.vehicle.update(msg, now)
+
+    def _ingest(self, report: ThreatReport, now: float) -> None:
+        if self.store is None:
+            return  # not started: the sender repeats known threats
+        res = self.store.ingest(report, now)
+        if res.accepted:
+            self.counters.reports_accepted += 1
+            if res.change is not None and res.change.value != "unchanged":
+                log.info("event=threat change=%s id=%s picture=%d", res.change.value,
+                         res.radar_id, res.picture_id)
+                self._event("threat_" + res.change.value, radar_id=res.radar_id,
+                            picture_id=res.picture_id)
+        else:
+            self.counters.reports_rejected += 1
+            log.warning("event=threat_rejected reason=%s detail=%r", res.reason.value,
+                        res.detail)
+            self._say(f"THREAT rejected: {res.reason.value}", MavSeverity.WARNING)
+
+    def _wait_messages(self, until_s: float, want) -> Message | None:
+        """Dispatch everything until ``want(msg)`` holds (returned) or ``until_s`` passes."""
+        while self.clock() < until_s and not self.stop_requested.is_set():
+            try:
+                msg = self.conn.recv(min(0.1, max(until_s - self.clock(), 0.0)))
+            except LinkTimeout:
+                continue
+            self._dispatch(msg)
+            if want(msg):
+                return msg
+        return None
+
+    # -- start-up steps -----------------------------------------------------------------------
+
+    def _wait_for_vehicle(self) -> None:
+        deadline = self.clock() + self.options.vehicle_timeout_s
+        got = self._wait_messages(deadline, lambda m: self.vehicle.last_heartbeat_s is not None
+                                  and self.vehicle.is_vehicle(m))
+        if got is None:
+            raise StartupError(f"no HEARTBEAT from the vehicle {self.vehicle.sysid}/"
+                               f"{self.vehicle.compid} within {self.options.vehicle_timeout_s} s")
+        self._was_alive = True
+        log.info("event=vehicle_found autopilot=%s flavour=%s", self.vehicle.autopilot,
+                 self.vehicle.flavour)
+
+    def _home_origin(self):
+        """The vehicle's home position as the local frame's origin (MAV_CMD_REQUEST_MESSAGE)."""
+        from ..scenario import Origin
+
+        for _ in range(5):
+            self._send(CommandLong(target_system=self.vehicle.sysid,
+                                   target_component=self.vehicle.compid,
+                                   command=MavCmd.REQUEST_MESSAGE, param1=242))
+            got = self._wait_messages(self.clock() + 1.0,
+                                      lambda m: isinstance(m, HomePosition))
+            if got is not None:
+                log.info("event=origin_from_home lat=%.7f lon=%.7f alt=%.1f", got.lat_deg,
+                         got.lon_deg, got.alt_m)
+                return Origin(got.lat_deg, got.lon_deg, got.alt_m)
+        raise StartupError("no origin in the configuration and no HOME_POSITION from the "
+                           "vehicle")
+
+    def _read_param(self, name: str) -> float | None:
+        for _ in range(3):
+            self._send(ParamRequestRead(target_system=self.vehicle.sysid,
+                                        target_component=self.vehicle.compid, param_id=name))
+            got = self._wait_messages(self.clock() + 1.0, lambda m: isinstance(m, ParamValue)
+                                      and m.param_id == name)
+            if got is not None:
+                return float(got.param_value)
+        return None
+
+    def _check_bank_limit(self) -> None:
+        """Read the autopilot's bank limit; report a mismatch; set it if the policy allows."""
+        ours = self.config.limits.max_roll_deg
+        names = BANK_PARAMS.get(self.vehicle.flavour, BANK_PARAMS["ardupilot"])
+        configured = self.config.bank_limit.param
+        names = tuple(sorted(names, key=lambda n: n[0] != configured))
+        for name, scale in names:
+            value = self._read_param(name)
+            if value is None:
+                continue
+            self.bank_limit_deg = value * scale
+            log.info("event=bank_limit param=%s deg=%.1f planned=%.1f", name,
+                     self.bank_limit_deg, ours)
+            if abs(self.bank_limit_deg - ours) < 0.5:
+                return
+            if self.config.bank_limit.policy == "set":
+                self._send(ParamSet(target_system=self.vehicle.sysid,
+                                    target_component=self.vehicle.compid, param_id=name,
+                                    param_value=ours / scale))
+                got = self._wait_messages(self.clock() + 2.0, lambda m, n=name: isinstance(
+                    m, ParamValue) and m.param_id == n)
+                if got is not None and abs(got.param_value * scale - ours) < 0.5:
+                    self.bank_limit_deg = ours
+                    self._say(f"{name} set to {ours:g}", MavSeverity.NOTICE)
+                    return
+            higher = self.bank_limit_deg > ours
+            self._say(f"{name} {self.bank_limit_deg:g} {'>' if higher else '<'} planned "
+                      f"{ours:g} deg", MavSeverity.WARNING)
+            return
+        self._say("bank limit parameter not readable", MavSeverity.WARNING)
+
+    def _mission_client(self) -> MissionClient:
+        return MissionClient(self.conn, target_system=self.vehicle.sysid,
+                             target_component=self.vehicle.compid,
+                             timeouts=self.options.mission_timeouts)
+
+    @property
+    def _home_first(self) -> bool:
+        return self.vehicle.flavour == "ardupilot"
+
+    def _load_vehicle_mission(self) -> None:
+        try:
+            items = self._mission_client().download()
+        except MissionError as exc:
+            log.warning("event=mission_download_failed error=%r", str(exc))
+            self._say("mission download failed", MavSeverity.WARNING)
+            return
+        self.mission = mission_from_items(items, self.origin, self._home_first)
+        log.info("event=mission_found items=%d waypoints=%d", len(items),
+                 len(self.mission.waypoints_km))
+
+    def _resolve_goal(self) -> None:
+        from ..geo import geodetic_to_enu_km
+
+        if self.options.goal_lla is not None:
+            x, y, z = geodetic_to_enu_km(*self.options.goal_lla, self.origin)
+            goal = GoalConfig(x, y, z)
+        elif self.config.goal is not None:
+            return
+        elif self.mission is not None and self.mission.goal_km is not None:
+            x, y, z = (float(v) for v in self.mission.goal_km)
+            goal = GoalConfig(x, y, z)
+        else:
+            self._say("no goal: waiting", MavSeverity.WARNING)
+            return
+        if not self.config.region.contains(np.array(goal.xyz_km))[0]:
+            raise StartupError(f"goal {np.round(goal.xyz_km, 3).tolist()} km is outside the "
+                               f"region {self.config.region.describe()}")
+        self.config = replace(self.config, goal=goal)
+        log.info("event=goal x_km=%.3f y_km=%.3f z_km=%.3f", *goal.xyz_km)
+
+    # -- the cycle ----------------------------------------------------------------------------
+
+    def _cycle(self, now: float) -> None:
+        self.counters.cycles += 1
+        if not self.vehicle.alive(now):
+            if self._was_alive:
+                self.counters.vehicle_lost += 1
+                log.warning("event=vehicle_lost")
+                self._was_alive = False
+            self.counters.holds += 1
+            self._say("vehicle lost: holding", MavSeverity.WARNING)
+            return
+        if not self._was_alive:
+            log.info("event=vehicle_back")
+            self._was_alive = True
+        if self.config.goal is None or not self.vehicle.has_position:
+            return
+        if self.mission is None or self.mission_dirty:
+            self._load_vehicle_mission()
+            self.mission_dirty = self.mission is None
+        self._collect(now)
+        if self._at_goal():
+            return
+        self._submit(now)
+
+    def _at_goal(self) -> bool:
+        """The vehicle reached the mission's last waypoint, at the goal: nothing left to plan."""
+        if self.goal_reached:
+            return True
+        m = self.mission
+        if (m is None or self.mission_dirty or not len(m.waypoints_km)
+                or self.vehicle.reached_seq != m.first_seq + len(m.waypoints_km) - 1):
+            return False
+        if (np.linalg.norm(m.waypoints_km[-1] - np.array(self.config.goal.xyz_km))
+                > self.config.goal.radius_km):
+            return False
+        self.goal_reached = True
+        log.info("event=goal_reached")
+        self._event("goal_reached")
+        self._say("GOAL reached: planning stopped", MavSeverity.INFO)
+        return True
+
+    def _problem(self, now: float):
+        speed = self.config.limits.speed_m_s
+        # the swap takes effect about one cycle from now (planning, then upload)
+        start = self.vehicle.predicted_km(self.origin, now, self.config.cycle.period_s, speed)
+        start = np.clip(start, self.config.region.lo, self.config.region.hi)
+        picture = self.store.snapshot()
+        return problem_for(self.config, picture, start, self.vehicle.course_rad(), now)
+
+    def _submit(self, now: float) -> None:
+        try:
+            problem = self._problem(now)
+        except ValueError as exc:
+            log.warning("event=no_problem error=%r", str(exc))
+            return
+        self.worker.submit(PlanRequest.of(problem, request_s=now, cycle=self.counters.cycles))
+        self.counters.plans_submitted += 1
+
+    def _collect(self, now: float) -> None:
+        outcome = self.worker.poll()
+        if outcome is None:
+            return
+        self.counters.cycle_ms.append(outcome.elapsed_s * 1000.0)
+        verdict = judge(outcome, self.store.picture_id, now, self.config.cycle.period_s * 1.5)
+        if outcome.over_budget:
+            self._say(f"PLAN over budget {outcome.elapsed_s * 1000:.0f} ms", MavSeverity.NOTICE)
+        if verdict is Verdict.APPROXIMATE:
+            self.counters.plans_approximate += 1
+            return
+        if verdict in (Verdict.STALE_PICTURE, Verdict.TOO_OLD):
+            self.counters.plans_stale += 1
+            return
+        if verdict is Verdict.FAILED:
+            self.counters.plans_failed += 1
+            status = outcome.result.status if outcome.result is not None else None
+            detail = outcome.error or (status.value if status else "")
+            log.warning("event=plan_failed detail=%r", detail)
+            if status is PlannerStatus.INFEASIBLE:
+                self._say("no feasible route: keeping mission", MavSeverity.WARNING)
+            else:
+                self._say(f"PLAN failed: {detail}"[:50], MavSeverity.WARNING)
+            return
+        self.counters.plans_usable += 1
+        self._consider(outcome, now)
+
+    def _consider(self, outcome, now: float) -> None:
+        result = outcome.result
+        problem = outcome.request.problem
+        current = (None if self.mission is None or self.mission_dirty
+                   else self.mission.remaining_km(self.vehicle.mission_seq))
+        a = assess(current, result, problem, self.config.decision)
+        if problem.picture_id != self._picture_planned:
+            self._picture_planned = problem.picture_id
+            self.counters.replans += 1
+            self._event("replan", picture_id=problem.picture_id,
+                        planning_ms=round(outcome.elapsed_s * 1000.0, 2))
+        if not a.upload:
+            if a.reason.value in ("candidate_breaks_limits", "candidate_unsafe",
+                                  "candidate_bad_route", "candidate_not_at_goal"):
+                self.counters.candidates_rejected += 1
+                log.info("event=candidate_kept_out reason=%s detail=%r", a.reason.value,
+                         a.detail)
+            return
+        if not self._swap_window_open():
+            self.counters.uploads_postponed += 1
+            return
+        self._swap(result.waypoints_km, a.reason.value)
+
+    def _swap_window_open(self) -> bool:
+        """The vehicle is well short of its current target (ArduPilot writes in place)."""
+        if self.mission is None or self.mission_dirty or self.vehicle.mission_seq is None:
+            return True
+        i = self.vehicle.mission_seq - self.mission.first_seq
+        if not 0 <= i < len(self.mission.waypoints_km):
+            return True
+        here = self.vehicle.local_km(self.origin)
+        left_km = float(np.linalg.norm((self.mission.waypoints_km[i] - here)[:2]))
+        need_km = self.config.limits.speed_m_s * self.options.swap_margin_s / 1000.0
+        return left_km > need_km
+
+    def _swap(self, route_km, reason: str) -> None:
+        home = self.vehicle.home
+        home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
+        new = build_mission(route_km, self.origin, self._home_first, home_lla,
+                            self.vehicle.sysid, self.vehicle.compid)
+        t0 = self.clock()
+        try:
+            swap_mission(self._mission_client(), new, new.first_seq,
+                         self.options.mission_timeouts, skip_seq0=self._home_first)
+        except SwapError as exc:
+            self.counters.uploads_failed += 1
+            self.mission_dirty = True
+            log.warning("event=upload_failed step=%s detail=%r", exc.step, exc.detail)
+            self._event("upload_failed", step=exc.step, detail=exc.detail)
+            self._say(f"UPLOAD failed at {exc.step}: retrying", MavSeverity.ERROR)
+            return
+        self.mission = new
+        self.mission_dirty = False
+        self.vehicle.mission_seq = new.first_seq
+        self.counters.uploads_ok += 1
+        log.info("event=upload_ok reason=%s waypoints=%d seconds=%.3f", reason,
+                 len(new.waypoints_km), self.clock() - t0)
+        self._event("upload_ok", reason=reason, picture_id=self.store.picture_id,
+                    waypoints=len(new.waypoints_km))
+        self._say(f"NEW ROUTE {len(new.waypoints_km)} wp ({reason})", MavSeverity.INFO)
+        self._record_mission(route_km)
+
+    def _record_mission(self, route_km) -> None:
+        d = self.config.logs.missions_dir
+        if d is None:
+            return
+        from ..mission.export import export_mission
+
+        path = Path(d) / f"mission-{self.counters.uploads_ok:04d}.waypoints"
+        try:
+            export_mission(path, np.asarray(route_km)[1:], origin=self.origin, threats=())
+        except (OSError, ValueError) as exc:
+            log.warning("event=mission_record_failed path=%s error=%r", path, str(exc))
+
