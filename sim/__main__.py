@@ -25,6 +25,9 @@ def _parser() -> argparse.ArgumentParser:
                         help="UNIX time of sim t = 0; give the same to every sim process")
         sp.add_argument("--duration", type=float, default=None,
                         help="stop after this many sim seconds (default: run until stopped)")
+        sp.add_argument("--signing-key", default=None, metavar="FILE",
+                        help="MAVLink 2 signing key file (32 bytes or 64 hex): sign every "
+                             "link and accept only frames signed with it")
         sp.add_argument("-v", "--verbose", action="count", default=0)
 
     v = sub.add_parser("vehicle", help="the SITL fixed-wing speaking MAVLink")
@@ -41,6 +44,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="waypoints of the straight initial mission (default 4)")
     v.add_argument("--mission-file", default=None,
                    help="pre-load a QGC WPL 110 mission file (items as in the file)")
+    v.add_argument("--mission-log", default=None, metavar="FILE",
+                   help="append every accepted mission to FILE (JSON lines: sim time, items)")
 
     t = sub.add_parser("threats", help="send a scenario's threats as THREAT_REPORT")
     common(t)
@@ -55,6 +60,13 @@ def _parser() -> argparse.ArgumentParser:
                    help="restate every threat every this many sim seconds (default 10)")
     t.add_argument("--known-repeats", type=int, default=None,
                    help="restatements after the first report (default: unlimited)")
+    r = sub.add_parser("relay", help="a lossy UDP relay on 127.0.0.1 (tests of bad links)")
+    r.add_argument("--listen", type=int, required=True, help="port the vehicle sends to")
+    r.add_argument("--to", type=int, required=True, help="port of the peer (daemon) to reach")
+    r.add_argument("--loss", type=float, default=0.2,
+                   help="share of datagrams dropped, and of those duplicated and reordered")
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("-v", "--verbose", action="count", default=0)
     return p
 
 
@@ -62,11 +74,26 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if args.command == "relay":
+        from sim.relay import run_relay
+
+        return run_relay(args.listen, args.to, args.loss, args.seed)
     try:
         scenario = load_scenario(args.scenario)
     except (ScenarioError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    signing = None
+    if args.signing_key:
+        from stealth_onboard.link.errors import KeyFileError
+        from stealth_onboard.link.signing import SigningConfig
+
+        try:
+            signing = SigningConfig.from_key_file(args.signing_key,
+                                                  link_id=2 if args.command == "vehicle" else 3)
+        except KeyFileError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
     if args.command == "vehicle":
         from sim.autopilot import VehicleConfig, read_wpl_items, run_vehicle, straight_mission
 
@@ -80,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
             config = VehicleConfig(scenario=scenario, connect=tuple(args.connect),
                                    speedup=args.speedup, flavour=flavour, system_id=args.sysid,
                                    component_id=args.compid, t0_unix=args.t0_unix,
-                                   initial_mission=tuple(items), duration_s=args.duration)
+                                   initial_mission=tuple(items), duration_s=args.duration,
+                                   mission_log=args.mission_log, signing=signing)
         except (ValueError, OSError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -91,7 +119,7 @@ def main(argv: list[str] | None = None) -> int:
                            speedup=args.speedup, t0_unix=args.t0_unix, system_id=args.sysid,
                            component_id=args.compid, vehicle_system_id=args.vehicle_sysid,
                            known_period_s=args.known_period, known_repeats=args.known_repeats,
-                           duration_s=args.duration)
+                           duration_s=args.duration, signing=signing)
     return run_emitter(config)
 
 

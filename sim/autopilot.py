@@ -24,6 +24,7 @@ treated as relative (the sim has no terrain).
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 import signal
@@ -279,6 +280,8 @@ class SimAutopilot:
                                     flavour=self.flavour, home=home_item(scenario),
                                     on_mission=self._on_mission, on_current=self._on_current)
         self._last_current_sent: int | None = None
+        #: called with (sim time, items) whenever a whole MISSION upload is accepted
+        self.on_accepted: Callable[[float, tuple], None] | None = None
         self.statustext(f"SIM {self.flavour.value} fixed-wing ready, x{clock.speedup:g}")
 
     # -- public API ----------------------------------------------------------------------
@@ -420,6 +423,8 @@ class SimAutopilot:
     def _on_mission(self, mission_type, items) -> None:
         if mission_type != MavMissionType.MISSION:
             return
+        if self.on_accepted is not None:
+            self.on_accepted(self.clock.now(), tuple(items))
         nav = self._nav_items(items)
         self.statustext(f"Mission accepted: {len(items)} items, {len(nav)} nav")
         if not nav:
@@ -697,6 +702,8 @@ class VehicleConfig:
     initial_mission: tuple[MissionItemInt, ...] = ()
     duration_s: float | None = None  # sim seconds to run, None: until stopped
     idle_wall_s: float = 0.002  # the loop's sleep between passes, wall seconds
+    mission_log: str | None = None  # JSON lines: every accepted mission (sim time, items)
+    signing: object | None = None  # link.signing.SigningConfig: every link signed
 
     def __post_init__(self) -> None:
         if not self.connect:
@@ -718,10 +725,20 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
     clock = SimClock(config.speedup, config.t0_unix)
     ap = SimAutopilot(config.scenario, flavour=config.flavour, system_id=config.system_id,
                       component_id=config.component_id, clock=clock)
+    mission_log = open(config.mission_log, "a") if config.mission_log else None  # noqa: SIM115
+    if mission_log is not None:
+        def log_mission(t_s: float, items: tuple) -> None:
+            mission_log.write(json.dumps({"t_s": t_s, "items": [
+                [int(i.seq), int(i.command), int(i.frame), float(i.lat_deg), float(i.lon_deg),
+                 float(i.alt_m)] for i in items]}) + "\n")
+            mission_log.flush()
+
+        ap.on_accepted = log_mission
     if config.initial_mission:
         ap.preload(config.initial_mission)
     conns = [Connection(url, source_system=config.system_id,
-                        source_component=config.component_id) for url in config.connect]
+                        source_component=config.component_id, signing=config.signing)
+             for url in config.connect]
     log.info("vehicle sysid %d %s on %s, x%g, t0_unix %.3f", config.system_id,
              config.flavour.value, ", ".join(config.connect), config.speedup, clock.t0_unix)
 
@@ -756,4 +773,6 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
     finally:
         for c in conns:
             c.close()
+        if mission_log is not None:
+            mission_log.close()
     return 0

@@ -155,6 +155,7 @@ class EmitterConfig:
     known_period_s: float = 10.0
     known_repeats: int | None = None
     duration_s: float | None = None
+    signing: object | None = None  # link.signing.SigningConfig: sign every report
 
 
 def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> int:
@@ -171,11 +172,11 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                             known_period_s=config.known_period_s,
                             known_repeats=config.known_repeats)
     out = Connection(config.connect, source_system=config.system_id,
-                     source_component=config.component_id)
+                     source_component=config.component_id, signing=config.signing)
     links = [out]
     if config.vehicle is not None:
         links.append(Connection(config.vehicle, source_system=config.system_id,
-                                source_component=config.component_id))
+                                source_component=config.component_id, signing=config.signing))
     beats = [HeartbeatSender(c, period_s=1.0) for c in links]
     for b in beats:
         b.update(type=MavType.GENERIC, autopilot=MavAutopilot.INVALID,

@@ -1,0 +1,342 @@
+"""SITL replay of a scenario: the vehicle, the threat emitter and the daemon as separate
+processes talking MAVLink over 127.0.0.1, flown to the goal and reported.
+
+Topology (every port a free one on 127.0.0.1)::
+
+    vehicle --udpout--> daemon (udpin D)     <--udpout-- threat emitter
+    vehicle --udpout--> replay monitor (udpin M)       (GLOBAL_POSITION_INT, ATTITUDE, ...)
+    vehicle --udpout--> emitter's vehicle link (udpin E)  (for range triggers)
+
+Optionally a :mod:`sim.relay` sits between the vehicle and the daemon (lossy links) and the
+link is signed. The vehicle starts airborne at the scenario's start holding the operator's
+mission (a straight line from start to goal); the daemon takes its goal from that mission.
+The flown track is the monitor's GLOBAL_POSITION_INT and ATTITUDE, on the vehicle's clock.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from stealth_onboard.evaluate import evaluate_track
+from stealth_onboard.geo import geodetic_to_enu_km
+from stealth_onboard.link.errors import LinkTimeout
+from stealth_onboard.link.messages import Attitude, GlobalPositionInt, MissionItemReached
+from stealth_onboard.physics.kinematics import wrap_pi
+from stealth_onboard.physics.limits import check_track
+from stealth_onboard.physics.trajectory import Track
+from stealth_onboard.scenario import Scenario, load_scenario
+
+log = logging.getLogger(__name__)
+
+TELEMETRY_TOL_DEG = 0.01
+"""Limits are judged on float32 telemetry: within this of a limit counts as on it."""
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    speedup: float = 10.0
+    flavour: str = "ardupilot"
+    tlog: Path | None = None
+    signing_key: Path | None = None  # sign the vehicle-daemon link with this key file
+    loss: float = 0.0  # share of packets the relay drops / duplicates / reorders (each)
+    seed: int = 0
+    time_limit_factor: float = 3.0  # give up after this many straight-line flight times
+    budget_ms: float = 200.0
+    workdir: Path | None = None  # keep the processes' logs and files here
+    startup_s: float = 4.0  # wall seconds before the vehicle's clock starts
+
+
+@dataclass
+class ReplayReport:
+    scenario: str
+    reached_goal: bool
+    flown_distance_km: float
+    p_h: float
+    replans: int
+    uploads_ok: int
+    uploads_failed: int
+    cycle_ms: dict
+    budget_ms: float
+    over_budget_cycles: int
+    violations: list
+    flight_time_s: float = 0.0
+    popups: list = field(default_factory=list)  # per pop-up: trigger time, uploads after it
+    daemon_exit_code: int | None = None
+    speedup: float = 1.0
+    flavour: str = "ardupilot"
+    tlog: str | None = None
+    reports_rejected: int = 0
+    workdir: str = ""
+    track: Track | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict:
+        return {k: v for k, v in self.__dict__.items() if k != "track"}
+
+
+def _daemon_config(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path) -> Path:
+    r = sc.region
+    rcs = sc.rcs.describe()
+    rcs_block = ({"model": "ellipsoid", "a_m": rcs["a"], "b_m": rcs["b"], "c_m": rcs["c"]}
+                 if rcs["model"] == "ellipsoid" else
+                 {"model": "constant", "sigma_m2": rcs["sigma_m2"]}
+                 if rcs["model"] == "constant" else {"model": "table", "file": rcs["source"]})
+    fusion = sc.fusion.describe()
+    cfg = {
+        "link": {"url": f"udpin:127.0.0.1:{port}", "sysid": 1, "compid": 195},
+        "cycle": {"rate_hz": 1.0, "budget_ms": opts.budget_ms},
+        "vehicle": {"speed_km_h": sc.limits.speed_m_s * 3.6,
+                    "max_heading_change_deg": sc.limits.max_heading_change_deg,
+                    "max_pitch_deg": sc.limits.max_pitch_deg,
+                    "max_roll_deg": sc.limits.max_roll_deg},
+        "region": {"x_km": list(r.x_km), "y_km": list(r.y_km), "z_km": list(r.z_km)},
+        "origin": {"lat_deg": sc.origin.lat_deg, "lon_deg": sc.origin.lon_deg,
+                   "alt_m": sc.origin.alt_m},
+        "rcs": rcs_block,
+        "detection": {"scans": sc.scans, "fusion": {
+            "k0": fusion["k0"], "k0_factor": fusion["factor"], "k0_rounding": fusion["rounding"]}},
+        "bank_limit": {"policy": "set",
+                       "param": "ROLL_LIMIT_DEG" if opts.flavour == "ardupilot" else "FW_R_LIM"},
+        "logs": {"tlog": str(opts.tlog) if opts.tlog else None,
+                 "missions_dir": str(workdir / "missions")},
+    }
+    if opts.signing_key is not None:
+        cfg["link"]["signing"] = {"key_file": str(opts.signing_key), "link_id": 1}
+    (workdir / "missions").mkdir(exist_ok=True)
+    path = workdir / "daemon.yaml"
+    path.write_text(yaml.safe_dump(cfg, sort_keys=False))
+    return path
+
+
+class _Procs:
+    """Child processes, stopped (SIGTERM, then SIGKILL) in reverse order."""
+
+    def __init__(self):
+        self.items: list[tuple[str, subprocess.Popen]] = []
+
+    def start(self, name: str, argv: list[str], log_path: Path) -> subprocess.Popen:
+        fh = open(log_path, "w")  # noqa: SIM115 - closed with the process
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        p = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=env,
+                             start_new_session=True)
+        p._log_fh = fh  # type: ignore[attr-defined]
+        self.items.append((name, p))
+        return p
+
+    def stop(self, name: str, timeout_s: float = 10.0) -> int | None:
+        for n, p in self.items:
+            if n == name and p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+                try:
+                    return p.wait(timeout_s)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait(5)
+                    return None
+            if n == name:
+                return p.returncode
+        return None
+
+    def stop_all(self) -> None:
+        for name, _ in reversed(self.items):
+            self.stop(name, 5.0)
+        for _, p in self.items:
+            p._log_fh.close()  # type: ignore[attr-defined]
+
+    def dead(self) -> list[str]:
+        return [n for n, p in self.items if p.poll() is not None]
+
+
+def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
+           progress: Callable[[str], None] | None = None) -> ReplayReport:
+    """Fly ``scenario_path`` in SITL with the daemon replanning; see the module docstring."""
+    from stealth_onboard.link.mav import Connection
+    from stealth_onboard.link.signing import SigningConfig
+
+    opts = options or ReplayOptions()
+    say = progress or (lambda _msg: None)
+    sc = load_scenario(scenario_path)
+    workdir = Path(opts.workdir or tempfile.mkdtemp(prefix="stealth-replay-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    p_daemon, p_monitor, p_emit_vehicle = free_udp_port(), free_udp_port(), free_udp_port()
+    p_vehicle_side = p_daemon
+    procs = _Procs()
+    py = sys.executable
+    t0_unix = time.time() + opts.startup_s
+    straight_s = float(np.linalg.norm(np.subtract(sc.goal_km, sc.start_km))) * 1000.0 / \
+        sc.limits.speed_m_s
+    limit_s = opts.time_limit_factor * straight_s + 60.0
+    cfg_path = _daemon_config(sc, p_daemon, opts, workdir)
+    summary_path = workdir / "daemon-summary.json"
+    mission_log = workdir / "vehicle-missions.jsonl"
+    common = ["--scenario", str(scenario_path), "--speedup", f"{opts.speedup:g}",
+              "--t0-unix", f"{t0_unix:.6f}"]
+    try:
+        if opts.loss > 0:
+            p_vehicle_side = free_udp_port()
+            procs.start("relay", [py, "-m", "sim", "relay", "--listen", str(p_vehicle_side),
+                                  "--to", str(p_daemon), "--loss", f"{opts.loss:g}",
+                                  "--seed", str(opts.seed)], workdir / "relay.log")
+        signing_args = (["--signing-key", str(opts.signing_key)] if opts.signing_key else [])
+        procs.start("vehicle", [py, "-m", "sim", "vehicle", *common, "--flavour", opts.flavour,
+                                "--connect", f"udpout:127.0.0.1:{p_vehicle_side}",
+                                "--connect", f"udpout:127.0.0.1:{p_monitor}",
+                                "--connect", f"udpout:127.0.0.1:{p_emit_vehicle}",
+                                "--initial-mission", "straight", "--mission-log",
+                                str(mission_log), *signing_args], workdir / "vehicle.log")
+        procs.start("threats", [py, "-m", "sim", "threats", *common,
+                                "--connect", f"udpout:127.0.0.1:{p_daemon}",
+                                "--vehicle", f"udpin:127.0.0.1:{p_emit_vehicle}",
+                                *signing_args], workdir / "threats.log")
+        procs.start("daemon", [py, "-m", "stealth_onboard.cli", "-v", "run", "--config",
+                               str(cfg_path), "--summary", str(summary_path)],
+                    workdir / "daemon.log")
+        say(f"replay {sc.name}: x{opts.speedup:g}, {opts.flavour}, logs in {workdir}")
+        signing = (SigningConfig.from_key_file(opts.signing_key, link_id=9)
+                   if opts.signing_key else None)
+        track = _monitor(sc, Connection(f"udpin:127.0.0.1:{p_monitor}", source_system=250,
+                                        source_component=190, signing=signing),
+                         limit_s, procs, say)
+        code = procs.stop("daemon", 15.0)
+    finally:
+        procs.stop_all()
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    return _report(sc, track, summary, code, opts, workdir)
+
+
+@dataclass
+class _Flown:
+    t_s: list = field(default_factory=list)
+    xyz: list = field(default_factory=list)
+    course: list = field(default_factory=list)
+    att_t: list = field(default_factory=list)
+    roll: list = field(default_factory=list)
+    pitch: list = field(default_factory=list)
+    reached_goal: bool = False
+
+
+def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say) -> _Flown:
+    flown = _Flown()
+    goal = np.asarray(sc.goal_km)
+    last_say = time.monotonic()
+    wall_limit = time.monotonic() + limit_s + 60.0
+    try:
+        while time.monotonic() < wall_limit:
+            try:
+                msg = conn.recv(0.5)
+            except LinkTimeout:
+                if procs.dead():
+                    say(f"process ended early: {', '.join(procs.dead())}")
+                    break
+                continue
+            if msg.src_system != 1 or msg.src_component != 1:
+                continue
+            if isinstance(msg, GlobalPositionInt):
+                t = msg.time_boot_ms / 1000.0
+                if flown.t_s and t <= flown.t_s[-1]:
+                    continue
+                p = geodetic_to_enu_km(msg.lat_deg, msg.lon_deg, msg.alt_m, sc.origin)
+                flown.t_s.append(t)
+                flown.xyz.append(p)
+                flown.course.append(math.atan2(msg.vx_m_s, msg.vy_m_s))
+                dist = float(np.linalg.norm(np.asarray(p) - goal))
+                if dist <= sc.goal_radius_km:
+                    flown.reached_goal = True
+                    break
+                if t > limit_s:
+                    say(f"time limit {limit_s:.0f} s of flight reached")
+                    break
+                if time.monotonic() - last_say > 2.0:
+                    last_say = time.monotonic()
+                    say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
+                        f"{dist:5.2f} km to the goal")
+            elif isinstance(msg, Attitude):
+                flown.att_t.append(msg.time_boot_ms / 1000.0)
+                flown.roll.append(msg.roll_rad)
+                flown.pitch.append(msg.pitch_rad)
+            elif isinstance(msg, MissionItemReached):
+                pass
+    finally:
+        conn.close()
+    return flown
+
+
+def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOptions,
+            workdir: Path) -> ReplayReport:
+    t = np.asarray(flown.t_s, dtype=float)
+    xyz = np.asarray(flown.xyz, dtype=float).reshape(-1, 3)
+    violations: list = []
+    p_h, dist, track = 0.0, 0.0, None
+    if len(t) >= 2:
+        at = np.asarray(flown.att_t, dtype=float)
+        roll = np.interp(t, at, flown.roll) if len(at) else np.zeros(len(t))
+        course = np.unwrap(np.asarray(flown.course))
+        step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(step)])
+        d = np.diff(xyz, axis=0)
+        pitch = np.arctan2(d[:, 2], np.hypot(d[:, 0], d[:, 1]))
+        pitch = np.concatenate([pitch, pitch[-1:]])
+        track = Track(xyz, s, t, wrap_pi(course), pitch, roll, np.zeros(len(t), dtype=int))
+        ev = evaluate_track(sc, track)
+        p_h, dist = ev.p_h, ev.distance_km
+        # the flown track's breaches: roll and pitch from ATTITUDE (eq. 4-5), the region;
+        # heading change between fixes is a turn rate, bounded by the roll limit
+        att_pitch = np.asarray(flown.pitch) if len(at) else pitch
+        violations = [v.to_dict() for v in check_track(xyz, roll, sc.limits, sc.region,
+                                                       tol_deg=TELEMETRY_TOL_DEG)]
+        worst_pitch = float(np.degrees(np.max(np.abs(att_pitch)))) if len(att_pitch) else 0.0
+        if worst_pitch > sc.limits.max_pitch_deg + TELEMETRY_TOL_DEG:
+            violations.append({"kind": "pitch", "value": worst_pitch,
+                               "limit": sc.limits.max_pitch_deg,
+                               "message": f"pitch {worst_pitch:.1f} deg from ATTITUDE"})
+        over_roll = (np.degrees(np.abs(np.asarray(flown.roll)))
+                     > sc.limits.max_roll_deg + TELEMETRY_TOL_DEG)
+        if len(at) and over_roll.any():
+            violations.append({"kind": "roll", "value": float(np.degrees(np.max(np.abs(
+                flown.roll)))), "limit": sc.limits.max_roll_deg,
+                "message": "roll above the limit in ATTITUDE"})
+    events = summary.get("events", [])
+    trig = sc.trigger_times(t, xyz) if len(t) else np.full(len(sc.threats), math.inf)
+    popups = []
+    for j, th in enumerate(sc.threats):
+        if not th.popup:
+            continue
+        after = [e for e in events if e["event"] == "upload_ok" and e["t_vehicle_s"] >= trig[j]]
+        replans = [e for e in events if e["event"] == "replan" and e["t_vehicle_s"] >= trig[j]]
+        popups.append({"id": th.id, "trigger_s": None if math.isinf(trig[j]) else float(trig[j]),
+                       "replans_after": len(replans), "uploads_after": len(after),
+                       "first_upload_s": after[0]["t_vehicle_s"] if after else None})
+    cyc = summary.get("cycle_ms", {"p50": None, "p99": None, "max": None})
+    return ReplayReport(
+        scenario=sc.name, reached_goal=bool(flown.reached_goal), flown_distance_km=float(dist),
+        p_h=float(p_h), replans=int(summary.get("replans", 0)),
+        uploads_ok=int(summary.get("uploads_ok", 0)),
+        uploads_failed=int(summary.get("uploads_failed", 0)),
+        cycle_ms={k: cyc.get(k) for k in ("p50", "p99", "max")},
+        budget_ms=float(summary.get("budget_ms", opts.budget_ms)),
+        over_budget_cycles=int(summary.get("over_budget_cycles", 0)), violations=violations,
+        flight_time_s=float(t[-1]) if len(t) else 0.0, popups=popups, daemon_exit_code=code,
+        speedup=opts.speedup, flavour=opts.flavour,
+        tlog=str(opts.tlog) if opts.tlog else None,
+        reports_rejected=int(summary.get("reports_rejected", 0)), workdir=str(workdir),
+        track=track)
