@@ -131,6 +131,12 @@ class _HTable:
 
 
 @dataclass
+class _Priced:
+    cost: np.ndarray
+    p_max: np.ndarray
+
+
+@dataclass
 class _Lookahead:
     first: int | None  # chosen control index, _GOAL, or None when nothing is feasible
     min_total: float  # min over sequences of J + h(leaf)
@@ -296,6 +302,7 @@ class ImprovedAStar:
         self._net, self._active = problem.net, problem.active.copy()
         self._picture = problem.picture_id
         self._model = CostModel(problem)
+        self._edge_cache: dict = {}  # per picture: the look-ahead trees of successive steps
         self._peak_w = (problem.weights.peak if self.peak_weight is None
                         else float(self.peak_weight))
         self._problem = problem
@@ -443,6 +450,30 @@ class ImprovedAStar:
         t, c, L = np.meshgrid(self.turns, self.climbs, np.asarray(lengths), indexing="ij")
         return t.ravel(), c.ravel(), L.ravel()
 
+    def _edges(self, p0, p1, course_in, n_samples):
+        """(cost, p_max) of edges, each priced once per picture by ``CostModel.edges``: the
+        look-ahead from the next state re-walks most of this state's tree (same start, course
+        and end of an edge give the same eq. 18 cost), so the cache saves most P_Net calls."""
+        q = np.round(np.column_stack([p0, course_in, p1]) * 1e7).astype(np.int64)
+        keys = [r.tobytes() for r in q]
+        cache = self._edge_cache.setdefault(n_samples, {})
+        got = [cache.get(k) for k in keys]
+        miss = [i for i, g in enumerate(got) if g is None]
+        cost = np.empty(len(keys))
+        p_max = np.empty(len(keys))
+        if len(miss) < len(keys):
+            hit = np.array([g for g in got if g is not None])
+            hm = np.array([g is not None for g in got])
+            cost[hm], p_max[hm] = hit[:, 0], hit[:, 1]
+        if miss:
+            m = np.asarray(miss)
+            e = self._model.edges(np.asarray(p0)[m], np.asarray(p1)[m],
+                                  np.asarray(course_in)[m], n_samples=n_samples)
+            cost[m], p_max[m] = e.cost, e.p_max
+            for i, c, pm in zip(m.tolist(), e.cost.tolist(), e.p_max.tolist(), strict=True):
+                cache[keys[i]] = (c, pm)
+        return _Priced(cost, p_max)
+
     def _lookahead(self, root: _Node) -> _Lookahead:
         la = self._lookahead_once(root, self.beam_width)
         if la.first is None and self.beam_width is not None:
@@ -494,7 +525,7 @@ class ImprovedAStar:
                 gok[0] = s_leg[0] > 0 and abs(g[0, 2]) <= tan_beta * s_leg[0] + 1e-9
             if gok.any():
                 idx = np.flatnonzero(gok)
-                e = model.edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx])
+                e = self._edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx], None)
                 n_edges += len(idx)
                 tot = J[idx] + e.cost
                 pk = np.maximum(Pk[idx], e.p_max)
@@ -515,12 +546,17 @@ class ImprovedAStar:
             crs = C[par] + tt
             z0 = P[par, 2]
             glide = np.clip(goal[2] - z0, -ll * math.tan(self.glide), ll * math.tan(self.glide))
-            dz = glide + cc
+            z1 = z0 + glide + cc
+            # a climb saturates at the altitude band (so the band's edge is reachable from any
+            # altitude); one that the band cancels altogether duplicates another control
+            z1c = np.clip(z1, region.lo[2], region.hi[2])
+            dup = (cc != 0.0) & (np.abs(z1c - (z0 + glide)) < 1e-9)
+            dz = z1c - z0
             Q = np.column_stack([P[par, 0] + ll * np.cos(crs), P[par, 1] + ll * np.sin(crs),
-                                 z0 + dz])
+                                 z1c])
             flown = crs.copy()
             room = ll.copy()  # the straight part of the new leg a later turn may use
-            ok = (region.contains(Q)
+            ok = (region.contains(Q) & ~dup
                   & _turn_ok(tt, crs - Cf[par], Lp[par], ll, r_min, phi_max)
                   & (np.abs(dz) <= tan_beta * ll + 1e-9))
             if depth == 1 and at_start:
@@ -534,7 +570,7 @@ class ImprovedAStar:
             idx = np.flatnonzero(ok)
             par, Q, crs, ll, cid = par[idx], Q[idx], crs[idx], ll[idx], cid[idx]
             flown, room = flown[idx], room[idx]
-            e = model.edges(P[par], Q, C[par], n_samples=model.samples_for(float(ll.max())))
+            e = self._edges(P[par], Q, C[par], model.samples_for(float(ll.max())))
             ec = e.cost
             n_edges += len(idx)
             Jc = J[par] + ec
