@@ -49,7 +49,7 @@ reports:                             # a THREAT_REPORT outside these is rejected
 
 bank_limit:
   policy: report                     # report a mismatch (STATUSTEXT) | set the autopilot's
-  param: ROLL_LIMIT_DEG              # LIM_ROLL_CD on older ArduPilot Plane
+  param: ROLL_LIMIT_DEG              # LIM_ROLL_CD on older ArduPilot Plane, FW_R_LIM on PX4
 
 decision:
   unsafe_p_net: 0.4                  # replace the flown mission when its peak P_net is above

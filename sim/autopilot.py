@@ -642,6 +642,10 @@ class SimAutopilot:
         """The HEARTBEAT describing the vehicle now."""
         return self._heartbeat()
 
+    def position_report(self) -> list[Message]:
+        """GLOBAL_POSITION_INT and ATTITUDE now (sent while frozen before sim t = 0)."""
+        return [self._global_position(), self._attitude()]
+
     def _heartbeat(self) -> Heartbeat:
         return Heartbeat(type=MavType.FIXED_WING,
                          autopilot=MavAutopilot.ARDUPILOTMEGA
@@ -760,9 +764,10 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
             now = clock.now()
             if now < 0.0:
                 # Before sim t = 0 (a future --t0-unix): frozen at the start state; answers
-                # every request and beats at 1 Hz wall time, streams no telemetry yet.
+                # every request, and sends its heartbeat and where it is at 1 Hz wall time
+                # (a companion can plan before the clock starts).
                 if time.monotonic() >= next_beat:
-                    send([(None, ap.heartbeat())])
+                    send([(None, m) for m in (ap.heartbeat(), *ap.position_report())])
                     next_beat = time.monotonic() + 1.0
             else:
                 send(ap.advance_to(now))

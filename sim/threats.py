@@ -198,8 +198,10 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                 time.sleep(0.01)
                 continue
             now = clock.now()
-            if now >= 0:
-                for r in emitter.due(now):
+            # Known threats are known before the mission starts: sent at once, before sim
+            # t = 0 too (as at t = 0); pop-ups only from their triggers on.
+            if now >= 0 or not follow:
+                for r in emitter.due(max(now, 0.0)):
                     log.info("THREAT_REPORT %s id %d seq %d kind %s", r.name, r.threat_id,
                              r.seq, r.kind.name)
                     out.send(r)

@@ -63,7 +63,7 @@ ConfigError = FieldError
 BANK_LIMIT_POLICIES = ("report", "set")
 #: Autopilot bank-limit parameters we know the unit of: name -> (unit, factor to degrees).
 BANK_LIMIT_PARAMS: Mapping[str, tuple[str, float]] = MappingProxyType(
-    {"ROLL_LIMIT_DEG": ("deg", 1.0), "LIM_ROLL_CD": ("cdeg", 0.01)})
+    {"ROLL_LIMIT_DEG": ("deg", 1.0), "LIM_ROLL_CD": ("cdeg", 0.01), "FW_R_LIM": ("deg", 1.0)})
 SEQ_SCOPES = ("threat", "sender")
 
 _URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
@@ -163,7 +163,7 @@ class BankLimitConfig:
     """What to do when the autopilot's bank limit differs from ``vehicle.max_roll_deg``."""
 
     policy: str = "report"  # report: STATUSTEXT warning only; set: PARAM_SET it to ours
-    param: str = "ROLL_LIMIT_DEG"  # ROLL_LIMIT_DEG (deg) or LIM_ROLL_CD (cdeg, older Plane)
+    param: str = "ROLL_LIMIT_DEG"  # ROLL_LIMIT_DEG, LIM_ROLL_CD (cdeg, older Plane), FW_R_LIM
 
 
 @dataclass(frozen=True, slots=True)

@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..config import DaemonConfig, GoalConfig
+from ..config import BANK_LIMIT_PARAMS, DaemonConfig, GoalConfig
 from ..link.errors import LinkError, LinkTimeout
 from ..link.mav import Connection
 from ..link.messages import (
@@ -56,9 +56,8 @@ from .vehicle import VehicleView
 
 log = logging.getLogger(__name__)
 
-#: the bank-limit parameter of each autopilot family: (name, scale to degrees)
-BANK_PARAMS = {"ardupilot": (("ROLL_LIMIT_DEG", 1.0), ("LIM_ROLL_CD", 0.01)),
-               "px4": (("FW_R_LIM", 1.0),)}
+#: the bank-limit parameters of each autopilot family, newest first (units: BANK_LIMIT_PARAMS)
+BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
 
 
 class StartupError(Exception):
@@ -126,6 +125,10 @@ class Daemon:
         self._was_alive = False
         self._started_s = clock()
         self.goal_reached = False
+        # where an unfinished (best-so-far) plan started: planning resumes from the same
+        # state next cycle while the vehicle has not reached it, so a route too long for one
+        # budget completes over a few cycles: (start_km, course_rad, picture_id)
+        self._anchor: tuple[np.ndarray, float, int] | None = None
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -347,10 +350,11 @@ class Daemon:
     def _check_bank_limit(self) -> None:
         """Read the autopilot's bank limit; report a mismatch; set it if the policy allows."""
         ours = self.config.limits.max_roll_deg
-        names = BANK_PARAMS.get(self.vehicle.flavour, BANK_PARAMS["ardupilot"])
+        family = BANK_PARAMS.get(self.vehicle.flavour, BANK_PARAMS["ardupilot"])
         configured = self.config.bank_limit.param
-        names = tuple(sorted(names, key=lambda n: n[0] != configured))
-        for name, scale in names:
+        names = (configured, *(n for n in family if n != configured))
+        for name in names:
+            scale = BANK_LIMIT_PARAMS[name][1]
             value = self._read_param(name)
             if value is None:
                 continue
@@ -459,11 +463,28 @@ class Daemon:
 
     def _problem(self, now: float):
         speed = self.config.limits.speed_m_s
-        # the swap takes effect about one cycle from now (planning, then upload)
-        start = self.vehicle.predicted_km(self.origin, now, self.config.cycle.period_s, speed)
-        start = np.clip(start, self.config.region.lo, self.config.region.hi)
         picture = self.store.snapshot()
-        return problem_for(self.config, picture, start, self.vehicle.course_rad(), now)
+        anchor = self._anchor
+        if anchor is not None and anchor[2] == picture.picture_id and self._ahead(anchor[0]):
+            start, course = anchor[0], anchor[1]
+        else:
+            # the swap takes effect about one cycle from now (planning, then upload); when the
+            # last plan was unfinished, two cycles, to leave it room to finish from there
+            ahead = self.config.cycle.period_s * (1 if anchor is None else 2)
+            start = self.vehicle.predicted_km(self.origin, now, ahead, speed)
+            start = np.clip(start, self.config.region.lo, self.config.region.hi)
+            course = self.vehicle.course_rad()
+        return problem_for(self.config, picture, start, course, now)
+
+    def _ahead(self, point_km) -> bool:
+        """``point_km`` lies ahead of the vehicle by more than it flies in one more cycle of
+        planning plus the swap margin (vehicle seconds)."""
+        here = self.vehicle.local_km(self.origin)
+        c = self.vehicle.course_rad()
+        along = float(np.dot((np.asarray(point_km) - here)[:2], [math.cos(c), math.sin(c)]))
+        vehicle_s = (self.options.swap_margin_s
+                     + self.config.cycle.period_s * self.vehicle.time_scale)
+        return along > self.config.limits.speed_m_s * vehicle_s / 1000.0
 
     def _submit(self, now: float) -> None:
         try:
@@ -484,7 +505,10 @@ class Daemon:
             self._say(f"PLAN over budget {outcome.elapsed_s * 1000:.0f} ms", MavSeverity.NOTICE)
         if verdict is Verdict.APPROXIMATE:
             self.counters.plans_approximate += 1
+            p = outcome.request.problem
+            self._anchor = (np.array(p.start_km), float(p.start_course_rad), p.picture_id)
             return
+        self._anchor = None
         if verdict in (Verdict.STALE_PICTURE, Verdict.TOO_OLD):
             self.counters.plans_stale += 1
             return
