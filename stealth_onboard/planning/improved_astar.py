@@ -3,10 +3,18 @@
 From the vehicle's state the planner runs *trials*: at each step it enumerates control sequences
 of N steps (course change, climb) that respect eq. 3-5, prices them with J(k) of eq. 18
 (:meth:`CostModel.edges`, one vectorised call per look-ahead depth), picks the sequence with the
-lowest f = omega h(leaf) + (1 - omega) J (eq. 20), applies its first control (receding horizon),
-and learns h(n) <- max(h(n), min(J + h(leaf))) (Table 3, line 8). Sequences may end early with a
-*goal leg* straight onto ``goal_km`` when that leg is flyable: this is the search closure, so
-the route always ends exactly at the goal with a turn the vehicle can fly.
+lowest f = omega h(leaf) + (1 - omega) J (eq. 20; the improved variant adds a peak term),
+applies its first control (receding horizon), and learns h(n) <- max(h(n), min(J + h(leaf)))
+(Table 3, line 8). Sequences may end early with a *goal leg* straight onto ``goal_km`` when
+that leg is flyable: this is the search closure, so the route always ends exactly at the goal
+with a turn the vehicle can fly.
+
+Flyability is judged as ``check_route`` judges the route and as ``sample_route`` flies it:
+from the start state (a takeover after a pop-up) the vehicle turns where it is, on an arc of
+radius r_min to the tangent of the first leg, so the first leg's straight part -- the room the
+next turn's lead must fit in -- and the course it arrives on are those of that arc, not of the
+waypoint polyline (``_start_arc``). Edges are priced once per picture (a cache keyed by the
+edge's start, course and end): the next step's look-ahead re-walks much of this one's tree.
 
 Completeness (the paper's "dead loops" remark): look-ahead sequences that leave the region or
 break a limit are infeasible; a state with no feasible continuation gets h = inf and the trial
@@ -39,19 +47,22 @@ VARIANTS = ("improved", "paper")
 _DEFAULTS = {
     "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
                   climbs_km=(0.0,), climb_depth=4, glide_deg=10.0, beam_width=None,
-                  peak_weight=0.0, peak_margin=0.0, initial_h="admissible", h_grid_km=1.0,
-                  h_grid_weight=1.0, update_children=False, short_step_km=None,
+                  peak_weight=0.0, peak_margin=0.0, deep_horizon=None, start_turn="waypoint",
+                  initial_h="admissible",
+                  h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
                   short_step_within_km=0.0, trials=1),
     "improved": dict(step_km=3.0, horizon=4, omega=0.5,
                      turns_deg=(-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0),
                      climbs_km=(-0.5, 0.0, 0.5),
                      climb_depth=1, glide_deg=0.0, peak_weight=None, peak_margin=0.1,
+                     deep_horizon=None, start_turn="flown",
                      beam_width=48, initial_h="lattice", h_grid_km=1.0, h_grid_weight=1.0,
                      update_children=True, short_step_km=None, short_step_within_km=0.0,
                      trials=1),
 }
 
 _BIN_BIAS = 1e-7  # rad: see _HTable.keys
+_ARC_SAMPLES = 6  # P_Net samples on a start turn's arc (start_turn="flown")
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
 
@@ -147,6 +158,7 @@ class _Lookahead:
     child_ok: np.ndarray  # (b,) feasible first steps with a feasible continuation
     child_backed: np.ndarray  # (b,) min over continuations of (J - first edge + h(leaf))
     edges: int
+    peak: float = 0.0  # the chosen sequence's largest edge p_max
 
 
 class ImprovedAStar:
@@ -155,26 +167,36 @@ class ImprovedAStar:
     ``variant="paper"`` is the rule as written: fixed step ``step_km``, exhaustive N-step
     look-ahead over the turn set, f = omega h + (1 - omega) k, initial h the CostModel's
     admissible heuristic, only the current state's h learned. ``variant="improved"`` (the
-    product planner) adds, as keyword options: an initial h from a coarse backward Dijkstra over
-    the threat cost field (``initial_h="grid"``, cached per picture), a beam in the look-ahead
-    (``beam_width``), learning of the root's children's h from the same look-ahead
-    (``update_children``) and optional shorter steps near the goal (``short_step_km``).
-    Any keyword overrides the variant's default.
+    product planner) changes, as keyword options: finer turns (15 deg), climbs within the
+    altitude band at the first look-ahead step, a peak-aware choice (``peak_weight``,
+    ``peak_margin``), an initial h from a backward Dijkstra over an (x, y, course) lattice of
+    the threat picture (``initial_h="lattice"``, cached per picture), a beam in the look-ahead
+    (``beam_width``) and learning of the root's children's h from the same look-ahead
+    (``update_children``). Any keyword overrides the variant's default.
 
     Options (defaults: paper / improved):
 
     - ``step_km`` 3 / 3: the step length (the paper's l_min).
     - ``horizon`` 4 / 4: N, the look-ahead depth in steps.
     - ``omega`` 0.5 / 0.5: eq. 20's weight of h against the sequence cost.
-    - ``turns_deg`` (-60, -30, 0, 30, 60): course changes per step (|turn| <= phi_max).
-    - ``climbs_km`` (0,): altitude changes per step on top of the glide (pitch <= beta_max and
-      the region's altitude band are enforced).
-    - ``glide_deg`` 10: each step also moves the altitude toward the goal's at this slope at
-      most, so the last leg needs no steep pitch (0 disables).
+    - ``turns_deg`` (-60, -30, 0, 30, 60) / (-60, -45, ..., 60 by 15): course changes per step
+      (|turn| <= phi_max).
+    - ``climbs_km`` (0,) / (-0.5, 0, 0.5): altitude changes per step on top of the glide; a
+      climb saturates at the region's altitude band (pitch <= beta_max is enforced). Must
+      contain 0.
+    - ``climb_depth`` 4 / 1: look-ahead depths whose controls include the climbs (deeper steps
+      hold the altitude: the branching stays that of the turns).
+    - ``glide_deg`` 10 / 0: each step also moves the altitude toward the goal's at this slope
+      at most (0 disables; the closure leg's pitch is checked either way).
+    - ``peak_weight`` 0 / None (= the CostWeights' kappa) and ``peak_margin`` 0 / 0.1: the
+      choice (eq. 20) and the beam see J + peak_weight max(0, P_seq - (P_c - peak_margin)),
+      P_seq the sequence's largest edge p_max; learning still backs up the plain J + h.
     - ``beam_width`` None / 48: partial sequences kept per look-ahead depth (None: exhaustive);
       if the beam finds nothing feasible the step is redone exhaustively.
-    - ``initial_h`` "admissible" / "grid": the initial h; "grid" is
+    - ``initial_h`` "admissible" / "lattice": the initial h; "lattice" is the straight-line
+      bound + the threat excess of :class:`LatticeCostToGo`; "grid" is
       max(admissible, h_grid_weight * grid Dijkstra cost-to-go) on a ``h_grid_km`` grid.
+    - ``h_grid_km`` 1, ``h_grid_weight`` 1: the lattice/grid spacing and weight.
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
     - ``short_step_km`` None: an extra, shorter step length offered within
       ``short_step_within_km`` of the goal (None: off).
@@ -210,6 +232,10 @@ class ImprovedAStar:
         self.climb_depth = int(opt["climb_depth"])
         self.peak_weight = opt["peak_weight"]
         self.peak_margin = float(opt["peak_margin"])
+        self.start_turn = opt["start_turn"]
+        if self.start_turn not in ("flown", "waypoint"):
+            raise ValueError("start_turn must be 'flown' or 'waypoint'")
+        self.deep_horizon = None if opt["deep_horizon"] is None else int(opt["deep_horizon"])
         self.glide = math.radians(float(opt["glide_deg"]))
         self.beam_width = opt["beam_width"]
         self.initial_h = opt["initial_h"]
@@ -474,13 +500,61 @@ class ImprovedAStar:
                 cache[keys[i]] = (c, pm)
         return _Priced(cost, p_max)
 
+    def _start_edges(self, p0, course0: float, p1, courses) -> _Priced:
+        """eq. 18 of first legs from the start state as ``sample_route`` flies them (the
+        shared ``CostModel.edges`` prices a waypoint turn, half of it before p0, which the
+        vehicle never flies from a takeover): the arc from p0 banked at the roll limit, priced
+        on ``_ARC_SAMPLES`` points with the eq. 18 terms per km of arc, plus the straight
+        T -> p1 priced by ``CostModel.edges`` (no turn: it starts on the arc's final course).
+        The control term uses the whole edge's mean normal acceleration, as the model's."""
+        prob, w = self._problem, self._problem.weights
+        lim = prob.limits
+        r = lim.min_turn_radius_km
+        p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
+        L = np.hypot(p1[:, 0] - p0[0], p1[:, 1] - p0[1])
+        s, c_t, cx, cy, a0, sweep = _start_arc(p0, course0, courses, L, r, geometry=True)
+        f = (np.arange(_ARC_SAMPLES) + 0.5) / _ARC_SAMPLES
+        ang = a0[:, None] + sweep[:, None] * f[None, :]
+        e = len(p1)
+        pts = np.stack([p0[0] + cx[:, None] + r * np.cos(ang), p0[1] + cy[:, None]
+                        + r * np.sin(ang), np.full((e, _ARC_SAMPLES), p0[2])], axis=-1)
+        roll = np.broadcast_to((-np.sign(sweep) * lim.max_roll_rad)[:, None], ang.shape)
+        crs = course0 + sweep[:, None] * f[None, :]
+        arc = np.abs(sweep) > 1e-9
+        p_arc = np.zeros((e, _ARC_SAMPLES))
+        if arc.any():
+            p_arc[arc] = prob.p_net(pts[arc].reshape(-1, 3), crs[arc].reshape(-1),
+                                    roll[arc].reshape(-1)).reshape(-1, _ARC_SAMPLES)
+        t_pos = np.column_stack([p0[0] + np.where(arc, p1[:, 0] - p0[0] - s * np.cos(c_t), 0.0),
+                                 p0[1] + np.where(arc, p1[:, 1] - p0[1] - s * np.sin(c_t), 0.0),
+                                 np.full(e, p0[2])])
+        st = self._model.edges(t_pos, p1, c_t, n_samples=self._model.samples_for(float(L.max())))
+        arc_len = r * np.abs(sweep)
+        arc_cost = (w.length * arc_len + (arc_len / w.l_ref_km)
+                    * (w.threat * p_arc.mean(axis=1)
+                       + w.peak * np.maximum(p_arc.max(axis=1) - w.p_limit, 0.0)))
+        total = arc_len + st.length_km
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(total > 1e-9, lim.speed_m_s**2 * np.abs(sweep) / (total * 1000.0), 0.0)
+        cost = st.cost + arc_cost + w.control * u * u
+        p_max = np.where(arc, np.maximum(st.p_max, p_arc.max(axis=1)), st.p_max)
+        return _Priced(cost, p_max)
+
     def _lookahead(self, root: _Node) -> _Lookahead:
-        la = self._lookahead_once(root, self.beam_width)
+        la = self._lookahead_once(root, self.beam_width, self.horizon)
         if la.first is None and self.beam_width is not None:
-            la = self._lookahead_once(root, None)  # the beam lost every feasible sequence
+            # the beam lost every feasible sequence
+            la = self._lookahead_once(root, None, self.horizon)
+        if (self.deep_horizon is not None and la.first is not None
+                and la.peak > self._problem.weights.p_limit - self.peak_margin):
+            # the best sequence meets a threat: look further before committing
+            deep = self._lookahead_once(root, self.beam_width, self.deep_horizon)
+            if deep.first is not None:
+                deep.edges += la.edges
+                la = deep
         return la
 
-    def _lookahead_once(self, root: _Node, beam) -> _Lookahead:
+    def _lookahead_once(self, root: _Node, beam, horizon: int) -> _Lookahead:
         prob, model = self._problem, self._model
         lim, region = prob.limits, prob.region
         goal = prob.goal_km
@@ -512,7 +586,8 @@ class ImprovedAStar:
         root_leg = np.zeros(b)
         n_edges = 0
         at_start = not math.isfinite(root.leg_km)
-        for depth in range(1, self.horizon + 1):
+        best_peak = 0.0
+        for depth in range(1, horizon + 1):
             # --- closure: straight legs onto the goal from every frontier node
             g = goal[None, :] - P
             dh = np.hypot(g[:, 0], g[:, 1])
@@ -525,7 +600,10 @@ class ImprovedAStar:
                 gok[0] = s_leg[0] > 0 and abs(g[0, 2]) <= tan_beta * s_leg[0] + 1e-9
             if gok.any():
                 idx = np.flatnonzero(gok)
-                e = self._edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx], None)
+                if depth == 1 and at_start and self.start_turn == "flown":
+                    e = self._start_edges(P[0], float(C[0]), goal[None, :], gc[idx])
+                else:
+                    e = self._edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx], None)
                 n_edges += len(idx)
                 tot = J[idx] + e.cost
                 pk = np.maximum(Pk[idx], e.p_max)
@@ -533,7 +611,7 @@ class ImprovedAStar:
                 k = int(np.argmin(f))
                 fid = first[idx] if depth > 1 else np.full(len(idx), _GOAL)
                 if f[k] < best_f:
-                    best_f, best_first = float(f[k]), int(fid[k])
+                    best_f, best_first, best_peak = float(f[k]), int(fid[k]), float(pk[k])
                 min_total = min(min_total, float(tot.min()))
                 np.minimum.at(backed, np.where(fid == _GOAL, b, fid), tot)
             # --- expand every control from every frontier node
@@ -570,7 +648,10 @@ class ImprovedAStar:
             idx = np.flatnonzero(ok)
             par, Q, crs, ll, cid = par[idx], Q[idx], crs[idx], ll[idx], cid[idx]
             flown, room = flown[idx], room[idx]
-            e = self._edges(P[par], Q, C[par], model.samples_for(float(ll.max())))
+            if depth == 1 and at_start and self.start_turn == "flown":
+                e = self._start_edges(P[0], float(C[0]), Q, crs)
+            else:
+                e = self._edges(P[par], Q, C[par], model.samples_for(float(ll.max())))
             ec = e.cost
             n_edges += len(idx)
             Jc = J[par] + ec
@@ -586,13 +667,14 @@ class ImprovedAStar:
                 fc = first[par]
             hc = self._h(Q, crs)
             live = np.isfinite(hc)
-            if depth == self.horizon or not live.any():
+            if depth == horizon or not live.any():
                 if live.any():
                     tot = Jc[live] + hc[live]
                     f = w * hc[live] + (1.0 - w) * Jf[live]
                     k = int(np.argmin(f))
                     if f[k] < best_f:
                         best_f, best_first = float(f[k]), int(fc[live][k])
+                        best_peak = float(Pc[live][k])
                     min_total = min(min_total, float(tot.min()))
                     np.minimum.at(backed, fc[live], tot)
                 break
@@ -605,7 +687,7 @@ class ImprovedAStar:
         ok_first = root_ok & np.isfinite(backed[:b])
         child_backed = np.where(ok_first, backed[:b] - first_cost, math.inf)
         return _Lookahead(best_first, min_total, root_pos, root_course, root_leg, root_flown,
-                          ok_first, child_backed, n_edges)
+                          ok_first, child_backed, n_edges, best_peak)
 
 
 def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.ndarray:
@@ -620,11 +702,12 @@ def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.nd
         np.minimum(tf, 3.0) / 2) <= half)
 
 
-def _start_arc(p0, course0: float, courses, lengths, r_min: float):
+def _start_arc(p0, course0: float, courses, lengths, r_min: float, geometry: bool = False):
     """The start turn ``sample_route`` flies from ``p0`` on ``course0`` onto legs of the given
     courses and horizontal lengths: an arc of radius r_min from p0 to the tangent point T, then
     straight to the leg's end W. Returns (|W - T| horizontally, course of T -> W), both (E,);
-    the length is -1 where W lies inside the turn circle (no arc reaches it)."""
+    the length is -1 where W lies inside the turn circle (no arc reaches it). With
+    ``geometry`` also (centre x, y, start angle, signed sweep), relative to p0, (E,) each."""
     courses = np.asarray(courses, dtype=float)
     L = np.asarray(lengths, dtype=float)
     u0 = np.array([math.cos(course0), math.sin(course0)])
@@ -645,4 +728,8 @@ def _start_arc(p0, course0: float, courses, lengths, r_min: float):
     straight = np.abs(ang) < math.radians(0.5)  # already on the line: no arc is flown
     s = np.where(straight, L, s)
     c_t = np.where(straight, courses, c_t)
-    return s, c_t
+    if not geometry:
+        return s, c_t
+    a0 = np.arctan2(-cy, -cx)
+    sweep = np.where(straight | inside, 0.0, sgn * np.mod(sgn * (a_t - a0), 2 * math.pi))
+    return s, c_t, cx, cy, a0, sweep

@@ -129,7 +129,8 @@ def test_replan_keeps_learned_h_and_removal_forgets(scen1):
     removed = popped.moved_to(popped.start_km, popped.start_course_rad,
                               active=np.array([1, 0, 0], bool), picture_id=2)
     planner.replan(removed, ExpansionCap(1))
-    assert np.isfinite(planner.table.values).sum() <= 6
+    # forgotten: only what one look-ahead learns (the root and its children) is in the table
+    assert np.isfinite(planner.table.values).sum() <= 1 + len(planner.turns) * len(planner.climbs)
 
 
 # ---------------------------------------------------------------- budgets
