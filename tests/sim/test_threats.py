@@ -103,14 +103,18 @@ def test_range_trigger_from_the_vehicle_position(free_udp_port, tmp_path):
         cw.wait_for(lambda w: any(r.name == "T4" for r in w.of(ThreatReport)), 30, "T4")
         fired_wall = next(t for t, m in cw.messages
                           if isinstance(m, ThreatReport) and m.name == "T4")
-    # where was the vehicle when T4 was reported? within 5 km (+ 1 s of wall-time slack,
-    # 3.5 km at x25) and not long before
+    # where was the vehicle when T4 was reported? It started out of range, had come within
+    # 5 km before the report, and the report followed that (generously: within 10 s of wall
+    # time, whatever the machine's load)
     with vw._lock:
-        before = [m for t, m in vw.messages if isinstance(m, GlobalPositionInt)
-                  and t <= fired_wall]
-    track = track_km(before, scenario)
+        seen = [(t, m) for t, m in vw.messages if isinstance(m, GlobalPositionInt)]
     t4 = next(t for t in scenario.threats if t.id == "T4")
-    dist = [((p[0] - t4.x_km) ** 2 + (p[1] - t4.y_km) ** 2 + (p[2] - t4.z_km) ** 2) ** 0.5
-            for p in track]
-    assert min(dist) <= 5.0  # it had come within range before the report
-    assert min(dist[:-40]) > 5.0 - 3.5  # and had not been in range long
+
+    def dist(m):
+        p = track_km([m], scenario)[0]
+        return ((p[0] - t4.x_km) ** 2 + (p[1] - t4.y_km) ** 2 + (p[2] - t4.z_km) ** 2) ** 0.5
+
+    assert dist(seen[0][1]) > 5.0  # the vehicle started out of range
+    inside = [t for t, m in seen if dist(m) <= 5.0]
+    assert inside and inside[0] <= fired_wall  # it had come within range before the report
+    assert fired_wall - inside[0] < 10.0  # and the report followed

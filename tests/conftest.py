@@ -1,6 +1,6 @@
-"""Fixtures for the sim tests: free loopback ports, a private dialect cache.
+"""Fixtures shared by every test: free loopback ports, a private dialect cache.
 
-Every MAVLink peer is started by the test itself, on 127.0.0.1 only, and stopped in finally."""
+Every MAVLink peer a test needs is started by the test itself, on 127.0.0.1 only."""
 
 from __future__ import annotations
 
@@ -31,8 +31,8 @@ def free_udp_port() -> Callable[[], int]:
 
 
 @pytest.fixture(scope="session", autouse=True)
-def _sim_dialect_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
-    """Generate the dialect into a per-run cache (inherited by the processes we start)."""
+def _dialect_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
+    """Generate the dialect into a per-run cache, not the user's home."""
     old = os.environ.get("STEALTH_ONBOARD_CACHE")
     os.environ["STEALTH_ONBOARD_CACHE"] = str(tmp_path_factory.mktemp("cache"))
     yield
