@@ -43,6 +43,7 @@ from ..link.messages import (
     ParamSet,
     ParamValue,
     ThreatReport,
+    set_message_interval,
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
 from ..planning.result import PlannerStatus
@@ -58,6 +59,10 @@ log = logging.getLogger(__name__)
 
 #: the bank-limit parameters of each autopilot family, newest first (units: BANK_LIMIT_PARAMS)
 BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
+
+
+STREAM_HZ = 5.0
+"""Rate (vehicle time) asked for GLOBAL_POSITION_INT and ATTITUDE."""
 
 
 class StartupError(Exception):
@@ -166,6 +171,7 @@ class Daemon:
             self.origin = self._home_origin()
         self.store = ThreatStore(self.origin, cfg.reports,
                                  tuple(cfg.known_threats) + tuple(self.options.threats))
+        self._request_streams()
         self._check_bank_limit()
         self._load_vehicle_mission()
         self._resolve_goal()
@@ -319,6 +325,14 @@ class Daemon:
         self._was_alive = True
         log.info("event=vehicle_found autopilot=%s flavour=%s", self.vehicle.autopilot,
                  self.vehicle.flavour)
+
+    def _request_streams(self) -> None:
+        """Ask for position and attitude at STREAM_HZ (SET_MESSAGE_INTERVAL): enough to follow
+        the vehicle, and no more than the loop needs to decode."""
+        for msg_id in (33, 30):  # GLOBAL_POSITION_INT, ATTITUDE
+            self._send(set_message_interval(target_system=self.vehicle.sysid,
+                                            target_component=self.vehicle.compid,
+                                            message_id=msg_id, interval_s=1.0 / STREAM_HZ))
 
     def _home_origin(self):
         """The vehicle's home position as the local frame's origin (MAV_CMD_REQUEST_MESSAGE)."""
@@ -531,6 +545,8 @@ class Daemon:
         current = (None if self.mission is None or self.mission_dirty
                    else self.mission.remaining_km(self.vehicle.mission_seq))
         a = assess(current, result, problem, self.config.decision)
+        log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f",
+                 a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net)
         if problem.picture_id != self._picture_planned:
             self._picture_planned = problem.picture_id
             self.counters.replans += 1
