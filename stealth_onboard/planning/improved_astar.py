@@ -332,7 +332,9 @@ class ImprovedAStar:
         self._peak_w = (problem.weights.peak if self.peak_weight is None
                         else float(self.peak_weight))
         self._problem = problem
+        t = time.perf_counter()
         self._h_grid = self._grid(problem) if self.initial_h != "admissible" else None
+        self._h_init_s = time.perf_counter() - t  # 0 when the cached field was reused
 
     def _grid(self, problem):
         """The initial-h field of this picture and goal (cached: computed once per picture)."""
@@ -464,6 +466,7 @@ class ImprovedAStar:
     def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
         s = dict(stats, expansions=expansions, edges_evaluated=edges,
                  elapsed_s=time.perf_counter() - t0, variant=self.variant,
+                 h_init_s=getattr(self, "_h_init_s", 0.0),
                  learned_states=int(np.isfinite(self.table.values).sum()))
         return make_result(problem, self.name, status, wp, s, message)
 
