@@ -94,7 +94,8 @@ class ReplayReport:
         return {k: v for k, v in self.__dict__.items() if k != "track"}
 
 
-def _daemon_config(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path) -> Path:
+def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path) -> Path:
+    """Write the daemon configuration of a replay of ``sc`` (listening on ``port``)."""
     r = sc.region
     rcs = sc.rcs.describe()
     rcs_block = ({"model": "ellipsoid", "a_m": rcs["a"], "b_m": rcs["b"], "c_m": rcs["c"]}
@@ -186,7 +187,7 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
     straight_s = float(np.linalg.norm(np.subtract(sc.goal_km, sc.start_km))) * 1000.0 / \
         sc.limits.speed_m_s
     limit_s = opts.time_limit_factor * straight_s + 60.0
-    cfg_path = _daemon_config(sc, p_daemon, opts, workdir)
+    cfg_path = daemon_config_for(sc, p_daemon, opts, workdir)
     summary_path = workdir / "daemon-summary.json"
     mission_log = workdir / "vehicle-missions.jsonl"
     common = ["--scenario", str(scenario_path), "--speedup", f"{opts.speedup:g}",

@@ -227,3 +227,43 @@ def write_plots(rows: Sequence, scenarios: Sequence[Scenario], out_dir) -> list[
             written.append(att)
         written.append(_pnet(sc, mine, out / f"{sc.name}_pnet.png"))
     return written
+
+
+def write_replay_plots(report, scenario_path, out_dir) -> list[Path]:
+    """Figures of a SITL replay (``replay --plots DIR``): the flown track in x-y and 3D with the
+    radars, the attitude flown (ATTITUDE telemetry) and P_Net along it, with a mark where each
+    accepted upload took effect. Files ``{scenario}_replay_{figure}.png``."""
+    from types import SimpleNamespace
+
+    from .evaluate import evaluate_track
+    from .scenario import load_scenario
+
+    sc = load_scenario(scenario_path)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    track = report.track
+    if track is None or len(track) < 2:
+        return []
+    ev = evaluate_track(sc, track)
+    uploads = []
+    summary = Path(report.workdir) / "daemon-summary.json"
+    if summary.exists():
+        import json
+
+        events = json.loads(summary.read_text()).get("events", [])
+        for e in events:
+            if e["event"] == "upload_ok":
+                t = float(e["t_vehicle_s"])
+                p = np.array([np.interp(t, track.t_s, track.xyz_km[:, k]) for k in range(3)])
+                uploads.append(SimpleNamespace(t_s=t, position_km=p))
+    row = SimpleNamespace(scenario=sc.name, situation="replanning", algorithm="daemon replay",
+                          outcome=SimpleNamespace(track=track, replans=uploads),
+                          route_km=track.xyz_km[:1], evaluation=ev, p_h=ev.p_h,
+                          distance_km=ev.distance_km)
+    written = [_routexy(sc, [row], out / f"{sc.name}_replay_routexy.png"),
+               _route3d(sc, [row], out / f"{sc.name}_replay_route3d.png"),
+               _pnet(sc, [row], out / f"{sc.name}_replay_pnet.png")]
+    att = _attitude(sc, [row], out / f"{sc.name}_replay_attitude.png")
+    if att is not None:
+        written.append(att)
+    return written

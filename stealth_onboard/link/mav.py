@@ -558,7 +558,10 @@ class Connection:
         """Send one of our messages (thread-safe). ``msg.src_*`` are ignored."""
         pm = encode(msg, self._dialect)
         with self._send_lock:
-            self._mf.mav.send(pm)
+            try:
+                self._mf.mav.send(pm)
+            except (struct.error, OverflowError) as exc:  # a field outside its wire type
+                raise ValueError(f"cannot encode {type(msg).__name__}: {exc}") from exc
             self.stats.sent += 1
             self._log_frame(pm.get_msgbuf())
 

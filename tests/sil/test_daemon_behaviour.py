@@ -1,0 +1,324 @@
+"""The daemon against a live SITL vehicle process on 127.0.0.1: failure behaviour, SIGTERM,
+signing, and garbage at the ingest.
+
+The vehicle is `python -m sim vehicle` (started and stopped here); the daemon runs in a thread
+of the test (so its counters can be read) or as `stealth-onboard run` (for SIGTERM). Waits are
+generous and poll for a condition; nothing asserts on elapsed time except generous bounds.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from sim.replay import ReplayOptions, daemon_config_for
+from stealth_onboard.config import load_config
+from stealth_onboard.daemon.service import Daemon, DaemonOptions
+from stealth_onboard.link.mav import Connection
+from stealth_onboard.link.messages import Heartbeat, MavType, ThreatKind, ThreatReport
+from stealth_onboard.link.signing import SigningConfig
+from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.scenario import load_scenario
+
+REPO = Path(__file__).resolve().parents[2]
+SCENARIO = REPO / "missions" / "scenario1.yaml"
+
+
+def wait_for(cond, timeout_s: float, what: str, step_s: float = 0.05):
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        value = cond()
+        if value:
+            return value
+        time.sleep(step_s)
+    raise AssertionError(f"timed out after {timeout_s} s waiting for {what}")
+
+
+@contextlib.contextmanager
+def vehicle(port: int, tmp: Path, speedup: float = 5.0, extra=()):
+    log = open(tmp / "vehicle.log", "w")  # noqa: SIM115 - closed below
+    proc = subprocess.Popen([sys.executable, "-m", "sim", "vehicle", "--scenario", str(SCENARIO),
+                             "--connect", f"udpout:127.0.0.1:{port}", "--speedup", str(speedup),
+                             "--initial-mission", "straight", *extra], cwd=REPO, stdout=log,
+                            stderr=subprocess.STDOUT)
+    try:
+        yield proc
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGCONT)
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(5)
+        log.close()
+
+
+@contextlib.contextmanager
+def daemon_thread(cfg, planner=None, options: DaemonOptions | None = None):
+    d = Daemon(cfg, options or DaemonOptions(vehicle_timeout_s=30.0), planner=planner)
+    rc: list[int] = []
+    t = threading.Thread(target=lambda: rc.append(d.run()), name="daemon", daemon=True)
+    t.start()
+    try:
+        yield d
+    finally:
+        d.request_stop()
+        t.join(15)
+        assert not t.is_alive(), "the daemon did not stop within 15 s"
+        assert rc == [0]
+
+
+def config(tmp: Path, port: int, **opts):
+    sc = load_scenario(SCENARIO)
+    return load_config(daemon_config_for(sc, port, ReplayOptions(**opts), tmp))
+
+
+def known_threat_reports(sender_seq_start: int = 1):
+    """The scenario's known threats as THREAT_REPORTs (the emitter's job, done by hand)."""
+    from stealth_onboard.geo import enu_km_to_geodetic
+
+    sc = load_scenario(SCENARIO)
+    out = []
+    for i, t in enumerate(x for x in sc.threats if not x.popup):
+        lat, lon, alt = enu_km_to_geodetic(t.x_km, t.y_km, t.z_km, sc.origin)
+        out.append(ThreatReport(threat_id=i + 1, seq=sender_seq_start + i,
+                                time_observed_usec=int(time.time() * 1e6), lat_deg=lat,
+                                lon_deg=lon, alt_m=alt, c1=t.c1, c2_per_m2=t.c2,
+                                kind=ThreatKind.KNOWN, name=t.id))
+    return out
+
+
+class StandIn:
+    """A planner that returns a fixed status (and, for APPROXIMATE, sleeps past its budget)."""
+
+    name = "stand-in"
+
+    def __init__(self, status: PlannerStatus, sleep_s: float = 0.0):
+        self.status, self.sleep_s, self.calls = status, sleep_s, 0
+
+    def plan(self, problem, termination):
+        self.calls += 1
+        time.sleep(self.sleep_s)
+        wp = np.vstack([problem.start_km, (problem.start_km + problem.goal_km) / 2])
+        return make_result(problem, self.name, self.status, wp)
+
+    replan = plan
+
+    def reset(self):
+        pass
+
+
+def test_no_feasible_route_keeps_the_mission(tmp_path, free_udp_port):
+    port = free_udp_port()
+    cfg = config(tmp_path, port)
+    planner = StandIn(PlannerStatus.INFEASIBLE)
+    with vehicle(port, tmp_path), daemon_thread(cfg, planner) as d:
+        wait_for(lambda: d.mission is not None, 30, "the vehicle's mission")
+        before = d.mission.waypoints_km.copy()
+        wait_for(lambda: d.counters.plans_failed >= 3, 30, "three failed plans")
+        assert d.counters.uploads_ok == 0 and d.counters.uploads_failed == 0
+        np.testing.assert_allclose(d.mission.waypoints_km, before)
+        wait_for(lambda: d.status.stats.sent >= 1, 10, "a STATUSTEXT")
+
+
+def test_over_budget_best_so_far_is_never_uploaded(tmp_path, free_udp_port):
+    port = free_udp_port()
+    cfg = config(tmp_path, port, budget_ms=100.0)
+    planner = StandIn(PlannerStatus.APPROXIMATE, sleep_s=0.15)  # past the 100 ms budget
+    with vehicle(port, tmp_path), daemon_thread(cfg, planner) as d:
+        wait_for(lambda: d.counters.plans_approximate >= 3, 30, "three best-so-far results")
+        assert d.counters.uploads_ok == 0
+        assert d.worker.stats.over_budget >= 3
+
+
+def test_heartbeat_lost_holds_then_resumes(tmp_path, free_udp_port):
+    port = free_udp_port()
+    cfg = config(tmp_path, port)
+    with vehicle(port, tmp_path, speedup=2.0) as proc, daemon_thread(cfg) as d:
+        for r in known_threat_reports():
+            d.conn.send(r)  # any peer may send: the daemon listens on udpin
+        wait_for(lambda: d.counters.plans_submitted >= 2, 30, "planning")
+        proc.send_signal(signal.SIGSTOP)  # the vehicle falls silent
+        wait_for(lambda: d.counters.vehicle_lost == 1 and d.counters.holds >= 2, 20,
+                 "the daemon to notice and hold")
+        uploads, submitted = d.counters.uploads_ok, d.counters.plans_submitted
+        holds = d.counters.holds
+        wait_for(lambda: d.counters.holds >= holds + 2, 10, "more held cycles")
+        assert d.counters.uploads_ok == uploads  # no uploads while the vehicle is lost
+        assert d.counters.plans_submitted == submitted  # nor planning
+        proc.send_signal(signal.SIGCONT)
+        wait_for(lambda: d.counters.plans_submitted > submitted, 20, "planning to resume")
+        assert d.counters.vehicle_lost == 1
+
+
+def test_bad_threat_reports_are_rejected_and_counted(tmp_path, free_udp_port):
+    port = free_udp_port()
+    cfg = config(tmp_path, port)
+    good = known_threat_reports()[0]
+    bad = [
+        replace(good, threat_id=90, seq=100, c1=math.nan),
+        replace(good, threat_id=91, seq=101, lat_deg=95.0),
+        replace(good, threat_id=92, seq=102, c2_per_m2=-1.0),
+        replace(good, threat_id=93, seq=103, lat_deg=10.0),  # absurdly far away
+    ]
+    with vehicle(port, tmp_path), daemon_thread(cfg) as d, \
+            Connection(f"udpout:127.0.0.1:{port}", source_system=201,
+                       source_component=158) as c:
+        wait_for(lambda: d.store is not None, 30, "the daemon to start")
+        for m in [*bad, good]:
+            c.send(m)
+        wait_for(lambda: d.counters.reports_accepted >= 1, 20, "the good report")
+        wait_for(lambda: d.counters.reports_rejected >= len(bad), 20, "the bad ones rejected")
+        ids = d.store.snapshot().ids
+        assert len(ids) == 1 and not any(str(n) in i for n in (90, 91, 92, 93) for i in ids)
+        wait_for(lambda: d.status.stats.sent >= 1, 10, "a STATUSTEXT about it")
+
+
+def test_sigterm_stops_run_cleanly(tmp_path, free_udp_port):
+    port = free_udp_port()
+    cfg_path = daemon_config_for(load_scenario(SCENARIO), port, ReplayOptions(), tmp_path)
+    summary = tmp_path / "summary.json"
+    log = open(tmp_path / "daemon.log", "w")  # noqa: SIM115 - closed below
+    with vehicle(port, tmp_path):
+        proc = subprocess.Popen([sys.executable, "-m", "stealth_onboard.cli", "-v", "run",
+                                 "--config", str(cfg_path), "--summary", str(summary)],
+                                cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
+        try:
+            wait_for(lambda: "event=goal" in (tmp_path / "daemon.log").read_text(), 60,
+                     "the daemon to start")
+            time.sleep(1.0)
+            proc.send_signal(signal.SIGTERM)
+            rc = proc.wait(15)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            log.close()
+    assert rc == 0
+    data = json.loads(summary.read_text())
+    assert data["cycles"] >= 1
+
+
+def test_signed_link_rejects_unsigned_threat_reports(tmp_path, free_udp_port):
+    """Vehicle and daemon talk signed; a THREAT_REPORT without a valid signature is rejected
+    (counted by the link) and never reaches the threat picture; a signed one is applied."""
+    port = free_udp_port()
+    key = tmp_path / "link.key"
+    key.write_bytes(os.urandom(32))
+    cfg = config(tmp_path, port, signing_key=key)
+    good = known_threat_reports()[0]
+    with vehicle(port, tmp_path, extra=("--signing-key", str(key))), \
+            daemon_thread(cfg) as d:
+        wait_for(lambda: d.store is not None, 30, "the daemon to start with a signed vehicle")
+        with Connection(f"udpout:127.0.0.1:{port}", source_system=202,
+                        source_component=158) as rogue:
+            for i in range(5):
+                rogue.send(replace(good, threat_id=50 + i, seq=10 + i))
+        wrong = SigningConfig(key=os.urandom(32), link_id=7)
+        with Connection(f"udpout:127.0.0.1:{port}", source_system=203, source_component=158,
+                        signing=wrong) as forger:
+            for i in range(5):
+                forger.send(replace(good, threat_id=60 + i, seq=20 + i))
+        signed = SigningConfig.from_key_file(key, link_id=5)
+        with Connection(f"udpout:127.0.0.1:{port}", source_system=204, source_component=158,
+                        signing=signed) as friend:
+            friend.send(good)
+            wait_for(lambda: d.counters.reports_accepted >= 1, 20, "the signed report")
+        stats = d.conn.stats
+        assert stats.unsigned_rejected + stats.bad_signature >= 10
+        assert stats.unsigned_rejected >= 5 and stats.bad_signature >= 5
+        assert d.counters.reports_accepted == 1 and d.counters.reports_rejected == 0
+        assert len(d.store.snapshot().ids) == 1
+        assert d.vehicle.heartbeats >= 1  # the signed vehicle is heard
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+                                                                 HealthCheck.function_scoped_fixture])
+@given(blobs=st.lists(st.binary(min_size=0, max_size=300), min_size=1, max_size=30),
+       fields=st.fixed_dictionaries({
+           "threat_id": st.integers(0, 2**32 - 1), "seq": st.integers(0, 2**32 - 1),
+           "lat_deg": st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                                st.floats(-1000, 1000)),
+           "lon_deg": st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                                st.floats(-1000, 1000)),
+           "alt_m": st.floats(allow_nan=True, allow_infinity=True, width=32),
+           "c1": st.floats(allow_nan=True, allow_infinity=True, width=32),
+           "c2_per_m2": st.floats(allow_nan=True, allow_infinity=True, width=32),
+           "kind": st.integers(0, 255)}))
+def test_garbage_at_the_ingest_never_crashes_nor_applies(running, blobs, fields):
+    d, port, sock, _hb = running
+    before = d.store.snapshot()
+    accepted = d.counters.reports_accepted
+    for b in blobs:
+        sock.sendto(b, ("127.0.0.1", port))
+    with contextlib.suppress(ValueError, OverflowError, TypeError):
+        report = ThreatReport(time_observed_usec=0, **fields)
+        d_conn_send(port, report)
+    time.sleep(0.05)
+    assert d.thread.is_alive()
+    after = d.store.snapshot()
+    if d.counters.reports_accepted == accepted:
+        assert after.ids == before.ids  # nothing rejected touched the picture
+    for rid in after.ids:  # whatever is in the picture is a valid radar
+        r = after.get(rid)
+        assert all(math.isfinite(v) for v in (r.x_km, r.y_km, r.z_km, r.c1, r.c2))
+        assert r.c1 > 0 and r.c2 > 0
+
+
+_SENDERS: dict[int, Connection] = {}
+
+
+def d_conn_send(port: int, msg) -> None:
+    if port not in _SENDERS:
+        _SENDERS[port] = Connection(f"udpout:127.0.0.1:{port}", source_system=205,
+                                    source_component=158)
+    _SENDERS[port].send(msg)
+
+
+@pytest.fixture(scope="module")
+def running(tmp_path_factory):
+    """One daemon (with a vehicle) for the property test's many examples."""
+    tmp = tmp_path_factory.mktemp("garbage")
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cfg = config(tmp, port)
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    with vehicle(port, tmp), daemon_thread(cfg) as d:
+        d.thread = next(t for t in threading.enumerate() if t.name == "daemon")
+        wait_for(lambda: d.store is not None, 30, "the daemon to start")
+        hb = Connection(f"udpout:127.0.0.1:{port}", source_system=206, source_component=158)
+        hb.send(Heartbeat(type=MavType.GCS))  # so the daemon's udpin answers us too
+        yield d, port, sock, hb
+        # after every example: the daemon still heartbeats to a peer
+        got = []
+        end = time.monotonic() + 10
+        while time.monotonic() < end and not got:
+            with contextlib.suppress(Exception):
+                m = hb.recv(1.0)
+                if isinstance(m, Heartbeat) and m.src_component == 195:
+                    got.append(m)
+        hb.close()
+        for c in _SENDERS.values():
+            c.close()
+        _SENDERS.clear()
+        sock.close()
+        assert got, "the daemon stopped heartbeating"

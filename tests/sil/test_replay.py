@@ -1,0 +1,117 @@
+"""End-to-end: `stealth-onboard replay` flies the paper scenarios in SITL with the daemon
+replanning, everything on 127.0.0.1 (the replay starts and stops every process itself).
+
+Each replay runs at x10 (about 25 s of wall time). Nothing here depends on timing luck: the
+assertions are on what was flown (the vehicle's own telemetry) and on the daemon's records.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sim.replay import ReplayOptions, replay
+from stealth_onboard.link.mav import read_tlog
+from stealth_onboard.link.messages import MavMissionResult, MissionAck
+from stealth_onboard.mission.qgc_wpl import read_wpl
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+
+
+def _check_mission_report(report, budget_ms=200.0):
+    d = report.to_dict()
+    assert d["reached_goal"], d
+    assert d["daemon_exit_code"] == 0
+    assert d["violations"] == [], d["violations"][:3]
+    assert d["p_h"] < 0.5, d
+    assert d["uploads_ok"] >= 1 and d["uploads_failed"] == 0
+    assert d["cycle_ms"]["p99"] is not None and d["cycle_ms"]["p99"] <= budget_ms
+    for pop in d["popups"]:
+        assert pop["trigger_s"] is not None, pop
+        assert pop["replans_after"] >= 1 and pop["uploads_after"] >= 1, pop
+    return d
+
+
+@pytest.mark.parametrize("scenario", ["scenario2", "scenario3"])
+def test_replay_paper_scenario(scenario, tmp_path):
+    tlog = tmp_path / "daemon.tlog"
+    report = replay(MISSIONS / f"{scenario}.yaml",
+                    ReplayOptions(speedup=10, tlog=tlog, workdir=tmp_path / "work"))
+    d = _check_mission_report(report)
+    json.dumps(d, allow_nan=False)
+    # the tlog holds the vehicle's MISSION_ACKs with result ACCEPTED, one per upload at least
+    acks = [m for _, m in read_tlog(tlog) if isinstance(m, MissionAck)
+            and m.src_system == 1 and m.src_component == 1]
+    accepted = [a for a in acks if a.result == MavMissionResult.ACCEPTED]
+    assert len(accepted) >= d["uploads_ok"]
+
+
+def test_replay_px4_flavour(tmp_path):
+    report = replay(MISSIONS / "scenario2.yaml",
+                    ReplayOptions(speedup=10, flavour="px4", workdir=tmp_path / "work"))
+    _check_mission_report(report)
+
+
+def _missions_sent(workdir: Path):
+    """Every mission the daemon uploaded, as (lat, lon, alt) rows, from its records."""
+    out = []
+    for path in sorted((workdir / "missions").glob("mission-*.waypoints")):
+        items = read_wpl(path)
+        out.append([(round(i.lat_deg, 7), round(i.lon_deg, 7), round(i.alt_m, 1))
+                    for i in items[1:]])  # [0] is the file's home row
+    return out
+
+
+def test_lossy_link_never_leaves_a_mixed_mission(tmp_path):
+    """20 % of the vehicle-daemon packets dropped, duplicated and reordered: every mission the
+    vehicle accepted is the operator's or one the daemon uploaded whole, never a mix; the
+    flight still reaches the goal."""
+    work = tmp_path / "work"
+    report = replay(MISSIONS / "scenario2.yaml",
+                    ReplayOptions(speedup=10, loss=0.2, seed=3, workdir=work))
+    assert report.reached_goal, report.to_dict()
+    sent = _missions_sent(work)
+    assert sent, "the daemon uploaded nothing"
+    accepted = [json.loads(line) for line in (work / "vehicle-missions.jsonl").read_text()
+                .splitlines()]
+    initial, later = accepted[0], accepted[1:]
+    assert later, "no mission reached the vehicle through the lossy link"
+    for m in later:
+        rows = [(round(r[3], 7), round(r[4], 7), round(r[5], 1)) for r in m["items"][1:]]
+        # ArduPilot flavour: item 0 is home; the rest must equal one whole uploaded mission
+        assert any(_same_rows(rows, s) for s in sent), rows
+    assert len(initial["items"]) >= 2
+    relay_log = (work / "relay.log").read_text()
+    assert "dropped=" in relay_log and "dropped=0 " not in relay_log
+
+
+def _same_rows(a, b) -> bool:
+    return len(a) == len(b) and all(
+        abs(x[0] - y[0]) < 2e-7 and abs(x[1] - y[1]) < 2e-7 and abs(x[2] - y[2]) < 0.2
+        for x, y in zip(a, b, strict=True))
+
+
+def test_replay_plots_and_cli_json(tmp_path):
+    """The README's main command, through the CLI, with plots."""
+    import subprocess
+    import sys
+
+    plots = tmp_path / "plots"
+    res = subprocess.run([sys.executable, "-m", "stealth_onboard.cli", "replay",
+                          str(MISSIONS / "scenario1.yaml"), "--json", "--plots", str(plots),
+                          "--workdir", str(tmp_path / "work")],
+                         capture_output=True, text=True, timeout=240)
+    assert res.returncode == 0, res.stderr[-2000:]
+    d = json.loads(res.stdout)
+    for key in ("reached_goal", "flown_distance_km", "p_h", "replans", "uploads_ok",
+                "uploads_failed", "cycle_ms", "budget_ms", "over_budget_cycles",
+                "violations"):
+        assert key in d
+    assert set(d["cycle_ms"]) == {"p50", "p99", "max"}
+    assert d["reached_goal"] and np.isfinite(d["flown_distance_km"])
+    assert "t = " in res.stderr  # progress while it runs
+    pngs = sorted(plots.glob("*.png"))
+    assert pngs and all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
