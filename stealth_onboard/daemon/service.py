@@ -229,6 +229,7 @@ class Daemon:
             "link": asdict(self.conn.stats) if self.conn is not None else None,
             "threat_store": self._store_stats(),
             "goal_reached": self.goal_reached,
+            "peak_rss_mb": _peak_rss_mb(),
             "events": self.events,
         })
         return out
@@ -588,6 +589,7 @@ class Daemon:
         except SwapError as exc:
             self.counters.uploads_failed += 1
             self.mission_dirty = True
+            self._record_mission(route_km, "failed")
             log.warning("event=upload_failed step=%s detail=%r", exc.step, exc.detail)
             self._event("upload_failed", step=exc.step, detail=exc.detail)
             self._say(f"UPLOAD failed at {exc.step}: retrying", MavSeverity.ERROR)
@@ -601,17 +603,28 @@ class Daemon:
         self._event("upload_ok", reason=reason, picture_id=self.store.picture_id,
                     waypoints=len(new.waypoints_km))
         self._say(f"NEW ROUTE {len(new.waypoints_km)} wp ({reason})", MavSeverity.INFO)
-        self._record_mission(route_km)
+        self._record_mission(route_km, "ok")
 
-    def _record_mission(self, route_km) -> None:
+    def _record_mission(self, route_km, outcome: str) -> None:
+        """Every upload attempt as a QGC WPL file: ``upload-NNNN-ok`` or ``-failed``."""
         d = self.config.logs.missions_dir
         if d is None:
             return
         from ..mission.export import export_mission
 
-        path = Path(d) / f"mission-{self.counters.uploads_ok:04d}.waypoints"
+        n = self.counters.uploads_ok + self.counters.uploads_failed
+        path = Path(d) / f"upload-{n:04d}-{outcome}.waypoints"
         try:
             export_mission(path, np.asarray(route_km)[1:], origin=self.origin, threats=())
         except (OSError, ValueError) as exc:
             log.warning("event=mission_record_failed path=%s error=%r", path, str(exc))
 
+
+def _peak_rss_mb() -> float | None:
+    """This process's peak resident memory, MiB (None where the OS does not tell)."""
+    try:
+        import resource
+    except ImportError:  # not on this platform
+        return None
+    kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+    return round(kib / 1024.0, 1)

@@ -56,9 +56,10 @@ def test_replay_px4_flavour(tmp_path):
 
 
 def _missions_sent(workdir: Path):
-    """Every mission the daemon uploaded, as (lat, lon, alt) rows, from its records."""
+    """Every mission the daemon tried to upload (whether or not it learned of the outcome),
+    as (lat, lon, alt) rows, from its records."""
     out = []
-    for path in sorted((workdir / "missions").glob("mission-*.waypoints")):
+    for path in sorted((workdir / "missions").glob("upload-*.waypoints")):
         items = read_wpl(path)
         out.append([(round(i.lat_deg, 7), round(i.lon_deg, 7), round(i.alt_m, 1))
                     for i in items[1:]])  # [0] is the file's home row
@@ -67,8 +68,9 @@ def _missions_sent(workdir: Path):
 
 def test_lossy_link_never_leaves_a_mixed_mission(tmp_path):
     """20 % of the vehicle-daemon packets dropped, duplicated and reordered: every mission the
-    vehicle accepted is the operator's or one the daemon uploaded whole, never a mix; the
-    flight still reaches the goal."""
+    vehicle accepted is the operator's or one the daemon sent whole (an upload the daemon
+    counts as failed can still have been accepted, when the final ACK was lost), never a mix;
+    the flight still reaches the goal."""
     work = tmp_path / "work"
     report = replay(MISSIONS / "scenario2.yaml",
                     ReplayOptions(speedup=10, loss=0.2, seed=3, workdir=work))
