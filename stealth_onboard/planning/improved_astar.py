@@ -50,7 +50,8 @@ _DEFAULTS = {
                   peak_weight=0.0, peak_margin=0.0, deep_horizon=None, start_turn="waypoint",
                   initial_h="admissible",
                   h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
-                  short_step_within_km=0.0, trials=1),
+                  short_step_within_km=0.0, trials=1, retry="always",
+                  retry_length_ratio=1.5, retry_budget=math.inf, loop_cell_km=None),
     "improved": dict(step_km=3.0, horizon=4, omega=0.5,
                      turns_deg=(-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0),
                      climbs_km=(-0.5, 0.0, 0.5),
@@ -58,10 +59,12 @@ _DEFAULTS = {
                      deep_horizon=None, start_turn="flown",
                      beam_width=48, initial_h="lattice", h_grid_km=1.0, h_grid_weight=1.0,
                      update_children=True, short_step_km=None, short_step_within_km=0.0,
-                     trials=1),
+                     trials=3, retry="poor", retry_length_ratio=1.5,
+                     retry_budget=2.0, loop_cell_km=None),
 }
 
 _BIN_BIAS = 1e-7  # rad: see _HTable.keys
+_COARSE_CUTS = 2  # loops cut per coarse loop key and trial (loop_cell_km)
 _ARC_SAMPLES = 6  # P_Net samples on a start turn's arc (start_turn="flown")
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
@@ -80,8 +83,11 @@ class _Trial:
 
     start: _Node
     nodes: list = field(default_factory=list)
-    keys: list = field(default_factory=list)
-    visited: dict = field(default_factory=dict)  # key -> index in nodes
+    keys: list = field(default_factory=list)  # learned-h key of each node
+    lkeys: list = field(default_factory=list)  # coarse loop key of each node (or None)
+    visited: dict = field(default_factory=dict)  # learned-h key -> index in nodes
+    cvisited: dict = field(default_factory=dict)  # coarse loop key -> index in nodes
+    cuts: dict = field(default_factory=dict)  # coarse loop key -> loops cut there
     steps: int = 0
     done: bool = False
 
@@ -96,8 +102,12 @@ class _Trial:
         """Keep the first ``n`` nodes."""
         for k in self.keys[n:]:
             self.visited.pop(k, None)
+        for k in self.lkeys[n:]:
+            if self.cvisited.get(k, -1) >= n:
+                del self.cvisited[k]
         del self.nodes[n:]
         del self.keys[n:]
+        del self.lkeys[n:]
 
 
 class _HTable:
@@ -200,8 +210,19 @@ class ImprovedAStar:
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
     - ``short_step_km`` None: an extra, shorter step length offered within
       ``short_step_within_km`` of the goal (None: off).
-    - ``trials`` 1: complete trials to run (LRTA* converges over repeated trials); the
-      cheapest complete route is returned. Later trials only run while the budget lasts.
+    - ``trials`` 1 / 3: complete trials to run at most (LRTA* converges over repeated
+      trials); the cheapest complete route (eq. 18) is returned. Later trials only run while
+      the budget lasts.
+    - ``retry`` "always" / "poor": with "poor" a further trial runs only when the best route
+      is longer than ``retry_length_ratio`` (1.5) x the straight distance + 2 steps or meets
+      P_Net > P_c - peak_margin on an edge; ``retry_budget`` inf / 2: later trials stop once
+      the call's look-aheads exceed this multiple of the first complete trial's.
+    - ``loop_cell_km`` None: also cut a trial's loops at a coarse position cell of this size,
+      on any course (at most twice per cell and trial); None: learned-h keys only.
+    - ``deep_horizon`` None: redo a step whose chosen sequence meets a threat with this
+      deeper look-ahead.
+    - ``start_turn`` "waypoint" / "flown": price the first edges from the start state with
+      the shared model's waypoint turn, or as ``sample_route`` flies them (``_start_edges``).
     - ``goal_leg_max_km`` 2 step_km: the longest closure leg onto the goal.
     - ``cell_km`` 0.5, ``cell_z_km`` 0.5, ``course_bin_deg`` 30: the discretised state that keys
       the learned h and the loop detection.
@@ -247,6 +268,12 @@ class ImprovedAStar:
         self.short_step_km = opt["short_step_km"]
         self.short_step_within_km = float(opt["short_step_within_km"])
         self.trials = max(int(opt["trials"]), 1)
+        self.retry = opt["retry"]
+        if self.retry not in ("always", "poor"):
+            raise ValueError("retry must be 'always' or 'poor'")
+        self.retry_length_ratio = float(opt["retry_length_ratio"])
+        self.retry_budget = float(opt["retry_budget"])
+        self.loop_cell_km = None if opt["loop_cell_km"] is None else float(opt["loop_cell_km"])
         self.goal_leg_max_km = (2.0 * self.step_km if goal_leg_max_km is None
                                 else float(goal_leg_max_km))
         self.cell_km, self.cell_z_km = float(cell_km), float(cell_z_km)
@@ -294,7 +321,9 @@ class ImprovedAStar:
             start = _Node(problem.start_km.copy(), float(problem.start_course_rad), math.inf)
             self._trial = _Trial(start)
             self._trial.keys.append(int(self._keys(start.pos, start.course)[0]))
+            self._trial.lkeys.append(self._loop_key(start))
             self._trial.visited[self._trial.keys[0]] = 0
+            self._trial.cvisited[self._trial.lkeys[0]] = 0
             self._trial_id = trial_id
             self._route = None
             self._best = None
@@ -394,6 +423,11 @@ class ImprovedAStar:
                 return self._result(problem, PlannerStatus.APPROXIMATE, trial.waypoints(), t0,
                                     stats, expansions, edges,
                                     f"stopped early ({termination.reason}): the route so far")
+            if (self._best is not None and "first_complete_at" in stats
+                    and expansions > self.retry_budget * stats["first_complete_at"]):
+                # later trials are extras: bounded by the first complete trial's effort
+                trial.done = True
+                break
             if expansions >= self.max_expansions:
                 return self._result(problem, PlannerStatus.APPROXIMATE, trial.waypoints(), t0,
                                     stats, expansions, edges,
@@ -430,12 +464,15 @@ class ImprovedAStar:
                 goal_leg = float(np.hypot(*(problem.goal_km[:2] - node.pos[:2])))
                 trial.nodes.append(_Node(problem.goal_km.copy(), node.course, goal_leg))
                 trial.keys.append(-1)
+                trial.lkeys.append(None)
                 wp = trial.waypoints()
                 cost = route_cost(problem, wp)
                 if self._best is None or cost < self._best[0]:
                     self._best = (cost, wp)
                 stats["completed_trials"] = stats.get("completed_trials", 0) + 1
-                if stats["completed_trials"] >= self.trials or termination:
+                stats.setdefault("first_complete_at", max(expansions, 1))
+                if (stats["completed_trials"] >= self.trials or termination
+                        or (self.retry == "poor" and not self._poor(problem, self._best[1]))):
                     trial.done = True
                     break
                 trial.truncate(1)  # another trial from the start with what was learned
@@ -446,14 +483,24 @@ class ImprovedAStar:
             child = _Node(la.child_pos[i].copy(), float(la.child_course[i]),
                           float(la.child_leg[i]), float(la.child_flown[i]))
             ckey = int(self._keys(child.pos, child.course)[0])
+            lkey = self._loop_key(child)
             trial.steps += 1
-            if ckey in trial.visited:  # a loop on the executed route: cut it out
-                trial.truncate(trial.visited[ckey] + 1)
+            coarse = (lkey is not None and lkey in trial.cvisited
+                      and trial.cuts.get(lkey, 0) < _COARSE_CUTS)
+            if coarse or ckey in trial.visited:  # a loop on the executed route: cut it out
+                if coarse:
+                    trial.cuts[lkey] = trial.cuts.get(lkey, 0) + 1
+                    trial.truncate(trial.cvisited[lkey] + 1)
+                else:
+                    trial.truncate(trial.visited[ckey] + 1)
                 stats["loops_cut"] += 1
             else:
                 trial.visited[ckey] = len(trial.nodes)
+                if lkey is not None:
+                    trial.cvisited.setdefault(lkey, len(trial.nodes))
                 trial.nodes.append(child)
                 trial.keys.append(ckey)
+                trial.lkeys.append(lkey)
             if trial.steps > cap:  # repeated trials: start over with what was learned
                 trial.truncate(1)
                 trial.steps = 0
@@ -462,6 +509,32 @@ class ImprovedAStar:
         self._route = self._best[1] if self._best is not None else trial.waypoints()
         return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, expansions,
                             edges, "")
+
+    def _loop_key(self, node: _Node):
+        """A coarse loop key (``loop_cell_km``): the trial's route coming back near where it
+        was, on any course, is a loop too -- not only a return to the same learned-h key (cell
+        and course bin). At most ``_COARSE_CUTS`` cuts per coarse key and trial, so the
+        coarse rule cannot cycle (LRTA*'s own rule, on the learned-h keys, then applies).
+        None when off."""
+        if self.loop_cell_km is None:
+            return None
+        c = self.loop_cell_km
+        return (math.floor(node.pos[0] / c), math.floor(node.pos[1] / c),
+                math.floor(node.pos[2] / self.cell_z_km))
+
+    def _poor(self, problem, wp) -> bool:
+        """Is a complete route worth another trial (``retry="poor"``)? When it is much longer
+        than the straight line (LRTA* wandering through a heuristic depression before its h
+        filled it) or meets P_Net above P_c - peak_margin on some edge."""
+        d = np.diff(wp, axis=0)
+        length = float(np.hypot(d[:, 0], d[:, 1]).sum())
+        straight = float(np.hypot(*(problem.goal_km[:2] - problem.start_km[:2])))
+        if length > self.retry_length_ratio * straight + 2 * self.step_km:
+            return True
+        crs = np.arctan2(d[:, 1], d[:, 0])
+        c_in = np.concatenate([[problem.start_course_rad], crs[:-1]])
+        p_max = self._model.edges(wp[:-1], wp[1:], c_in).p_max
+        return bool(p_max.max() > problem.weights.p_limit - self.peak_margin)
 
     def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
         s = dict(stats, expansions=expansions, edges_evaluated=edges,

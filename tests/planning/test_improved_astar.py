@@ -209,3 +209,36 @@ def test_random_layouts_always_complete(scen1):
             peaks.append(_peak(pr, r.waypoints_km))
     print(f"random layouts: mean P_h {np.mean(peaks):.3f}, max {np.max(peaks):.3f}")
     assert fails == []
+
+
+def _random_scenario(base, rng, name):
+    """A layout like the scenarios': 4-13 radars of the scenario type, a quarter of them
+    pop-ups (time trigger 30-110 s, range 5 km), start, course and goal of ``base``."""
+    from dataclasses import replace
+
+    from stealth_onboard.scenario import Threat, Trigger
+
+    t0 = base.threats[0]
+    m = int(rng.integers(4, 14))
+    xy = rng.uniform(3, 23, size=(m, 2))
+    n_pop = max(1, round(0.25 * m))
+    threats = tuple(
+        Threat(f"T{j + 1}", float(x), float(y), 0.0, t0.c1, t0.c2,
+               "popup" if j >= m - n_pop else "known",
+               Trigger(float(rng.uniform(30, 110)), 5.0) if j >= m - n_pop else None)
+        for j, (x, y) in enumerate(xy))
+    return replace(base, name=name, threats=threats, _net=None)
+
+
+def test_random_scenarios_fly_clean_in_both_situations(scen1):
+    # compare's two situations on seeded random layouts: the goal, and no eq. 3-5 breach on
+    # any route given (check_route) or on the flown track (check_track)
+    from stealth_onboard.compare import run_one
+
+    rng = np.random.default_rng(4242)
+    for i in range(4):
+        sc = _random_scenario(scen1, rng, f"random{i}")
+        for situation in ("original", "replanning"):
+            row = run_one(sc, situation, "improved-astar")
+            assert row.reached_goal, (i, situation)
+            assert row.violations == [], (i, situation, [v.message for v in row.violations][:2])
