@@ -45,6 +45,8 @@ log = logging.getLogger(__name__)
 
 TELEMETRY_TOL_DEG = 0.01
 """Limits are judged on float32 telemetry: within this of a limit counts as on it."""
+TELEMETRY_TOL_KM = 0.01
+"""... and the region's bounds on GLOBAL_POSITION_INT (1e-7 deg, cm altitude): 10 m."""
 
 
 def free_udp_port() -> int:
@@ -55,7 +57,7 @@ def free_udp_port() -> int:
 
 @dataclass(frozen=True)
 class ReplayOptions:
-    speedup: float = 10.0
+    speedup: float = 4.0
     flavour: str = "ardupilot"
     tlog: Path | None = None
     signing_key: Path | None = None  # sign the vehicle-daemon link with this key file
@@ -282,6 +284,16 @@ def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say) -> _Flown:
     return flown
 
 
+def _write_flown(path: Path, ev) -> None:
+    """The flown track with its detection figures, for a look after the replay."""
+    heading = np.mod(90.0 - np.degrees(ev.course_rad), 360.0)
+    rows = np.column_stack([ev.t_s, ev.xyz_km, heading, np.degrees(ev.roll_rad),
+                            ev.active.sum(axis=1), ev.p_net])
+    np.savetxt(path, rows, delimiter=",", fmt="%.6f",
+               header="t_s,x_km,y_km,z_km,heading_deg,roll_deg,active_radars,p_net",
+               comments="")
+
+
 def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOptions,
             workdir: Path) -> ReplayReport:
     t = np.asarray(flown.t_s, dtype=float)
@@ -300,11 +312,13 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
         track = Track(xyz, s, t, wrap_pi(course), pitch, roll, np.zeros(len(t), dtype=int))
         ev = evaluate_track(sc, track)
         p_h, dist = ev.p_h, ev.distance_km
+        _write_flown(workdir / "flown-track.csv", ev)
         # the flown track's breaches: roll and pitch from ATTITUDE (eq. 4-5), the region;
         # heading change between fixes is a turn rate, bounded by the roll limit
         att_pitch = np.asarray(flown.pitch) if len(at) else pitch
         violations = [v.to_dict() for v in check_track(xyz, roll, sc.limits, sc.region,
-                                                       tol_deg=TELEMETRY_TOL_DEG)]
+                                                       tol_deg=TELEMETRY_TOL_DEG,
+                                                       region_tol_km=TELEMETRY_TOL_KM)]
         worst_pitch = float(np.degrees(np.max(np.abs(att_pitch)))) if len(att_pitch) else 0.0
         if worst_pitch > sc.limits.max_pitch_deg + TELEMETRY_TOL_DEG:
             violations.append({"kind": "pitch", "value": worst_pitch,

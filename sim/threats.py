@@ -94,6 +94,11 @@ class ThreatEmitter:
         """Scenario threat id -> sim time it became active, for those active so far."""
         return {s.threat.id: s.fired_at_s for s in self._threats if s.fired_at_s is not None}
 
+    def known_now(self) -> list[ThreatReport]:
+        """Every known threat again (before the mission starts, for receivers that come up
+        late); counts as their first report, so restatements go on from sim t = 0."""
+        return [self._report(s, 0.0) for s in self._threats if not s.threat.popup]
+
     def due(self, t_s: float) -> list[ThreatReport]:
         """The reports to send at sim time ``t_s`` (triggers checked first)."""
         out = []
@@ -183,6 +188,7 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                  system_status=MavState.ACTIVE)
     log.info("threat emitter: %d threats to %s, clock %s", len(config.scenario.threats),
              config.connect, "following the vehicle" if follow else f"x{config.speedup:g}")
+    next_known = 0.0
     try:
         while not stop.is_set():
             for b in beats:
@@ -198,10 +204,16 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                 time.sleep(0.01)
                 continue
             now = clock.now()
-            # Known threats are known before the mission starts: sent at once, before sim
-            # t = 0 too (as at t = 0); pop-ups only from their triggers on.
-            if now >= 0 or not follow:
-                for r in emitter.due(max(now, 0.0)):
+            # Known threats are known before the mission starts: before sim t = 0 they are
+            # sent every wall second (a receiver may come up late); pop-ups only from their
+            # triggers on.
+            if now < 0 and not follow:
+                if time.monotonic() >= next_known:
+                    next_known = time.monotonic() + 1.0
+                    for r in emitter.known_now():
+                        out.send(r)
+            elif now >= 0:
+                for r in emitter.due(now):
                     log.info("THREAT_REPORT %s id %d seq %d kind %s", r.name, r.threat_id,
                              r.seq, r.kind.name)
                     out.send(r)

@@ -227,8 +227,10 @@ def _register_replay(sub) -> None:
                        "start to goal), the threat emitter and the daemon as separate "
                        "processes on 127.0.0.1, fly the scenario to its end and report.")
     r.add_argument("scenario", help="scenario YAML file")
-    r.add_argument("--speedup", type=float, default=10.0,
-                   help="simulated seconds per wall second (default 10)")
+    r.add_argument("--speedup", type=float, default=4.0,
+                   help="simulated seconds per wall second (default 4; the daemon runs its "
+                   "1 Hz cycles in wall time, so a higher speed-up makes it react later in "
+                   "flight distance)")
     r.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     r.add_argument("--json", action="store_true", help="one JSON object on stdout")
     r.add_argument("--tlog", metavar="FILE", help="the daemon's telemetry log")

@@ -61,6 +61,9 @@ log = logging.getLogger(__name__)
 BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
 
 
+ACCEPTED_PEAK_SLACK = 0.05
+"""A mission chosen for the current picture is swapped for being unsafe only if its peak P_Net
+has grown by more than this since it was chosen (else every cycle would swap near a limit)."""
 STREAM_HZ = 5.0
 """Rate (vehicle time) asked for GLOBAL_POSITION_INT and ATTITUDE."""
 
@@ -81,6 +84,7 @@ class Counters:
     uploads_ok: int = 0
     uploads_failed: int = 0
     uploads_postponed: int = 0  # the vehicle was too close to its target to swap safely
+    uploads_held: int = 0  # "unsafe" but no worse than when chosen for the same picture
     candidates_rejected: int = 0  # complete routes the decision kept out (limits, unsafe...)
     reports_accepted: int = 0
     reports_rejected: int = 0
@@ -134,6 +138,8 @@ class Daemon:
         # state next cycle while the vehicle has not reached it, so a route too long for one
         # budget completes over a few cycles: (start_km, course_rad, picture_id)
         self._anchor: tuple[np.ndarray, float, int] | None = None
+        # the picture the flown mission was chosen for, and its peak P_Net then
+        self._accepted: tuple[int, float] | None = None
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -560,10 +566,18 @@ class Daemon:
                 log.info("event=candidate_kept_out reason=%s detail=%r", a.reason.value,
                          a.detail)
             return
+        if (a.reason.value == "current_unsafe" and self._accepted is not None
+                and self._accepted[0] == problem.picture_id
+                and a.current_peak_p_net <= self._accepted[1] + ACCEPTED_PEAK_SLACK):
+            # the flown mission was chosen for this very picture with its risk known: it is
+            # no worse than then, so swapping it again would only add turns (hysteresis)
+            self.counters.uploads_held += 1
+            return
         if not self._swap_window_open():
             self.counters.uploads_postponed += 1
             return
-        self._swap(result.waypoints_km, a.reason.value)
+        if self._swap(result.waypoints_km, a.reason.value):
+            self._accepted = (problem.picture_id, float(a.candidate_peak_p_net))
 
     def _swap_window_open(self) -> bool:
         """The vehicle is well short of its current target (ArduPilot writes in place)."""
@@ -577,7 +591,7 @@ class Daemon:
         need_km = self.config.limits.speed_m_s * self.options.swap_margin_s / 1000.0
         return left_km > need_km
 
-    def _swap(self, route_km, reason: str) -> None:
+    def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
@@ -593,7 +607,7 @@ class Daemon:
             log.warning("event=upload_failed step=%s detail=%r", exc.step, exc.detail)
             self._event("upload_failed", step=exc.step, detail=exc.detail)
             self._say(f"UPLOAD failed at {exc.step}: retrying", MavSeverity.ERROR)
-            return
+            return False
         self.mission = new
         self.mission_dirty = False
         self.vehicle.mission_seq = new.first_seq
@@ -604,6 +618,7 @@ class Daemon:
                     waypoints=len(new.waypoints_km))
         self._say(f"NEW ROUTE {len(new.waypoints_km)} wp ({reason})", MavSeverity.INFO)
         self._record_mission(route_km, "ok")
+        return True
 
     def _record_mission(self, route_km, outcome: str) -> None:
         """Every upload attempt as a QGC WPL file: ``upload-NNNN-ok`` or ``-failed``."""

@@ -153,11 +153,12 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
 
 
 def check_track(points_km, roll_rad, limits: VehicleLimits, region=None,
-                tol_deg: float = 1e-6) -> list[Violation]:
+                tol_deg: float = 1e-6, region_tol_km: float = 1e-6) -> list[Violation]:
     """Every breach of eq. 3-5 (and of the region) on a sampled track of points, in order.
 
     ``tol_deg``: how far above a limit still counts as on it (measured telemetry is float32:
-    a roll held at exactly 45 deg reads back as 45.0000025).
+    a roll held at exactly 45 deg reads back as 45.0000025); ``region_tol_km`` likewise for the
+    region's bounds (a flown track's positions carry the autopilot's own precision).
     """
     xyz = np.asarray(points_km, dtype=float).reshape(-1, 3)
     out: list[Violation] = []
@@ -173,16 +174,16 @@ def check_track(points_km, roll_rad, limits: VehicleLimits, region=None,
         if val > limits.max_roll_deg + tol_deg:
             out.append(_violation("roll", i, val, limits.max_roll_deg, xyz, "deg",
                                   "roll (eq. 5)"))
-    out.extend(check_region(xyz, region))
+    out.extend(check_region(xyz, region, region_tol_km))
     return out
 
 
-def check_region(points_km, region) -> list[Violation]:
-    """A violation for every point outside ``region`` (None: no check)."""
+def check_region(points_km, region, tol_km: float = 1e-6) -> list[Violation]:
+    """A violation for every point more than ``tol_km`` outside ``region`` (None: no check)."""
     if region is None:
         return []
     xyz = np.asarray(points_km, dtype=float).reshape(-1, 3)
-    inside = region.contains(xyz)
+    inside = region.contains(xyz, tol_km)
     out = []
     for i in np.flatnonzero(~inside):
         dist = float(region.distance_outside(xyz[i]))

@@ -1,7 +1,8 @@
 """End-to-end: `stealth-onboard replay` flies the paper scenarios in SITL with the daemon
 replanning, everything on 127.0.0.1 (the replay starts and stops every process itself).
 
-Each replay runs at x10 (about 25 s of wall time). Nothing here depends on timing luck: the
+The paper-scenario replays run at the default x4 (about 70 s of wall time each); the lossy-link
+and CLI ones at x10. Nothing here depends on timing luck: the
 assertions are on what was flown (the vehicle's own telemetry) and on the daemon's records.
 """
 
@@ -39,7 +40,7 @@ def _check_mission_report(report, budget_ms=200.0):
 def test_replay_paper_scenario(scenario, tmp_path):
     tlog = tmp_path / "daemon.tlog"
     report = replay(MISSIONS / f"{scenario}.yaml",
-                    ReplayOptions(speedup=10, tlog=tlog, workdir=tmp_path / "work"))
+                    ReplayOptions(tlog=tlog, workdir=tmp_path / "work"))  # the defaults
     d = _check_mission_report(report)
     json.dumps(d, allow_nan=False)
     # the tlog holds the vehicle's MISSION_ACKs with result ACCEPTED, one per upload at least
@@ -51,7 +52,7 @@ def test_replay_paper_scenario(scenario, tmp_path):
 
 def test_replay_px4_flavour(tmp_path):
     report = replay(MISSIONS / "scenario2.yaml",
-                    ReplayOptions(speedup=10, flavour="px4", workdir=tmp_path / "work"))
+                    ReplayOptions(flavour="px4", workdir=tmp_path / "work"))
     _check_mission_report(report)
 
 
@@ -104,6 +105,7 @@ def test_replay_plots_and_cli_json(tmp_path):
     plots = tmp_path / "plots"
     res = subprocess.run([sys.executable, "-m", "stealth_onboard.cli", "replay",
                           str(MISSIONS / "scenario1.yaml"), "--json", "--plots", str(plots),
+                          "--speedup", "10",
                           "--workdir", str(tmp_path / "work")],
                          capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stderr[-2000:]
