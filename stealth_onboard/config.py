@@ -31,7 +31,7 @@ from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
 # the scenario format (docs/scenarios.md).
-from .scenario import Origin, Region, Threat
+from .scenario import Origin, Region, Threat, read_detection, read_vehicle_limits
 from .scenario import read_rcs as _read_scenario_rcs
 from .scenario import read_threat as _read_scenario_threat
 from .validation import FieldError, Fields, load_yaml_mapping
@@ -310,17 +310,6 @@ def _read_planner(f: Fields) -> PlannerConfig:
     return PlannerConfig(name, frozen)
 
 
-def _read_limits(f: Fields) -> VehicleLimits:
-    limits = VehicleLimits(
-        speed_m_s=f.number("speed_km_h", positive=True, max=5000) / 3.6,
-        max_heading_change_deg=f.number("max_heading_change_deg", 60.0, positive=True, max=180),
-        max_pitch_deg=f.number("max_pitch_deg", 60.0, positive=True, max=89),
-        max_roll_deg=f.number("max_roll_deg", 45.0, positive=True, max=85),
-    )
-    f.reject_unknown()
-    return limits
-
-
 def _read_origin(f: Fields) -> Origin:
     origin = Origin(f.number("lat_deg", min=-90, max=90), f.number("lon_deg", min=-180, max=180),
                     f.number("alt_m", 0.0, min=-500, max=10000))
@@ -340,15 +329,7 @@ def _read_goal(f: Fields, region: Region) -> GoalConfig:
 
 def _read_detection(top: Fields, path: Path) -> DetectionConfig:
     rcs = _read_scenario_rcs(top.sub("rcs"), path)
-    d = top.sub("detection", {})
-    scans = d.number("scans", 3, integer=True, min=1, max=1000)
-    fu = d.sub("fusion", {})
-    k0_raw = fu.raw("k0", "auto")
-    k0 = None if k0_raw == "auto" else fu.number("k0", integer=True, min=1)
-    fusion = FusionRule(k0, fu.number("k0_factor", 1.5, positive=True),
-                        fu.string("k0_rounding", "ceil", choices=("ceil", "round", "floor")))
-    fu.reject_unknown()
-    d.reject_unknown()
+    scans, fusion = read_detection(top.sub("detection", {}))
     return DetectionConfig(rcs, scans, fusion)
 
 
@@ -463,7 +444,7 @@ def load_config(path: str | Path) -> DaemonConfig:
     link = _read_link(top.sub("link"), base)
     cycle = _read_cycle(top.sub("cycle", {}))
     planner = _read_planner(top.sub("planner", {}))
-    limits = _read_limits(top.sub("vehicle"))
+    limits = read_vehicle_limits(top.sub("vehicle"))
     r = top.sub("region")
     region = Region(r.pair("x_km"), r.pair("y_km"), r.pair("z_km"))
     r.reject_unknown()

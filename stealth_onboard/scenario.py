@@ -167,6 +167,31 @@ class Scenario:
         return t[:, None] >= self.trigger_times(t, xyz_km)[None, :]
 
 
+def read_vehicle_limits(v: Fields) -> VehicleLimits:
+    """The ``vehicle`` block: speed and the limits of eq. 3-5."""
+    limits = VehicleLimits(
+        speed_m_s=v.number("speed_km_h", positive=True, max=5000) / 3.6,
+        max_heading_change_deg=v.number("max_heading_change_deg", 60.0, positive=True, max=180),
+        max_pitch_deg=v.number("max_pitch_deg", 60.0, positive=True, max=89),
+        max_roll_deg=v.number("max_roll_deg", 45.0, positive=True, max=85),
+    )
+    v.reject_unknown()
+    return limits
+
+
+def read_detection(d: Fields) -> tuple[int, FusionRule]:
+    """The ``detection`` block: scans s (eq. 8) and the fusion rule (eq. 9-11)."""
+    scans = d.number("scans", 3, integer=True, min=1, max=1000)
+    fu = d.sub("fusion", {})
+    k0_raw = fu.raw("k0", "auto")
+    k0 = None if k0_raw == "auto" else fu.number("k0", integer=True, min=1)
+    fusion = FusionRule(k0, fu.number("k0_factor", 1.5, positive=True),
+                        fu.string("k0_rounding", "ceil", choices=("ceil", "round", "floor")))
+    fu.reject_unknown()
+    d.reject_unknown()
+    return scans, fusion
+
+
 def read_rcs(f: Fields, scenario_path: Path) -> RcsModel:
     model = f.string("model", choices=("ellipsoid", "table", "constant"))
     if model == "ellipsoid":
@@ -253,24 +278,9 @@ def load_scenario(path: str | Path) -> Scenario:
     else:
         course = math.atan2(goal[1] - start[1], goal[0] - start[0])
     s.reject_unknown()
-    v = top.sub("vehicle")
-    limits = VehicleLimits(
-        speed_m_s=v.number("speed_km_h", positive=True, max=5000) / 3.6,
-        max_heading_change_deg=v.number("max_heading_change_deg", 60.0, positive=True, max=180),
-        max_pitch_deg=v.number("max_pitch_deg", 60.0, positive=True, max=89),
-        max_roll_deg=v.number("max_roll_deg", 45.0, positive=True, max=85),
-    )
-    v.reject_unknown()
+    limits = read_vehicle_limits(top.sub("vehicle"))
     rcs = read_rcs(top.sub("rcs"), path)
-    d = top.sub("detection", {})
-    scans = d.number("scans", 3, integer=True, min=1, max=1000)
-    fu = d.sub("fusion", {})
-    k0_raw = fu.raw("k0", "auto")
-    k0 = None if k0_raw == "auto" else fu.number("k0", integer=True, min=1)
-    fusion = FusionRule(k0, fu.number("k0_factor", 1.5, positive=True),
-                        fu.string("k0_rounding", "ceil", choices=("ceil", "round", "floor")))
-    fu.reject_unknown()
-    d.reject_unknown()
+    scans, fusion = read_detection(top.sub("detection", {}))
     top.raw("templates", None)  # free-form: a place for YAML anchors such as a radar type
     threats = tuple(read_threat(t, region) for t in top.items("threats"))
     ids = [t.id for t in threats]
