@@ -209,27 +209,12 @@ def straight_mission(scenario: Scenario, flavour: ServerFlavour | str,
 
 
 def read_wpl_items(path: str | Path) -> list[MissionItemInt]:
-    """A ``QGC WPL 110`` file (12 tab/space separated fields a line) -> mission items."""
-    lines = Path(path).read_text().splitlines()
-    if not lines or not lines[0].strip().startswith("QGC WPL 110"):
-        raise ValueError(f"{path}: not a QGC WPL 110 file")
-    out = []
-    for n, line in enumerate(lines[1:], start=2):
-        if not line.strip():
-            continue
-        f = line.split()
-        if len(f) != 12:
-            raise ValueError(f"{path}:{n}: expected 12 fields, got {len(f)}")
-        frame = int(f[2])
-        frame = {MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
-                 MavFrame.GLOBAL_RELATIVE_ALT: MavFrame.GLOBAL_RELATIVE_ALT_INT,
-                 MavFrame.GLOBAL_TERRAIN_ALT: MavFrame.GLOBAL_TERRAIN_ALT_INT}.get(frame, frame)
-        out.append(MissionItemInt(seq=len(out), current=int(f[1]), frame=frame,
-                                  command=int(f[3]), param1=float(f[4]), param2=float(f[5]),
-                                  param3=float(f[6]), param4=float(f[7]),
-                                  lat_deg=float(f[8]), lon_deg=float(f[9]), alt_m=float(f[10]),
-                                  autocontinue=int(f[11])))
-    return out
+    """A ``QGC WPL 110`` file -> mission items (validated by the project's reader: errors name
+    the file, line and field)."""
+    from stealth_onboard.mission.items import to_mission_item_int
+    from stealth_onboard.mission.qgc_wpl import read_wpl
+
+    return [replace(to_mission_item_int(item), seq=i) for i, item in enumerate(read_wpl(path))]
 
 
 # -- the vehicle ---------------------------------------------------------------------------
