@@ -769,7 +769,7 @@ class MissionServer:
 
     def _on_set_current(self, seq: int) -> list[Message]:
         if 0 <= seq < len(self._stored[MavMissionType.MISSION]):
-            self._set_current(seq)
+            self._set_current(seq, requested=True)
         return [self.mission_current()]
 
     def _on_set_current_cmd(self, msg: CommandLong, peer: tuple[int, int]) -> list[Message]:
@@ -783,7 +783,7 @@ class MissionServer:
         )
         if not ok:
             return [ack]
-        self._set_current(seq)
+        self._set_current(seq, requested=True)
         return [ack, self.mission_current()]
 
     # -- state ----------------------------------------------------------------------------
@@ -806,10 +806,13 @@ class MissionServer:
         self._set_current(0)
         return [self.mission_current()]
 
-    def _set_current(self, seq: int) -> None:
+    def _set_current(self, seq: int, requested: bool = False) -> None:
+        """``requested``: a peer asked for it (set-current restarts the item even when it is
+        the current one, as ArduPilot does: after a mission swap in flight the vehicle must
+        fly to the *new* item with that seq)."""
         changed = seq != self._current
         self._current = seq
-        if changed and self._on_current is not None:
+        if (changed or requested) and self._on_current is not None:
             self._on_current(seq)
 
     def _request(self, up: _Upload) -> Message:

@@ -204,6 +204,23 @@ def test_set_current_both_ways_and_observer():
     assert s.item_reached(4)[0].seq == 4
 
 
+def test_requested_set_current_restarts_the_current_item():
+    """After a mission swap in flight the companion sets the current item, often to the seq
+    that is already current: the vehicle must restart it (fly to the *new* item), so the
+    observer hears every request; the vehicle moving on by itself is reported on change."""
+    seen = []
+    s = MissionServer(system_id=1, flavour="ardupilot", on_current=seen.append)
+    upload_all(s, [item(i) for i in range(4)])
+    s.set_current(1)  # the vehicle moved on to item 1
+    assert seen == [1]
+    s.set_current(1)  # nothing changed: not reported again
+    assert seen == [1]
+    s.handle(MissionSetCurrent(**GCS, **TO_VEHICLE, seq=1), 0.0)
+    s.handle(CommandLong(**GCS, **TO_VEHICLE, command=MavCmd.DO_SET_MISSION_CURRENT,
+                         param1=1), 0.0)
+    assert seen == [1, 1, 1]
+
+
 # --------------------------------------------------------------------------------------------
 # Over UDP, with a hand-written misbehaving client
 # --------------------------------------------------------------------------------------------
