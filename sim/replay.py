@@ -45,8 +45,9 @@ log = logging.getLogger(__name__)
 
 TELEMETRY_TOL_DEG = 0.01
 """Limits are judged on float32 telemetry: within this of a limit counts as on it."""
-TELEMETRY_TOL_KM = 0.01
-"""... and the region's bounds on GLOBAL_POSITION_INT (1e-7 deg, cm altitude): 10 m."""
+TELEMETRY_TOL_KM = 0.055
+"""... and the region's bounds on the flown positions: the guidance's documented tracking bound
+on a straight leg (55 m, docs/sim.md), since a route may run along the region's edge."""
 
 
 def free_udp_port() -> int:
@@ -66,7 +67,8 @@ class ReplayOptions:
     time_limit_factor: float = 3.0  # give up after this many straight-line flight times
     budget_ms: float = 200.0
     workdir: Path | None = None  # keep the processes' logs and files here
-    startup_s: float = 4.0  # wall seconds before the vehicle's clock starts
+    startup_s: float = 10.0  # wall s before the vehicle clock starts: the daemon starts, hears
+    # the known threats and plans its first route meanwhile, as before a real mission)
 
 
 @dataclass

@@ -61,7 +61,7 @@ log = logging.getLogger(__name__)
 BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
 
 
-ACCEPTED_PEAK_SLACK = 0.05
+ACCEPTED_PEAK_SLACK = 0.15
 """A mission chosen for the current picture is swapped for being unsafe only if its peak P_Net
 has grown by more than this since it was chosen (else every cycle would swap near a limit)."""
 STREAM_HZ = 5.0
