@@ -54,6 +54,7 @@ bank_limit:
 decision:
   unsafe_p_net: 0.4                  # replace the flown mission when its peak P_net is above
   min_improvement: 0.1               # ... or when a candidate costs 10 % less
+  hold_slack_p_net: 0.15             # same picture: unsafe only if the peak grew by this
 
 logs:
   tlog: null                         # e.g. /var/log/stealth-onboard/link.tlog

@@ -172,6 +172,7 @@ class DecisionConfig:
 
     unsafe_p_net: float = 0.4  # the flown mission is unsafe when its peak P_net exceeds this
     min_improvement: float = 0.1  # else a candidate must cost this fraction less to replace it
+    hold_slack_p_net: float = 0.15  # same picture: "unsafe" only if the peak grew by this
 
 
 @dataclass(frozen=True, slots=True)
@@ -369,7 +370,8 @@ def _read_bank_limit(f: Fields) -> BankLimitConfig:
 
 def _read_decision(f: Fields) -> DecisionConfig:
     cfg = DecisionConfig(f.number("unsafe_p_net", 0.4, positive=True, max=1.0),
-                         f.number("min_improvement", 0.1, min=0.0, max=0.99))
+                         f.number("min_improvement", 0.1, min=0.0, max=0.99),
+                         f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0))
     f.reject_unknown()
     return cfg
 

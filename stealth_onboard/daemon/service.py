@@ -61,9 +61,6 @@ log = logging.getLogger(__name__)
 BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
 
 
-ACCEPTED_PEAK_SLACK = 0.15
-"""A mission chosen for the current picture is swapped for being unsafe only if its peak P_Net
-has grown by more than this since it was chosen (else every cycle would swap near a limit)."""
 STREAM_HZ = 5.0
 """Rate (vehicle time) asked for GLOBAL_POSITION_INT and ATTITUDE."""
 
@@ -568,7 +565,8 @@ class Daemon:
             return
         if (a.reason.value == "current_unsafe" and self._accepted is not None
                 and self._accepted[0] == problem.picture_id
-                and a.current_peak_p_net <= self._accepted[1] + ACCEPTED_PEAK_SLACK):
+                and a.current_peak_p_net
+                <= self._accepted[1] + self.config.decision.hold_slack_p_net):
             # the flown mission was chosen for this very picture with its risk known: it is
             # no worse than then, so swapping it again would only add turns (hysteresis)
             self.counters.uploads_held += 1
