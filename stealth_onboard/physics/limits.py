@@ -20,7 +20,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from .kinematics import G_M_S2, min_turn_radius_m, roll_for_turn_radius
+from .kinematics import (
+    G_M_S2,
+    min_turn_radius_m,
+    roll_for_turn_radius,
+    turn_to_point,
+    wrap_pi,
+)
 
 
 @dataclass(frozen=True, slots=True)
@@ -123,27 +129,47 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
     """Every breach of eq. 3-5 (and of the region) on a waypoint route, in order.
 
     ``region`` is an object with ``contains(points) -> bool array`` and ``describe()`` or None.
-    ``start_course_rad`` (the vehicle's course at the first waypoint) adds the first turn.
+    ``start_course_rad`` is the vehicle's course at the first waypoint (a replanned route
+    taking over in flight): the vehicle then turns at the roll limit from that course until it
+    points at the second waypoint, as :func:`trajectory.sample_route` flies it. Eq. 3 at
+    waypoint 0 is the angle between that course and the first leg (waypoint geometry, as at
+    every other waypoint; the arc itself sweeps a little more); the turn must be possible at
+    the roll limit (the second waypoint outside its turn circle, eq. 5); and the first leg, as
+    flown, starts where the turn ends: the turn at waypoint 1 must fit in what is left of it.
     """
     xyz = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
-    if start_course_rad is not None and len(xyz) >= 2:
-        back = xyz[0, :2] - 0.001 * np.array([np.cos(start_course_rad), np.sin(start_course_rad)])
-        xyz_h = np.vstack([[*back, xyz[0, 2]], xyz])
-        offset = 1
-    else:
-        xyz_h, offset = xyz, 0
     out: list[Violation] = []
     phi_max = limits.max_heading_change_deg
-    for i, val in enumerate(np.rad2deg(heading_changes_rad(xyz_h))):
+    legs = xyz  # the route as flown, for the turn checks
+    if start_course_rad is not None and len(xyz) >= 2:
+        r_min = limits.min_turn_radius_km
+        arc = turn_to_point(xyz[0], start_course_rad, xyz[1], r_min,
+                            min_turn_rad=np.deg2rad(0.5))
+        to = xyz[1, :2] - xyz[0, :2]
+        off = abs(float(wrap_pi(np.arctan2(to[1], to[0]) - start_course_rad)))
+        if np.rad2deg(off) > phi_max + 1e-9:  # eq. 3 on the waypoint geometry, as elsewhere
+            out.append(_violation("heading_change", 0, float(np.rad2deg(off)), phi_max, xyz,
+                                  "deg", "heading change at the start (eq. 3)"))
+        if arc is not None:
+            legs = xyz.copy()
+            legs[0, :2] = arc.tangent
+        elif off > np.deg2rad(0.5):
+            need = float(np.rad2deg(roll_for_turn_radius(
+                limits.speed_m_s, max(np.hypot(*to) / 2.0, 1e-6) * 1000.0, limits.g_m_s2)))
+            out.append(_violation("turn", 0, max(need, limits.max_roll_deg + 1e-3),
+                                  limits.max_roll_deg, xyz, "deg",
+                                  "start turn: waypoint 1 inside the turn circle; bank "
+                                  "needed (eq. 5)"))
+    for i, val in enumerate(np.rad2deg(heading_changes_rad(legs))):
         if val > phi_max + 1e-9:
-            out.append(_violation("heading_change", i + 1 - offset, val, phi_max, xyz, "deg",
+            out.append(_violation("heading_change", i + 1, val, phi_max, xyz, "deg",
                                   "heading change (eq. 3)"))
     beta_max = limits.max_pitch_deg
     for i, val in enumerate(np.abs(np.rad2deg(pitch_angles_rad(xyz)))):
         if val > beta_max + 1e-9:
             out.append(_violation("pitch", i, val, beta_max, xyz, "deg", "pitch (eq. 4)"))
     if len(xyz) >= 3:
-        need = np.rad2deg(turn_required_roll_rad(xyz, limits))
+        need = np.rad2deg(turn_required_roll_rad(legs, limits))
         for i, val in enumerate(need):
             if val > limits.max_roll_deg + 1e-9:
                 out.append(_violation("turn", i + 1, val, limits.max_roll_deg, xyz, "deg",

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import roll_for_turn_radius
+from .kinematics import roll_for_turn_radius, turn_to_point
 from .limits import VehicleLimits, heading_changes_rad
 
 
@@ -188,32 +188,17 @@ def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):
     """Points, course and roll of the arc from wp[0] on ``course0`` to the tangent to wp[1]."""
     bank = np.deg2rad(limits.max_roll_deg if turn_roll_deg is None else turn_roll_deg)
     r = limits.speed_m_s**2 / (limits.g_m_s2 * np.tan(bank)) / 1000.0
-    u0 = np.array([np.cos(course0), np.sin(course0)])
-    to = wp[1, :2] - wp[0, :2]
-    if np.hypot(*to) < 1e-9:
-        return None
-    cross = u0[0] * to[1] - u0[1] * to[0]
-    if abs(np.arctan2(cross, np.dot(u0, to))) < np.deg2rad(0.5):
-        return None  # already on the line
-    left = cross > 0
-    normal = np.array([-u0[1], u0[0]]) if left else np.array([u0[1], -u0[0]])
-    center = wp[0, :2] + normal * r
-    rel = wp[1, :2] - center
-    d = np.hypot(*rel)
-    if d <= r * (1 + 1e-9):
-        return None  # the second waypoint is inside the turn circle
-    a_start = np.arctan2(wp[0, 1] - center[1], wp[0, 0] - center[0])
-    # tangent point T: (W1 - T) is perpendicular to (T - C), on the side the turn goes to
-    a_t = np.arctan2(rel[1], rel[0]) + (-1.0 if left else 1.0) * np.arccos(r / d)
-    sweep = np.mod(a_t - a_start, 2 * np.pi) if left else -np.mod(a_start - a_t, 2 * np.pi)
-    n = max(int(np.ceil(abs(sweep) * r / spacing_km - 1e-9)), 1)
+    arc = turn_to_point(wp[0, :2], course0, wp[1, :2], r, min_turn_rad=np.deg2rad(0.5))
+    if arc is None:
+        return None  # on the line already, or the second waypoint inside the turn circle
+    n = max(int(np.ceil(abs(arc.sweep) * r / spacing_km - 1e-9)), 1)
     f = np.arange(n + 1) / n
-    ang = a_start + sweep * f
-    pts = np.column_stack([center[0] + r * np.cos(ang), center[1] + r * np.sin(ang),
+    ang = arc.start_angle + arc.sweep * f
+    pts = np.column_stack([arc.center[0] + r * np.cos(ang), arc.center[1] + r * np.sin(ang),
                            np.full(n + 1, wp[0, 2])])
-    course = course0 + sweep * f
+    course = course0 + arc.sweep * f
     roll_mag = float(np.arctan(limits.speed_m_s**2 / (limits.g_m_s2 * r * 1000.0)))
-    roll = np.full(n + 1, -roll_mag if left else roll_mag)
+    roll = np.full(n + 1, -roll_mag if arc.left else roll_mag)
     return pts, course, roll
 
 

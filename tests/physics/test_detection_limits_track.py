@@ -124,3 +124,36 @@ def test_track_spacing_bound_holds_on_random_3d_routes():
             assert np.linalg.norm(np.diff(tr.xyz_km, axis=0), axis=1).max() <= 0.1 + 1e-9
             assert tr.xyz_km[-1] == pytest.approx(wp[-1])
             assert np.all(np.diff(tr.t_s) > 0)
+
+
+def test_check_route_with_start_course_agrees_with_the_flown_track():
+    """Whenever check_route (with the vehicle's start course) finds nothing, the track
+    sample_route flies never banks past the limit: the start turn shortens the first leg, and
+    the next turn must fit what is left (a breach check_route once missed)."""
+    rng = np.random.default_rng(11)
+    clean = 0
+    for _ in range(400):
+        wp = np.c_[np.cumsum(rng.uniform(-1, 4, (4, 2)), axis=0), np.full(4, 2.0)]
+        c0 = float(np.arctan2(*(wp[1, :2] - wp[0, :2])[::-1]) + rng.uniform(-1.0, 1.0))
+        if check_route(wp, LIM, start_course_rad=c0):
+            continue
+        clean += 1
+        tr = sample_route(wp, LIM, start_course_rad=c0)
+        assert np.degrees(np.abs(tr.roll_rad)).max() <= LIM.max_roll_deg + 1e-6
+    assert clean > 40  # the property was exercised
+
+
+def test_start_turn_that_leaves_no_room_for_the_next_turn_is_reported():
+    # first leg 3 km due east, then a 52 deg left turn; the vehicle arrives on a course 45 deg
+    # right of the first leg: its start turn eats into the first leg and steepens the next turn
+    wp = np.array([[0, 0, 2], [3, 0, 2], [3 + 3 * math.cos(math.radians(52)),
+                                          3 * math.sin(math.radians(52)), 2]])
+    assert check_route(wp, LIM, start_course_rad=0.0) == []
+    v = check_route(wp, LIM, start_course_rad=math.radians(-45))
+    turn = [x for x in v if x.kind == "turn"]
+    assert turn and turn[0].index == 1
+    flown = sample_route(wp, LIM, start_course_rad=math.radians(-45))
+    assert np.degrees(np.abs(flown.roll_rad)).max() == pytest.approx(turn[0].value, abs=0.5)
+    # a second waypoint inside the turn circle cannot be reached by a turn at the limit
+    v = check_route(wp, LIM, start_course_rad=math.radians(-120))
+    assert any(x.kind == "turn" and x.index == 0 for x in v)

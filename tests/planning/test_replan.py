@@ -197,8 +197,12 @@ def test_violations_are_those_of_the_routes_given_where_flown(sc1):
     rec = out.replans[0]
     assert rec.t_s == pytest.approx(50.0) and rec.route_index == 1
     np.testing.assert_allclose(rec.position_km, [5 + 50 * 500 / 3600, 5, 2], atol=1e-9)
-    # the replanned route breaks eq. 3 at the takeover, judged from the vehicle's course there
-    assert [(v.kind, v.index) for v in out.route_violations] == [("heading_change", 1)]
+    # the replanned route breaks eq. 3 at the takeover, judged from the vehicle's course there;
+    # and its first waypoint, 2 km off at 90 deg, lies inside the turn circle at the roll
+    # limit (r_min 1.97 km): no turn at the limit reaches it (eq. 5)
+    assert [(v.kind, v.index) for v in out.route_violations] == [("heading_change", 1),
+                                                                  ("turn", 1)]
+    assert "inside the turn circle" in out.route_violations[1].message
     v = out.route_violations[0]
     assert v.value == pytest.approx(90.0)
     assert "point 1 (" in v.message
