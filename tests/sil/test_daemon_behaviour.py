@@ -153,6 +153,7 @@ def test_heartbeat_lost_holds_then_resumes(tmp_path, free_udp_port):
     port = free_udp_port()
     cfg = config(tmp_path, port)
     with vehicle(port, tmp_path, speedup=2.0) as proc, daemon_thread(cfg) as d:
+        wait_for(lambda: d.store is not None, 30, "the daemon to start")
         for r in known_threat_reports():
             d.conn.send(r)  # any peer may send: the daemon listens on udpin
         wait_for(lambda: d.counters.plans_submitted >= 2, 30, "planning")
