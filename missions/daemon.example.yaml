@@ -21,6 +21,7 @@ cycle:
 planner:
   name: improved-astar               # improved-astar | improved-astar-paper | sas | dstar
   options: {}                        # keyword options of the planner's constructor
+  weights: {}                        # eq. 18 cost weights, e.g. {p_limit: 0.4, peak: 400}
 
 vehicle:
   speed_km_h: 500

@@ -67,6 +67,7 @@ class ReplayOptions:
     time_limit_factor: float = 3.0  # give up after this many straight-line flight times
     budget_ms: float = 200.0
     workdir: Path | None = None  # keep the processes' logs and files here
+    planner_weights: dict | None = None  # the daemon's planner.weights (eq. 18 cost weights)
     startup_s: float = 10.0  # wall s before the vehicle clock starts: the daemon starts, hears
     # the known threats and plans its first route meanwhile, as before a real mission)
 
@@ -125,6 +126,8 @@ def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Pat
         "logs": {"tlog": str(opts.tlog) if opts.tlog else None,
                  "missions_dir": str(workdir / "missions")},
     }
+    if opts.planner_weights:
+        cfg["planner"] = {"weights": dict(opts.planner_weights)}
     if opts.signing_key is not None:
         cfg["link"]["signing"] = {"key_file": str(opts.signing_key), "link_id": 1}
     (workdir / "missions").mkdir(exist_ok=True)

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -27,6 +27,7 @@ from .link.signing import SigningConfig, load_key_file
 from .physics.fusion import FusionRule
 from .physics.limits import VehicleLimits
 from .physics.rcs import RcsModel
+from .planning.cost import CostWeights
 from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
@@ -111,6 +112,7 @@ class PlannerConfig:
 
     name: str = DEFAULT_ALGORITHM
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    weights: CostWeights = field(default_factory=CostWeights)  # eq. 18 (planning/cost.py)
 
 
 @dataclass(frozen=True, slots=True)
@@ -307,8 +309,22 @@ def _read_planner(f: Fields) -> PlannerConfig:
         if not isinstance(k, str) or not k.isidentifier():
             raise f.error("options", "option names that are Python identifiers", k)
     frozen = _freeze(options, f, "options")
+    weights = _read_weights(f.sub("weights", {}))
     f.reject_unknown()
-    return PlannerConfig(name, frozen)
+    return PlannerConfig(name, frozen, weights)
+
+
+def _read_weights(f: Fields) -> CostWeights:
+    """``planner.weights``: the eq. 18 cost weights (planning/cost.py), each optional."""
+    base = CostWeights()
+    values = {}
+    for name in CostWeights.__dataclass_fields__:
+        if f.has(name):
+            values[name] = f.number(name, min=0.0) if name not in ("l_ref_km",
+                                                                    "samples_per_km") \
+                else f.number(name, positive=True)
+    f.reject_unknown()
+    return replace(base, **values)
 
 
 def _read_origin(f: Fields) -> Origin:

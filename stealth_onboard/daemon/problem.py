@@ -30,5 +30,5 @@ def problem_for(config: DaemonConfig, picture: ThreatPicture, start_km, start_co
         start_km=np.array(start_km, dtype=float), start_course_rad=float(start_course_rad),
         goal_km=np.array(config.goal.xyz_km, dtype=float), limits=config.limits,
         region=config.region, net=net, active=np.ones(len(net), dtype=bool),
-        weights=weights or CostWeights(), goal_radius_km=config.goal.radius_km,
+        weights=weights or config.planner.weights, goal_radius_km=config.goal.radius_km,
         t0_s=float(t0_s), picture_id=picture.picture_id)

@@ -279,3 +279,16 @@ def test_report_bounds_made_in_code_are_checked():
         ReportBounds(c1=(2.0, 1.0))
     with pytest.raises(ValueError):
         ReportBounds(max_threats=0)
+
+
+def test_planner_weights(tmp_path):
+    from stealth_onboard.planning.cost import CostWeights
+
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.weights",
+                                            {"p_limit": 0.3, "peak": 800})))
+    assert cfg.planner.weights == CostWeights(p_limit=0.3, peak=800.0)
+    assert load_config(write(tmp_path, MINIMAL)).planner.weights == CostWeights()
+    with pytest.raises(ConfigError, match=r"planner\.weights\.p_limt"):
+        load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"p_limt": 0.3})))
+    with pytest.raises(ConfigError, match=r"planner\.weights\.threat: expected a number >= 0"):
+        load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"threat": -1})))
