@@ -61,6 +61,8 @@ log = logging.getLogger(__name__)
 BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
 
 
+EARLY_CYCLE_S = 0.25
+"""A changed threat picture starts a cycle at once, but not sooner than this after the last."""
 STREAM_HZ = 5.0
 """Rate (vehicle time) asked for GLOBAL_POSITION_INT and ATTITUDE."""
 
@@ -131,6 +133,7 @@ class Daemon:
         self._was_alive = False
         self._started_s = clock()
         self.goal_reached = False
+        self._picture_changed = False  # a report changed the picture since the last cycle
         # where an unfinished (best-so-far) plan started: planning resumes from the same
         # state next cycle while the vehicle has not reached it, so a route too long for one
         # budget completes over a few cycles: (start_km, course_rad, picture_id)
@@ -190,8 +193,11 @@ class Daemon:
         while not self.stop_requested.is_set():
             self._pump(0.02)
             now = self.clock()
-            if now - self._last_cycle_s >= period:
+            # a changed threat picture starts a cycle at once (at most every EARLY_CYCLE_S)
+            early = self._picture_changed and now - self._last_cycle_s >= EARLY_CYCLE_S
+            if early or now - self._last_cycle_s >= period:
                 self._last_cycle_s = now
+                self._picture_changed = False
                 self._cycle(now)
             msg = self.status.tick(now)
             if msg is not None:
@@ -299,6 +305,7 @@ class Daemon:
                          res.radar_id, res.picture_id)
                 self._event("threat_" + res.change.value, radar_id=res.radar_id,
                             picture_id=res.picture_id)
+                self._picture_changed = True
         else:
             self.counters.reports_rejected += 1
             log.warning("event=threat_rejected reason=%s detail=%r", res.reason.value,
