@@ -117,60 +117,33 @@ def _as_result(value: int) -> MavMissionResult | int:
         return value
 
 
+_TO_INT_FRAME = {
+    MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
+    MavFrame.GLOBAL_RELATIVE_ALT: MavFrame.GLOBAL_RELATIVE_ALT_INT,
+    MavFrame.GLOBAL_TERRAIN_ALT: MavFrame.GLOBAL_TERRAIN_ALT_INT,
+}
+_TO_LEGACY_FRAME = {v: k for k, v in _TO_INT_FRAME.items()}
+_ITEM_FIELDS = ("target_system", "target_component", "seq", "command", "current",
+                "autocontinue", "param1", "param2", "param3", "param4", "alt_m",
+                "mission_type")
+
+
 def to_item_int(item: MissionItem | MissionItemInt) -> MissionItemInt:
     """Legacy MISSION_ITEM -> MISSION_ITEM_INT (x/y rounded to degE7 as on the wire)."""
     if isinstance(item, MissionItemInt):
         return item
-    frame = {
-        MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
-        MavFrame.GLOBAL_RELATIVE_ALT: MavFrame.GLOBAL_RELATIVE_ALT_INT,
-        MavFrame.GLOBAL_TERRAIN_ALT: MavFrame.GLOBAL_TERRAIN_ALT_INT,
-    }.get(item.frame, item.frame)
     return MissionItemInt(
-        src_system=item.src_system,
-        src_component=item.src_component,
-        target_system=item.target_system,
-        target_component=item.target_component,
-        seq=item.seq,
-        frame=frame,
-        command=item.command,
-        current=item.current,
-        autocontinue=item.autocontinue,
-        param1=item.param1,
-        param2=item.param2,
-        param3=item.param3,
-        param4=item.param4,
-        lat_deg=round(item.lat_deg * 1e7) / 1e7,
-        lon_deg=round(item.lon_deg * 1e7) / 1e7,
-        alt_m=item.alt_m,
-        mission_type=item.mission_type,
-    )
+        src_system=item.src_system, src_component=item.src_component,
+        frame=_TO_INT_FRAME.get(item.frame, item.frame),
+        lat_deg=round(item.lat_deg * 1e7) / 1e7, lon_deg=round(item.lon_deg * 1e7) / 1e7,
+        **{f: getattr(item, f) for f in _ITEM_FIELDS})
 
 
 def to_item_legacy(item: MissionItemInt) -> MissionItem:
     """MISSION_ITEM_INT -> legacy MISSION_ITEM (float x/y, non-INT frames)."""
-    frame = {
-        MavFrame.GLOBAL_INT: MavFrame.GLOBAL,
-        MavFrame.GLOBAL_RELATIVE_ALT_INT: MavFrame.GLOBAL_RELATIVE_ALT,
-        MavFrame.GLOBAL_TERRAIN_ALT_INT: MavFrame.GLOBAL_TERRAIN_ALT,
-    }.get(item.frame, item.frame)
-    return MissionItem(
-        target_system=item.target_system,
-        target_component=item.target_component,
-        seq=item.seq,
-        frame=frame,
-        command=item.command,
-        current=item.current,
-        autocontinue=item.autocontinue,
-        param1=item.param1,
-        param2=item.param2,
-        param3=item.param3,
-        param4=item.param4,
-        lat_deg=item.lat_deg,
-        lon_deg=item.lon_deg,
-        alt_m=item.alt_m,
-        mission_type=item.mission_type,
-    )
+    return MissionItem(frame=_TO_LEGACY_FRAME.get(item.frame, item.frame),
+                       lat_deg=item.lat_deg, lon_deg=item.lon_deg,
+                       **{f: getattr(item, f) for f in _ITEM_FIELDS})
 
 
 def normalized(item: MissionItemInt) -> MissionItemInt:
