@@ -35,7 +35,7 @@ import yaml
 from stealth_onboard.evaluate import evaluate_track
 from stealth_onboard.geo import geodetic_to_enu_km
 from stealth_onboard.link.errors import LinkTimeout
-from stealth_onboard.link.messages import Attitude, GlobalPositionInt, MissionItemReached
+from stealth_onboard.link.messages import Attitude, GlobalPositionInt
 from stealth_onboard.physics.kinematics import wrap_pi
 from stealth_onboard.physics.limits import check_track
 from stealth_onboard.physics.trajectory import Track
@@ -282,8 +282,6 @@ def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say) -> _Flown:
                 flown.att_t.append(msg.time_boot_ms / 1000.0)
                 flown.roll.append(msg.roll_rad)
                 flown.pitch.append(msg.pitch_rad)
-            elif isinstance(msg, MissionItemReached):
-                pass
     finally:
         conn.close()
     return flown

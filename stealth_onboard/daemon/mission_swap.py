@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geo import enu_km_to_geodetic, geodetic_to_enu_km
+from ..geo import geodetic_to_enu_km
 from ..link.messages import MavCmd, MissionItemInt
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts, normalized
 from ..mission.items import to_mission_item_int, waypoints_to_items
@@ -116,7 +116,3 @@ def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq: 
     for a, b in zip(got[start:], mission.items[start:], strict=True):
         if not _same(a, b):
             raise SwapError("verify", f"item {b.seq} on the vehicle differs from the one sent")
-
-
-def geodetic_of(point_km, origin) -> tuple[float, float, float]:
-    return enu_km_to_geodetic(float(point_km[0]), float(point_km[1]), float(point_km[2]), origin)

@@ -131,7 +131,6 @@ class Daemon:
         self._last_cycle_s = -math.inf
         self._picture_planned = -1  # picture id of the last complete route found
         self._was_alive = False
-        self._started_s = clock()
         self.goal_reached = False
         self._picture_changed = False  # a report changed the picture since the last cycle
         # where an unfinished (best-so-far) plan started: planning resumes from the same
