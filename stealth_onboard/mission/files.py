@@ -10,7 +10,7 @@ from typing import Any
 
 from ..validation import FieldError
 
-__all__ = ["MissionFileError", "atomic_write_text"]
+__all__ = ["MissionFileError", "atomic_write_text", "read_text_file"]
 
 
 class MissionFileError(FieldError):
@@ -26,6 +26,20 @@ class MissionFileError(FieldError):
         where = f"line {line}: {field}" if line is not None and field else (
             f"line {line}" if line is not None else field)
         super().__init__(source, where, expected, got, detail)
+
+
+def read_text_file(path: str | Path, what: str) -> str:
+    """The UTF-8 text of a mission file (a BOM is dropped); a file that cannot be read or is
+    not UTF-8 raises :class:`MissionFileError` naming it (``what``: e.g. "a .plan file")."""
+    path = Path(path)
+    try:
+        return path.read_text(encoding="utf-8-sig")
+    except OSError as exc:
+        raise MissionFileError(str(path), "", f"a readable {what}",
+                               detail=exc.strerror or str(exc)) from exc
+    except UnicodeDecodeError as exc:
+        raise MissionFileError(str(path), "", "a UTF-8 text file",
+                               detail=f"undecodable byte at offset {exc.start}") from exc
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

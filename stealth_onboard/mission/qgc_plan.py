@@ -28,7 +28,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
-from .files import MissionFileError, atomic_write_text
+from .files import MissionFileError, atomic_write_text, read_text_file
 from .items import (
     MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
     MAV_CMD_NAV_FENCE_CIRCLE_INCLUSION,
@@ -296,14 +296,7 @@ def read_plan(path: str | Path) -> QgcPlan:
     """Read and validate a ``.plan`` file. Every problem raises :class:`MissionFileError`
     naming the file and the JSON path of the bad field (or the line of a JSON syntax error)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise MissionFileError(str(path), "", "a readable .plan file",
-                               detail=exc.strerror or str(exc)) from exc
-    except UnicodeDecodeError as exc:
-        raise MissionFileError(str(path), "", "a UTF-8 text file",
-                               detail=f"undecodable byte at offset {exc.start}") from exc
+    text = read_text_file(path, ".plan file")
     return parse_plan(text, str(path))
 
 

@@ -16,7 +16,7 @@ import math
 from collections.abc import Iterable
 from pathlib import Path
 
-from .files import MissionFileError, atomic_write_text
+from .files import MissionFileError, atomic_write_text, read_text_file
 from .items import MISSION_TYPE_MISSION, MissionItem, altitude_reference
 
 __all__ = ["FIELDS", "HEADER", "format_wpl", "parse_wpl", "read_wpl", "write_wpl"]
@@ -64,14 +64,7 @@ def read_wpl(path: str | Path, mission_type: int = MISSION_TYPE_MISSION
     naming the file, the line and the field. ``mission_type`` is given to every item (the
     format has no such field)."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise MissionFileError(str(path), "", "a readable QGC WPL 110 file",
-                               detail=exc.strerror or str(exc)) from exc
-    except UnicodeDecodeError as exc:
-        raise MissionFileError(str(path), "", "a UTF-8 text file",
-                               detail=f"undecodable byte at offset {exc.start}") from exc
+    text = read_text_file(path, "QGC WPL 110 file")
     return parse_wpl(text, str(path), mission_type)
 
 
