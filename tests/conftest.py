@@ -9,6 +9,14 @@ import socket
 from collections.abc import Callable, Iterator
 
 import pytest
+from hypothesis import settings
+
+# Property-based tests run the same pseudo-random examples on every run, so CI cannot pass or
+# fail on the luck of the draw (a test's "not vacuous" checks count what the draw covered).
+# HYPOTHESIS_PROFILE=explore draws fresh examples, for hunting new failures by hand.
+settings.register_profile("ci", derandomize=True, print_blob=True)
+settings.register_profile("explore", derandomize=False, max_examples=1000)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 _issued: set[int] = set()
 
