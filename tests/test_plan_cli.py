@@ -11,6 +11,7 @@ from stealth_onboard.evaluate import evaluate_points, read_route_csv
 from stealth_onboard.mission.qgc_plan import read_plan
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from stealth_onboard.scenario import load_scenario
+from tests.mission._mavwp_probe import mavwp_load
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
 
@@ -45,16 +46,13 @@ def test_plan_json_out_and_export(tmp_path, capsys, algorithm):
 
 
 def test_plan_waypoints_export_loads_in_pymavlink(tmp_path):
-    from pymavlink import mavwp
-
     path = tmp_path / "route.waypoints"
     assert main(["plan", str(MISSIONS / "scenario2.yaml"), "--export", str(path)]) == 0
     ours = read_wpl(path)
-    loader = mavwp.MAVWPLoader()
-    assert loader.load(str(path)) == len(ours)
-    for i, it in enumerate(ours):
-        w = loader.wp(i)
-        assert (w.x, w.y) == pytest.approx((it.lat_deg, it.lon_deg), abs=1e-7)
+    count, loaded = mavwp_load(path)
+    assert count == len(ours)
+    for it, w in zip(ours, loaded, strict=True):
+        assert (w["x"], w["y"]) == pytest.approx((it.lat_deg, it.lon_deg), abs=1e-7)
 
 
 def test_plan_rejects_bad_export_name_before_planning(tmp_path, capsys):

@@ -6,7 +6,6 @@ import subprocess
 import sys
 
 import pytest
-from pymavlink import mavwp
 
 import stealth_onboard.mission.files as files
 from stealth_onboard.mission import (
@@ -19,6 +18,7 @@ from stealth_onboard.mission import (
 )
 from stealth_onboard.mission.items import MISSION_TYPE_FENCE
 from stealth_onboard.mission.threat_zones import detection_radius_for
+from tests.mission._mavwp_probe import mavwp_load
 
 
 def test_format_by_extension():
@@ -71,13 +71,13 @@ def test_wpl_export_loads_in_pymavlink(tmp_path, scenario, route_km, name):
     result = export_mission(tmp_path / name, route_km, scenario, frame="relative")
     assert result.format == "qgc_wpl" and result.fence_path is None
     assert read_wpl(result.path) == result.mission_items
-    loader = mavwp.MAVWPLoader()
-    assert loader.load(str(result.path)) == len(result.mission_items)
+    count, loaded = mavwp_load(result.path)
+    assert count == len(result.mission_items)
     for it in result.mission_items:
-        w = loader.wp(it.seq)
-        assert (w.frame, w.command) == (it.frame, it.command)
-        assert (w.x, w.y) == pytest.approx((it.lat_deg, it.lon_deg), abs=1e-7)
-        assert w.z == pytest.approx(it.alt_m, abs=1e-6)
+        w = loaded[it.seq]
+        assert (w["frame"], w["command"]) == (it.frame, it.command)
+        assert (w["x"], w["y"]) == pytest.approx((it.lat_deg, it.lon_deg), abs=1e-7)
+        assert w["z"] == pytest.approx(it.alt_m, abs=1e-6)
     assert result.mission_items[0].frame == 0 and result.mission_items[1].frame == 3
 
 

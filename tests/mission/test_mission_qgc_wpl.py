@@ -4,11 +4,11 @@ import dataclasses
 import math
 
 import pytest
-from pymavlink import mavwp
 
 from stealth_onboard.mission.files import MissionFileError
 from stealth_onboard.mission.items import MissionItem, waypoints_to_items
 from stealth_onboard.mission.qgc_wpl import HEADER, format_wpl, read_wpl, write_wpl
+from tests.mission._mavwp_probe import mavwp_load
 
 
 @pytest.fixture
@@ -49,25 +49,23 @@ def test_odd_values_round_trip(tmp_path):
 
 def test_pymavlink_loads_our_file_with_the_same_items(tmp_path, items):
     path = write_wpl(tmp_path / "route.waypoints", items)
-    loader = mavwp.MAVWPLoader()
-    assert loader.load(str(path)) == len(items)
+    count, loaded = mavwp_load(path)
+    assert count == len(items)
     for it in items:
-        w = loader.wp(it.seq)
-        assert (w.seq, w.frame, w.command, w.current, w.autocontinue) == (
+        w = loaded[it.seq]
+        assert (w["seq"], w["frame"], w["command"], w["current"], w["autocontinue"]) == (
             it.seq, it.frame, it.command, int(it.current), int(it.autocontinue))
-        assert (w.param1, w.param2, w.param3, w.param4) == pytest.approx(
+        assert (w["param1"], w["param2"], w["param3"], w["param4"]) == pytest.approx(
             (it.param1, it.param2, it.param3, it.param4))
-        assert w.x == pytest.approx(it.lat_deg, abs=1e-7)
-        assert w.y == pytest.approx(it.lon_deg, abs=1e-7)
-        assert w.z == pytest.approx(it.alt_m, abs=1e-6)
+        assert w["x"] == pytest.approx(it.lat_deg, abs=1e-7)
+        assert w["y"] == pytest.approx(it.lon_deg, abs=1e-7)
+        assert w["z"] == pytest.approx(it.alt_m, abs=1e-6)
 
 
 def test_we_read_what_pymavlink_writes(tmp_path, items):
-    loader = mavwp.MAVWPLoader()
     path = write_wpl(tmp_path / "ours.waypoints", items)
-    loader.load(str(path))
     theirs = tmp_path / "theirs.waypoints"
-    loader.save(str(theirs))
+    mavwp_load(path, save_to=theirs)
     back = read_wpl(theirs)
     assert len(back) == len(items)
     for a, b in zip(back, items, strict=True):
