@@ -310,8 +310,8 @@ def wild_reports(draw):
     """A THREAT_REPORT that is plausible, or has a few wild fields, or is wild all over."""
     x, y = draw(st.floats(-400, 400)), draw(st.floats(-400, 400))
     lat, lon, _ = enu_km_to_geodetic(x, y, 0.0, ORIGIN)
-    mode = draw(st.sampled_from(["plausible", "some", "all"]))
-    wild = {"plausible": set(), "all": set(_FIELDS),
+    mode = draw(st.sampled_from(["plausible", "one_off", "some", "all"]))
+    wild = {"plausible": set(), "one_off": set(), "all": set(_FIELDS),
             "some": draw(st.sets(st.sampled_from(_FIELDS), min_size=1, max_size=3))}[mode]
     strategies = {
         "threat_id": (st.integers(0, 5), _ints),
@@ -329,7 +329,26 @@ def wild_reports(draw):
         "src_component": (st.integers(1, 3), _ints),
     }
     values = {f: draw(strategies[f][1] if f in wild else strategies[f][0]) for f in _FIELDS}
+    if mode == "one_off":  # well-formed, one field just outside what the store accepts
+        field, bad = draw(st.sampled_from(sorted(_JUST_OFF.items())))
+        values[field] = draw(bad)
     return ThreatReport(**values)
+
+
+# Well-typed values just beyond each check of the store (ReportBounds defaults): the draw reaches
+# every reject reason by construction instead of by luck (hypothesis' choices also shift with
+# the modules a test run has imported).
+_JUST_OFF = {
+    "lat_deg": st.sampled_from([90.5, -91.0, math.nan]),
+    "lon_deg": st.sampled_from([180.5, -200.0, math.inf]),
+    "alt_m": st.sampled_from([-501.0, 10000.5, -math.inf]),
+    "c1": st.sampled_from([0.0, -1.0, 20.5, math.nan]),
+    "c2_per_m2": st.sampled_from([0.0, 1e-27, 1e-8]),
+    "kind": st.integers(3, 255),
+    "radius_m": st.sampled_from([-1.0, -1e-3]),
+    "threat_id": st.integers(6, 9),  # new radars: beyond max_threats = 4 sooner or later
+    "seq": st.just(0),  # a duplicate / replay of an earlier report's seq
+}
 
 
 def _assert_valid_picture(s: ThreatStore, bounds: ReportBounds) -> None:
@@ -383,7 +402,7 @@ def test_fuzz_ingest_never_raises_never_applies_invalid():
     run()
     # not vacuous: good reports got in, and bad ones were refused for many reasons
     assert seen["accepted"] > 20
-    assert len(seen["reasons"] - {None}) >= 6, seen["reasons"]
+    assert len(seen["reasons"] - {None}) >= 8, seen["reasons"]
 
 
 # -- property-based: raw bytes and random frames through a real Connection --------------------
