@@ -54,7 +54,8 @@ bank_limit:
 
 decision:
   unsafe_p_net: 0.4                  # replace the flown mission when its peak P_net is above
-  min_improvement: 0.1               # ... or when a candidate costs 10 % less
+  min_peak_gain: 0.1                 # ... or when a candidate's peak is 0.1 lower
+  min_improvement: 0.1               # ... or it costs 10 % less at no higher peak
   hold_slack_p_net: 0.15             # same picture: unsafe only if the peak grew by this
 
 logs:

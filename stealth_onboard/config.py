@@ -173,7 +173,8 @@ class DecisionConfig:
     """When a new route replaces the flown mission (see daemon/decision.py)."""
 
     unsafe_p_net: float = 0.4  # the flown mission is unsafe when its peak P_net exceeds this
-    min_improvement: float = 0.1  # else a candidate must cost this fraction less to replace it
+    min_peak_gain: float = 0.1  # else a candidate whose peak P_net is this much lower replaces it
+    min_improvement: float = 0.1  # or one that costs this fraction less, at no higher peak
     hold_slack_p_net: float = 0.15  # same picture: "unsafe" only if the peak grew by this
 
 
@@ -386,6 +387,7 @@ def _read_bank_limit(f: Fields) -> BankLimitConfig:
 
 def _read_decision(f: Fields) -> DecisionConfig:
     cfg = DecisionConfig(f.number("unsafe_p_net", 0.4, positive=True, max=1.0),
+                         f.number("min_peak_gain", 0.1, positive=True, max=1.0),
                          f.number("min_improvement", 0.1, min=0.0, max=0.99),
                          f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0))
     f.reject_unknown()

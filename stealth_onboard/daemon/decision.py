@@ -10,8 +10,14 @@ and there is a reason:
    course) and stays in the region;
 3. and either there is no flown mission, or the flown mission has become **unsafe** under the
    new picture (its peak P_net, eq. 12, above ``unsafe_p_net``) and the candidate's peak is
-   lower, or the candidate is **clearly better**: its cost (eq. 18) lower by
-   ``min_improvement`` of the flown mission's cost, without being unsafe itself.
+   lower, or the candidate is **clearly safer**: its peak P_net lower by at least
+   ``min_peak_gain`` (absolute), or it is **clearly better**: its cost (eq. 18) lower by
+   ``min_improvement`` of the flown mission's cost, its peak no higher than the flown
+   mission's (cost is never bought with risk in flight) and not unsafe itself.
+
+Safety comes first because the peak P_net is what decides detection (P_h), and because the
+margin below the unsafe level is what absorbs the radars nobody has reported yet: a route kept
+at 0.35 because it is "safe enough" is one pop-up away from detection, one at 0.15 is not.
 
 Both routes are judged under the same (new) picture and from the vehicle's position: the
 flown mission's remaining waypoints get ``problem.start_km`` put in front. P_net is sampled
@@ -42,6 +48,7 @@ class Reason(Enum):
     # upload
     NO_CURRENT_MISSION = "no_current_mission"
     CURRENT_UNSAFE = "current_unsafe"
+    CLEARLY_SAFER = "clearly_safer"
     CLEARLY_BETTER = "clearly_better"
     # keep the flown mission
     NOT_COMPLETE = "candidate_not_complete"
@@ -50,6 +57,7 @@ class Reason(Enum):
     LIMITS = "candidate_breaks_limits"  # eq. 3-5 or the region
     CANDIDATE_UNSAFE = "candidate_unsafe"
     NOT_SAFER = "candidate_not_safer"
+    RISKIER = "candidate_riskier"
     NOT_BETTER_ENOUGH = "candidate_not_better_enough"
 
 
@@ -137,12 +145,20 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
         return Assessment(False, Reason.CANDIDATE_UNSAFE,
                           f"candidate peak P_net {cand_peak:.3f} > {cfg.unsafe_p_net:g}",
                           **figures)
-    if cand_cost < cur_cost * (1.0 - cfg.min_improvement):
-        return Assessment(True, Reason.CLEARLY_BETTER,
-                          f"cost {cand_cost:.3f} < {cur_cost:.3f} by more than "
-                          f"{cfg.min_improvement:.0%}", **figures)
-    return Assessment(False, Reason.NOT_BETTER_ENOUGH,
-                      f"cost {cand_cost:.3f} vs flown {cur_cost:.3f}", **figures)
+    if cur_peak - cand_peak >= cfg.min_peak_gain:
+        return Assessment(True, Reason.CLEARLY_SAFER,
+                          f"peak P_net {cand_peak:.3f} < flown {cur_peak:.3f} by at least "
+                          f"{cfg.min_peak_gain:g}", **figures)
+    if cand_cost >= cur_cost * (1.0 - cfg.min_improvement):
+        return Assessment(False, Reason.NOT_BETTER_ENOUGH,
+                          f"cost {cand_cost:.3f} vs flown {cur_cost:.3f}", **figures)
+    if cand_peak > cur_peak:
+        return Assessment(False, Reason.RISKIER,
+                          f"cheaper but peak P_net {cand_peak:.3f} > flown {cur_peak:.3f}",
+                          **figures)
+    return Assessment(True, Reason.CLEARLY_BETTER,
+                      f"cost {cand_cost:.3f} < {cur_cost:.3f} by more than "
+                      f"{cfg.min_improvement:.0%}", **figures)
 
 
 def should_upload(current_mission_km, candidate: PlanResult, problem: PlanningProblem,

@@ -1,5 +1,6 @@
 """should_upload / assess: complete, flyable candidates only; swap when the flown mission is
-unsafe under the new picture or the candidate is clearly cheaper."""
+unsafe under the new picture, or the candidate is clearly safer, or clearly cheaper at no more
+risk."""
 
 from __future__ import annotations
 
@@ -123,3 +124,32 @@ def test_figures_reported():
     a = assess(DETOUR, cand(p, DETOUR), p)
     assert a.current_cost == pytest.approx(a.candidate_cost)
     assert a.current_peak_p_net == pytest.approx(a.candidate_peak_p_net)
+
+
+# a route further out than DETOUR (45 deg turns, flyable from START's course)
+WIDE = [START, (17.0, 3.0, 2.0), (23.5, 8.5, 2.0), (23.5, 16.0, 2.0), GOAL]
+
+
+def test_clearly_safer_candidate_replaces_a_safe_mission_whatever_it_costs():
+    # P_t = 0.5 at 5.3 km: DETOUR peaks at 0.34 (safe, below 0.4), WIDE at 0.18
+    p = problem((RadarSite("R", 12.0, 12.0, 0.0, 1.5, 1.0 / 5300.0**4),))
+    cost_never_enough = DecisionConfig(min_improvement=0.99)
+    a = assess(DETOUR, cand(p, WIDE), p, cost_never_enough)
+    assert (a.upload, a.reason) == (True, Reason.CLEARLY_SAFER)
+    assert 0.4 > a.current_peak_p_net > a.candidate_peak_p_net + 0.1
+    # a gain smaller than min_peak_gain is not a reason
+    gain = a.current_peak_p_net - a.candidate_peak_p_net
+    a = assess(DETOUR, cand(p, WIDE), p, DecisionConfig(min_improvement=0.99,
+                                                        min_peak_gain=gain + 0.01))
+    assert (a.upload, a.reason) == (False, Reason.NOT_BETTER_ENOUGH)
+    # and the other way round nothing is gained
+    assert should_upload(WIDE, cand(p, DETOUR), p)[0] is False
+
+
+def test_cheaper_but_riskier_candidate_is_not_uploaded():
+    # a small radar beside the direct line: DIRECT is 17 % cheaper but peaks at 0.05, DETOUR 0
+    p = problem((RadarSite("R", 10.0, 13.0, 0.0, 1.5, 1.0 / 1500.0**4),))
+    a = assess(DETOUR, cand(p, DIRECT), p)
+    assert (a.upload, a.reason) == (False, Reason.RISKIER)
+    assert a.candidate_cost < 0.9 * a.current_cost
+    assert a.candidate_peak_p_net > a.current_peak_p_net
