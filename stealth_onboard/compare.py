@@ -131,14 +131,16 @@ def _row(scenario: Scenario, situation: str, algorithm: str,
 
 def run_one(scenario: Scenario, situation: str, algorithm: str,
             termination: Callable[[], Termination] = Never,
-            make: Callable[[str], Planner] | None = None) -> CompareRow:
+            make: Callable[[str], Planner] | None = None,
+            reaction_s: float = 0.0) -> CompareRow:
     """One row: a fresh planner ``make(algorithm)`` (default: the registry's) in
-    ``situation``."""
+    ``situation``; ``reaction_s`` as in :func:`fly_with_replanning`."""
     planner = (make or make_planner)(algorithm)
     if situation == "original":
         outcome = plan_original(scenario, planner, termination=termination)
     elif situation == "replanning":
-        outcome = fly_with_replanning(scenario, planner, termination=termination)
+        outcome = fly_with_replanning(scenario, planner, termination=termination,
+                                      reaction_s=reaction_s)
     else:
         raise ValueError(f"unknown situation {situation!r}: expected one of "
                          f"{', '.join(SITUATIONS)}")
@@ -149,13 +151,16 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
             progress: Callable[[CompareRow, int, int], None] | None = None,
             termination: Callable[[], Termination] = Never,
             situations: Sequence[str] = SITUATIONS,
-            make: Callable[[str], Planner] | None = None) -> list[CompareRow]:
+            make: Callable[[str], Planner] | None = None,
+            reaction_s: float = 0.0) -> list[CompareRow]:
     """Every (scenario, situation, algorithm) row, in that order.
 
     ``scenarios`` are :class:`Scenario` objects or paths (loaded with :func:`load_scenario`;
     a bad file raises its FieldError). ``progress(row, done, total)`` is called after each row.
     ``termination`` makes the :class:`Termination` of each planner call (default: none).
     ``make(name)`` builds a fresh planner for each row (default: the registry's).
+    ``reaction_s``: how long after a pop-up's trigger the replanned route takes over (default
+    0, the paper's idealisation; see :func:`fly_with_replanning`).
     """
     scs = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
     if make is None:
@@ -168,7 +173,7 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
     for sc in scs:
         for situation in situations:
             for algorithm in algorithms:
-                rows.append(run_one(sc, situation, algorithm, termination, make))
+                rows.append(run_one(sc, situation, algorithm, termination, make, reaction_s))
                 if progress is not None:
                     progress(rows[-1], len(rows), total)
     return rows
@@ -262,6 +267,16 @@ def _positive_seconds(text: str) -> float:
     return v
 
 
+def _seconds_or_zero(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
+    return v
+
+
 def cmd_compare(args) -> int:
     scenarios = [load_scenario(p) for p in args.scenario]  # FieldError -> exit 2 in the CLI
     termination = Never if args.deadline is None else (lambda: Deadline(args.deadline))
@@ -270,7 +285,8 @@ def cmd_compare(args) -> int:
         print(progress_line(row, done, total), file=sys.stderr, flush=True)
 
     try:
-        rows = compare(scenarios, args.algorithms, progress=progress, termination=termination)
+        rows = compare(scenarios, args.algorithms, progress=progress, termination=termination,
+                       reaction_s=args.reaction_s)
     except ImportError as exc:
         print(f"stealth-onboard: error: a planner is not available: {exc}", file=sys.stderr)
         return 1
@@ -307,5 +323,10 @@ def register_compare(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--deadline", type=_positive_seconds, default=None, metavar="SECONDS",
                    help="stop each planner call after this long (default: run to completion; "
                    "a stopped call's best-so-far route is flown and reported)")
+    c.add_argument("--reaction-s", type=_seconds_or_zero, default=0.0, metavar="SECONDS",
+                   help="in the replanning situation, the vehicle flies on along its old route "
+                   "with the pop-up on for this long before the new route takes over: the "
+                   "time a real system needs to hear of it, plan and upload (default 0, as in "
+                   "the paper)")
     c.set_defaults(func=cmd_compare)
     return c

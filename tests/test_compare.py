@@ -141,6 +141,21 @@ def test_cli_json_has_exactly_the_documented_keys(monkeypatch, capsys):
     assert len(lines) == 4 and lines[-1].startswith("[4/4] scenario1 replanning dstar")
 
 
+def test_cli_reaction_time_moves_the_takeover_along_the_old_route(monkeypatch, capsys):
+    rc, out, _ = _run(["compare", str(MISSIONS / "scenario1.yaml"), "--json",
+                       "--algorithms", "sas", "--reaction-s", "6"], monkeypatch, capsys)
+    assert rc == 0
+    original, replanned = json.loads(out)["rows"]
+    # the takeover: 50 s (the trigger) + 6 s along the original route's first leg
+    first = np.array(original["route"][1]) - [5, 5, 2]
+    takeover = [5, 5, 2] + first / np.linalg.norm(first) * (56 * 500 / 3600)
+    np.testing.assert_allclose(replanned["route"][1], takeover, atol=1e-6)
+    for bad in ("-1", "nan", "soon"):
+        with pytest.raises(SystemExit):
+            _run(["compare", str(MISSIONS / "scenario1.yaml"), "--reaction-s", bad],
+                 monkeypatch, capsys)
+
+
 def test_cli_table_shows_paper_figures(monkeypatch, capsys):
     rc, out, _ = _run(["compare", str(MISSIONS / "scenario2.yaml"), "--algorithms", "sas"],
                       monkeypatch, capsys)

@@ -247,12 +247,18 @@ def plan_original(scenario: Scenario, planner: Planner, all_threats: bool = Fals
 def fly_with_replanning(scenario: Scenario, planner: Planner,
                         termination: TerminationFactory = Never,
                         spacing_km: float = SPACING_KM,
-                        reset: bool = True) -> FlightOutcome:
+                        reset: bool = True, reaction_s: float = 0.0) -> FlightOutcome:
     """Fly ``scenario`` with ``planner``, replanning at every pop-up trigger along the way.
 
     ``termination`` makes a fresh :class:`Termination` for each planner call (default: run to
     completion). ``reset`` calls ``planner.reset()`` first so the flight starts from nothing.
+    ``reaction_s`` (default 0, the paper's idealisation) is how long the vehicle flies on along
+    its old route, with the new threat on, before the new route takes over: the time a real
+    system needs to hear of the pop-up, plan and upload. Pop-ups that trigger in that time are
+    taken into the same replan.
     """
+    if not (reaction_s >= 0.0 and np.isfinite(reaction_s)):
+        raise ValueError(f"reaction_s must be a finite number >= 0, not {reaction_s!r}")
     if reset:
         planner.reset()
     name = getattr(planner, "name", type(planner).__name__)
@@ -272,7 +278,7 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
         pending = np.flatnonzero(~active & np.isfinite(trig) & (trig < track.t_s[-1]))
         if pending.size == 0:
             break
-        t_event = float(trig[pending].min())
+        t_event = min(float(trig[pending].min()) + reaction_s, float(track.t_s[-1]))
         flown = _cut_at(track, t_event)
         here = flown.xyz_km[-1]
         newly = pending[trig[pending] <= t_event]

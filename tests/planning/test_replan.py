@@ -126,6 +126,32 @@ def test_replan_at_the_first_popup_trigger(sc1):
     np.testing.assert_allclose(out.track.xyz_km[-1], sc1.goal_km, atol=1e-9)
 
 
+def test_reaction_time_flies_on_with_the_popup_on_before_the_takeover(sc1):
+    original = plan_original(sc1, Detour()).track
+    t_trig = sc1.trigger_times(original.t_s, original.xyz_km)[sc1.popup_mask].min()
+    planner = Detour()
+    out = fly_with_replanning(sc1, planner, reaction_s=12.0)
+    rec = out.replans[0]
+    assert rec.t_s == pytest.approx(t_trig + 12.0) and rec.activated == ("T4",)
+    pr = planner.calls[1][1]
+    assert pr.t0_s == pytest.approx(t_trig + 12.0) and pr.active.all()
+    # 12 s further along the old track (1.67 km at 500 km/h)
+    expect = np.array([np.interp(t_trig + 12.0, original.t_s, original.xyz_km[:, i])
+                       for i in range(3)])
+    np.testing.assert_allclose(pr.start_km, expect, atol=1e-6)
+    k = int(np.flatnonzero(np.isclose(out.track.t_s, t_trig + 12.0))[0])
+    np.testing.assert_allclose(out.track.xyz_km[:k], original.xyz_km[:k])
+    assert_continuous(out.track, sc1.limits.speed_m_s)
+    assert out.reached_goal
+    # the time the pop-up was on before the new route counts in the evaluation
+    ev = evaluate_track(sc1, out.track)
+    on = (out.track.t_s >= t_trig) & (out.track.t_s <= t_trig + 12.0)
+    assert ev.p_net[on].max() > 0.0 and ev.active[on].all()
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="reaction_s"):
+            fly_with_replanning(sc1, Detour(), reaction_s=bad)
+
+
 def test_range_trigger_replans_at_a_track_sample(sc1):
     # only a range trigger: the replan happens at the first sample within range
     threats = tuple(t if not t.popup else Threat(t.id, t.x_km, t.y_km, t.z_km, t.c1, t.c2,
