@@ -19,6 +19,9 @@ Safety comes first because the peak P_net is what decides detection (P_h), and b
 margin below the unsafe level is what absorbs the radars nobody has reported yet: a route kept
 at 0.35 because it is "safe enough" is one pop-up away from detection, one at 0.15 is not.
 
+Hysteresis (:func:`held`): a swap for the picture the flown mission was itself chosen for must
+also beat the figures it was accepted with.
+
 Both routes are judged under the same (new) picture and from the vehicle's position: the
 flown mission's remaining waypoints get ``problem.start_km`` put in front. P_net is sampled
 along each leg at the attitude flown there (the cost model's turn-then-level legs),
@@ -39,7 +42,8 @@ from ..planning.cost import CostModel, route_cost
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 
-__all__ = ["Assessment", "Reason", "assess", "route_peak_p_net", "should_upload"]
+__all__ = ["Accepted", "Assessment", "Reason", "assess", "held", "route_peak_p_net",
+           "should_upload"]
 
 _SAME_POINT_KM = 1e-3  # 1 m: the flown mission already starts at the vehicle
 
@@ -166,3 +170,41 @@ def should_upload(current_mission_km, candidate: PlanResult, problem: PlanningPr
     """``(upload, reason)``: :func:`assess` without the figures."""
     a = assess(current_mission_km, candidate, problem, config)
     return a.upload, a.reason
+
+
+@dataclass(frozen=True)
+class Accepted:
+    """The flown mission as it was accepted: for which picture, with what peak and cost."""
+
+    picture_id: int
+    peak_p_net: float
+    cost: float
+
+
+def held(a: Assessment, accepted: Accepted | None, picture_id: int,
+         config: DecisionConfig | None = None) -> bool:
+    """Whether an upload that :func:`assess` allowed is held back by hysteresis.
+
+    Only for the picture the flown mission was chosen for (a new picture always allows the
+    swap). That mission was the best answer then, with its risk and cost known. Judged again
+    from where the vehicle is now, the same mission can look up to about a tenth of P_net worse
+    or better (the lattice route moves with its start, the turn onto it changes), so a swap
+    must beat what the mission was accepted with, not only its re-judged figures -- else the
+    vehicle is sent the same route again and again, and every swap adds turns:
+
+    - unsafe: only if its peak grew by more than ``hold_slack_p_net`` since;
+    - clearly safer: only if the candidate is ``min_peak_gain`` below the accepted peak too;
+    - clearly better: only if it is ``min_improvement`` cheaper than the accepted cost too,
+      at no higher peak than the accepted one.
+    """
+    if not a.upload or accepted is None or accepted.picture_id != picture_id:
+        return False
+    d = config or DecisionConfig()
+    if a.reason is Reason.CURRENT_UNSAFE:
+        return a.current_peak_p_net <= accepted.peak_p_net + d.hold_slack_p_net
+    if a.reason is Reason.CLEARLY_SAFER:
+        return a.candidate_peak_p_net > accepted.peak_p_net - d.min_peak_gain
+    if a.reason is Reason.CLEARLY_BETTER:
+        return (a.candidate_cost >= accepted.cost * (1.0 - d.min_improvement)
+                or a.candidate_peak_p_net > accepted.peak_p_net)
+    return False

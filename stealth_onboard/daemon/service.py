@@ -47,7 +47,7 @@ from ..link.messages import (
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
 from ..planning.result import PlannerStatus
-from .decision import assess
+from .decision import Accepted, assess, held
 from .mission_swap import SwapError, VehicleMission, build_mission, mission_from_items, swap_mission
 from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from .problem import problem_for
@@ -137,8 +137,8 @@ class Daemon:
         # state next cycle while the vehicle has not reached it, so a route too long for one
         # budget completes over a few cycles: (start_km, course_rad, picture_id)
         self._anchor: tuple[np.ndarray, float, int] | None = None
-        # the picture the flown mission was chosen for, and its peak P_Net then
-        self._accepted: tuple[int, float] | None = None
+        # the picture the flown mission was chosen for, and its peak P_Net and cost then
+        self._accepted: Accepted | None = None
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -555,8 +555,12 @@ class Daemon:
         current = (None if self.mission is None or self.mission_dirty
                    else self.mission.remaining_km(self.vehicle.mission_seq))
         a = assess(current, result, problem, self.config.decision)
-        log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f",
-                 a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net)
+        log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f "
+                 "start_km=%s course_deg=%.1f seq=%s current_next=%s candidate_next=%s",
+                 a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net,
+                 _km(problem.start_km), math.degrees(problem.start_course_rad),
+                 self.vehicle.mission_seq, _km(current[:2]) if current is not None else "-",
+                 _km(result.waypoints_km[1:3]))
         if problem.picture_id != self._picture_planned:
             self._picture_planned = problem.picture_id
             self.counters.replans += 1
@@ -569,19 +573,15 @@ class Daemon:
                 log.info("event=candidate_kept_out reason=%s detail=%r", a.reason.value,
                          a.detail)
             return
-        if (a.reason.value == "current_unsafe" and self._accepted is not None
-                and self._accepted[0] == problem.picture_id
-                and a.current_peak_p_net
-                <= self._accepted[1] + self.config.decision.hold_slack_p_net):
-            # the flown mission was chosen for this very picture with its risk known: it is
-            # no worse than then, so swapping it again would only add turns (hysteresis)
+        if held(a, self._accepted, problem.picture_id, self.config.decision):
             self.counters.uploads_held += 1
             return
         if not self._swap_window_open():
             self.counters.uploads_postponed += 1
             return
         if self._swap(result.waypoints_km, a.reason.value):
-            self._accepted = (problem.picture_id, float(a.candidate_peak_p_net))
+            self._accepted = Accepted(problem.picture_id, float(a.candidate_peak_p_net),
+                                      float(a.candidate_cost))
 
     def _swap_window_open(self) -> bool:
         """The vehicle is well short of its current target (ArduPilot writes in place)."""
@@ -637,6 +637,11 @@ class Daemon:
             export_mission(path, np.asarray(route_km)[1:], origin=self.origin, threats=())
         except (OSError, ValueError) as exc:
             log.warning("event=mission_record_failed path=%s error=%r", path, str(exc))
+
+
+def _km(points) -> str:
+    """Points (km) for a log line: ``x,y,z;x,y,z`` to 10 m."""
+    return ";".join(",".join(f"{v:.2f}" for v in p) for p in np.asarray(points).reshape(-1, 3))
 
 
 def _peak_rss_mb() -> float | None:

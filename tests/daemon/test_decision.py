@@ -4,13 +4,22 @@ risk."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
 from stealth_onboard.config import DecisionConfig
-from stealth_onboard.daemon.decision import Reason, assess, route_peak_p_net, should_upload
+from stealth_onboard.daemon.decision import (
+    Accepted,
+    Assessment,
+    Reason,
+    assess,
+    held,
+    route_peak_p_net,
+    should_upload,
+)
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits
 from stealth_onboard.physics.rcs import ConstantRcs
@@ -153,3 +162,37 @@ def test_cheaper_but_riskier_candidate_is_not_uploaded():
     assert (a.upload, a.reason) == (False, Reason.RISKIER)
     assert a.candidate_cost < 0.9 * a.current_cost
     assert a.candidate_peak_p_net > a.current_peak_p_net
+
+
+def _said(reason, current_peak=0.3, candidate_peak=0.2, current_cost=50.0, candidate_cost=40.0):
+    return Assessment(True, reason, "", current_peak, candidate_peak, current_cost,
+                      candidate_cost)
+
+
+def test_hysteresis_only_for_the_picture_the_mission_was_chosen_for():
+    acc = Accepted(picture_id=7, peak_p_net=0.25, cost=45.0)
+    a = _said(Reason.CLEARLY_SAFER, current_peak=0.37, candidate_peak=0.26)
+    assert held(a, acc, 7)  # the same route re-judged from elsewhere: no swap
+    assert not held(a, acc, 8)  # a new picture always allows it
+    assert not held(a, None, 7)  # nothing accepted yet
+    assert not held(dataclasses.replace(a, upload=False), acc, 7)  # nothing to hold
+
+
+def test_hysteresis_thresholds_are_the_decision_config():
+    cfg = DecisionConfig(min_peak_gain=0.1, min_improvement=0.1, hold_slack_p_net=0.15)
+    acc = Accepted(picture_id=1, peak_p_net=0.25, cost=50.0)
+    # unsafe: only when grown by more than the slack since it was accepted
+    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40), acc, 1, cfg)
+    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.41), acc, 1, cfg)
+    # clearly safer: below the accepted peak by the gain as well
+    assert held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.16), acc, 1, cfg)
+    assert not held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.14), acc, 1, cfg)
+    # clearly better: cheaper than the accepted cost by the margin, at no higher peak
+    assert held(_said(Reason.CLEARLY_BETTER, candidate_cost=46.0, candidate_peak=0.2), acc, 1,
+                cfg)
+    assert held(_said(Reason.CLEARLY_BETTER, candidate_cost=40.0, candidate_peak=0.3), acc, 1,
+                cfg)
+    assert not held(_said(Reason.CLEARLY_BETTER, candidate_cost=40.0, candidate_peak=0.2), acc,
+                    1, cfg)
+    # the first mission is never held
+    assert not held(_said(Reason.NO_CURRENT_MISSION), acc, 1, cfg)
