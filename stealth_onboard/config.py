@@ -176,6 +176,8 @@ class DecisionConfig:
     min_peak_gain: float = 0.1  # else a candidate whose peak P_net is this much lower replaces it
     min_improvement: float = 0.1  # or one that costs this fraction less, at no higher peak
     hold_slack_p_net: float = 0.15  # same picture: "unsafe" only if the peak grew by this
+    on_route_km: float = 0.3  # the flown mission is judged from the vehicle's foot point on
+    #                           its leg when the vehicle is this close to it (0: never)
 
 
 @dataclass(frozen=True, slots=True)
@@ -389,7 +391,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
     cfg = DecisionConfig(f.number("unsafe_p_net", 0.4, positive=True, max=1.0),
                          f.number("min_peak_gain", 0.1, positive=True, max=1.0),
                          f.number("min_improvement", 0.1, min=0.0, max=0.99),
-                         f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0))
+                         f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0),
+                         f.number("on_route_km", 0.3, min=0.0, max=5.0))
     f.reject_unknown()
     return cfg
 

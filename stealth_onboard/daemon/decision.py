@@ -22,8 +22,12 @@ at 0.35 because it is "safe enough" is one pop-up away from detection, one at 0.
 Hysteresis (:func:`held`): a swap for the picture the flown mission was itself chosen for must
 also beat the figures it was accepted with.
 
-Both routes are judged under the same (new) picture and from the vehicle's position: the
-flown mission's remaining waypoints get ``problem.start_km`` put in front. P_net is sampled
+Both routes are judged under the same (new) picture and from the vehicle's position. The
+flown mission is judged as the vehicle flies it: when the vehicle is on the leg it is flying
+(within ``on_route_km`` of it, course within 30 deg of the leg's), from the vehicle's foot
+point on that leg at the leg's course, so the figures are those the mission was accepted with,
+less what has been flown; otherwise the remaining waypoints get ``problem.start_km`` put in
+front (the vehicle has to turn onto them). P_net is sampled
 along each leg at the attitude flown there (the cost model's turn-then-level legs),
 ``samples_per_km`` per km. Pure functions, no I/O.
 """
@@ -98,17 +102,39 @@ def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: flo
     return peak
 
 
-def _from_vehicle(problem: PlanningProblem, waypoints_km) -> np.ndarray:
+_ON_LEG_DEG = 30.0  # the vehicle's course within this of the leg's: it is flying that leg
+
+
+def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
+                  on_route_km: float = 0.0) -> tuple[PlanningProblem, np.ndarray]:
+    """The flown mission's remaining waypoints as the vehicle will fly them, and the problem
+    (start state) to judge them from (see the module docstring)."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
-    if len(wp) and np.linalg.norm(wp[0] - problem.start_km) <= _SAME_POINT_KM:
-        return wp
-    return np.vstack([problem.start_km[None, :], wp])
+    here = problem.start_km
+    if len(wp) and np.linalg.norm(wp[0] - here) <= _SAME_POINT_KM:
+        return problem, wp
+    if leg_start_km is not None and len(wp) and on_route_km > 0.0:
+        a = np.asarray(leg_start_km, dtype=float)
+        leg = wp[0] - a
+        n2 = float(np.dot(leg[:2], leg[:2]))
+        if n2 > 1e-12:
+            u = float(np.clip(np.dot((here - a)[:2], leg[:2]) / n2, 0.0, 1.0))
+            foot = a + u * leg
+            course = math.atan2(leg[1], leg[0])
+            off = float(np.hypot(*(here - foot)[:2]))
+            turn = abs(math.remainder(problem.start_course_rad - course, 2 * math.pi))
+            if (u < 1.0 and off <= on_route_km and math.degrees(turn) <= _ON_LEG_DEG
+                    and np.linalg.norm((wp[0] - foot)[:2]) > _SAME_POINT_KM):
+                return problem.moved_to(foot, course), np.vstack([foot[None, :], wp])
+    return problem, np.vstack([here[None, :], wp])
 
 
 def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
-           config: DecisionConfig | None = None, samples_per_km: float = 10.0) -> Assessment:
+           config: DecisionConfig | None = None, samples_per_km: float = 10.0,
+           leg_start_km=None) -> Assessment:
     """The full decision (see the module docstring). ``current_mission_km``: the flown
     mission's remaining waypoints (N, 3) km, None or empty when nothing is flown;
+    ``leg_start_km``: where the leg to its first one begins (None: unknown);
     ``problem``: the problem of the current picture the candidate was planned for."""
     cfg = config or DecisionConfig()
     if not candidate.complete:
@@ -132,9 +158,9 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
     if current is None or len(current) == 0:
         return Assessment(True, Reason.NO_CURRENT_MISSION, "", math.nan, cand_peak, math.nan,
                           cand_cost)
-    cur = _from_vehicle(problem, current)
-    cur_peak = route_peak_p_net(problem, cur, samples_per_km)
-    cur_cost = route_cost(problem, cur)
+    cur_problem, cur = _from_vehicle(problem, current, leg_start_km, cfg.on_route_km)
+    cur_peak = route_peak_p_net(cur_problem, cur, samples_per_km)
+    cur_cost = route_cost(cur_problem, cur)
     figures = dict(current_peak_p_net=cur_peak, candidate_peak_p_net=cand_peak,
                    current_cost=cur_cost, candidate_cost=cand_cost)
     if cur_peak > cfg.unsafe_p_net:

@@ -40,11 +40,22 @@ class VehicleMission:
     items: tuple[MissionItemInt, ...]
     waypoints_km: np.ndarray
     first_seq: int
+    start_km: np.ndarray | None = None  # where the route began (ours: the planned start)
 
     def remaining_km(self, current_seq: int | None) -> np.ndarray:
         """The waypoints still to fly from the current item on (all if unknown)."""
         i = 0 if current_seq is None else max(current_seq - self.first_seq, 0)
         return self.waypoints_km[i:]
+
+    def leg_start_km(self, current_seq: int | None) -> np.ndarray | None:
+        """Where the leg to the current item begins: the waypoint before it, or the route's
+        start for the first one (None when that is not known, e.g. a downloaded mission)."""
+        if current_seq is None:
+            return None
+        i = current_seq - self.first_seq
+        if i >= 1 and i <= len(self.waypoints_km):
+            return self.waypoints_km[i - 1]
+        return self.start_km if i == 0 else None
 
     @property
     def goal_km(self) -> np.ndarray | None:
@@ -78,7 +89,7 @@ def build_mission(route_km, origin, home_first: bool, home_lla=None,
     # the waypoints as they will read back (lat/lon on the 1e-7 deg grid)
     back = np.array([geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, origin)
                      for m in msgs[1 if home_first else 0:]], dtype=float).reshape(-1, 3)
-    return VehicleMission(msgs, back, 1 if home_first else 0)
+    return VehicleMission(msgs, back, 1 if home_first else 0, route[0].copy())
 
 
 def _same(a: MissionItemInt, b: MissionItemInt) -> bool:

@@ -554,7 +554,9 @@ class Daemon:
         problem = outcome.request.problem
         current = (None if self.mission is None or self.mission_dirty
                    else self.mission.remaining_km(self.vehicle.mission_seq))
-        a = assess(current, result, problem, self.config.decision)
+        leg_start = (None if current is None
+                     else self.mission.leg_start_km(self.vehicle.mission_seq))
+        a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start)
         log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f "
                  "start_km=%s course_deg=%.1f seq=%s current_next=%s candidate_next=%s",
                  a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net,

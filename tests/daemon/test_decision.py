@@ -15,6 +15,7 @@ from stealth_onboard.daemon.decision import (
     Accepted,
     Assessment,
     Reason,
+    _from_vehicle,
     assess,
     held,
     route_peak_p_net,
@@ -24,6 +25,7 @@ from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits
 from stealth_onboard.physics.rcs import ConstantRcs
 from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.cost import route_cost
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.scenario import Region
@@ -196,3 +198,25 @@ def test_hysteresis_thresholds_are_the_decision_config():
                     1, cfg)
     # the first mission is never held
     assert not held(_said(Reason.NO_CURRENT_MISSION), acc, 1, cfg)
+
+
+def test_flown_mission_is_judged_from_the_vehicles_foot_point_on_its_leg():
+    p = problem()
+    # the vehicle 120 m left of DETOUR's first leg (START -> (15, 5)), course along it
+    on = p.moved_to(np.array([8.0, 5.12, 2.0]), 0.02)
+    a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on, leg_start_km=START)
+    foot = p.moved_to(np.array([8.0, 5.0, 2.0]), 0.0)
+    expected = route_cost(foot, [foot.start_km, *DETOUR[1:]])
+    assert a.current_cost == pytest.approx(expected)
+    # not on the leg: 1 km off, or at a right angle to it -> from the vehicle, as before
+    for off in (p.moved_to(np.array([8.0, 6.0, 2.0]), 0.0),
+                p.moved_to(np.array([8.0, 5.12, 2.0]), math.pi / 2)):
+        judged, route = _from_vehicle(off, DETOUR[1:], START, 0.3)
+        assert judged is off
+        np.testing.assert_allclose(route, [off.start_km, *DETOUR[1:]])
+    # unknown leg start, or on_route_km = 0: from the vehicle
+    a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on)
+    assert a.current_cost == pytest.approx(a.candidate_cost)
+    a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on,
+               DecisionConfig(on_route_km=0.0), leg_start_km=START)
+    assert a.current_cost == pytest.approx(a.candidate_cost)
