@@ -24,7 +24,7 @@ also beat the figures it was accepted with.
 
 Both routes are judged under the same (new) picture and from the vehicle's position. The
 flown mission is judged as the vehicle flies it: when the vehicle is on the leg it is flying
-(within ``on_route_km`` of it, course within 30 deg of the leg's), from the vehicle's foot
+(within ``on_route_km`` of it, course within 10 deg of the leg's), from the vehicle's foot
 point on that leg at the leg's course, so the figures are those the mission was accepted with,
 less what has been flown; otherwise the remaining waypoints get ``problem.start_km`` put in
 front (the vehicle has to turn onto them). P_net is sampled
@@ -102,7 +102,7 @@ def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: flo
     return peak
 
 
-_ON_LEG_DEG = 30.0  # the vehicle's course within this of the leg's: it is flying that leg
+_ON_LEG_DEG = 10.0  # the vehicle's course within this of the leg's: it is flying that leg
 
 
 def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,

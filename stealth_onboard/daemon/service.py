@@ -554,6 +554,8 @@ class Daemon:
         problem = outcome.request.problem
         current = (None if self.mission is None or self.mission_dirty
                    else self.mission.remaining_km(self.vehicle.mission_seq))
+        log.debug("event=candidate_route current=%s candidate=%s",
+                  _km(current) if current is not None else "-", _km(result.waypoints_km))
         leg_start = (None if current is None
                      else self.mission.leg_start_km(self.vehicle.mission_seq))
         a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start)
