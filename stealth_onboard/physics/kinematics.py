@@ -18,6 +18,14 @@ import numpy as np
 G_M_S2 = 9.80665
 """Standard gravity, m/s^2 (g of eq. 2 and 5)."""
 
+STRAIGHT_ON_RAD = float(np.deg2rad(0.5))
+"""A course change at a waypoint smaller than this (0.5 deg) is flown straight on, without a
+banked turn. Such kinks come from rounding (a route through lat/lon on the 1e-7 deg grid gets
+turns of ~1e-6 rad at collinear waypoints) and from the lattice; a guidance loop corrects them
+with a few degrees of bank for a moment. Priced as turns at the bank limit, each one was a
+full-bank instant in P_net's peak: the same route read back from the vehicle looked up to 0.25
+of P_net worse than as planned."""
+
 
 def compass_deg_to_course(heading_deg):
     """Compass heading (deg, 0 = north, clockwise) -> the paper's course phi (rad, east, CCW)."""

@@ -22,6 +22,7 @@ import numpy as np
 
 from .kinematics import (
     G_M_S2,
+    STRAIGHT_ON_RAD,
     min_turn_radius_m,
     roll_for_turn_radius,
     turn_to_point,
@@ -112,7 +113,7 @@ def turn_required_roll_rad(xyz, limits: VehicleLimits) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         radius_km = room / np.tan(turn / 2.0)
         need = roll_for_turn_radius(limits.speed_m_s, radius_km * 1000.0, limits.g_m_s2)
-    need = np.where(turn < 1e-9, 0.0, np.where(radius_km > 0, need, np.pi / 2))
+    need = np.where(turn < STRAIGHT_ON_RAD, 0.0, np.where(radius_km > 0, need, np.pi / 2))
     lead = limits.lead_distance_km(turn)
     return np.where(lead <= room + 1e-9, np.minimum(need, limits.max_roll_rad), need)
 

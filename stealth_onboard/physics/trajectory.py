@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import roll_for_turn_radius, turn_to_point
+from .kinematics import STRAIGHT_ON_RAD, roll_for_turn_radius, turn_to_point
 from .limits import VehicleLimits, heading_changes_rad
 
 
@@ -97,7 +97,7 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
     lead = np.zeros(len(wp))
     radius = np.full(len(wp), np.inf)
     for i in range(1, len(wp) - 1):
-        if turns[i] < 1e-9:
+        if turns[i] < STRAIGHT_ON_RAD:
             continue
         room = min(leg_len[i - 1], leg_len[i]) / 2.0
         r = min(r_nominal, room / np.tan(turns[i] / 2.0))
@@ -188,7 +188,7 @@ def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):
     """Points, course and roll of the arc from wp[0] on ``course0`` to the tangent to wp[1]."""
     bank = np.deg2rad(limits.max_roll_deg if turn_roll_deg is None else turn_roll_deg)
     r = limits.speed_m_s**2 / (limits.g_m_s2 * np.tan(bank)) / 1000.0
-    arc = turn_to_point(wp[0, :2], course0, wp[1, :2], r, min_turn_rad=np.deg2rad(0.5))
+    arc = turn_to_point(wp[0, :2], course0, wp[1, :2], r, min_turn_rad=STRAIGHT_ON_RAD)
     if arc is None:
         return None  # on the line already, or the second waypoint inside the turn circle
     n = max(int(np.ceil(abs(arc.sweep) * r / spacing_km - 1e-9)), 1)

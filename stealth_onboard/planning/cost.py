@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..physics.kinematics import wrap_pi
+from ..physics.kinematics import STRAIGHT_ON_RAD, wrap_pi
 
 
 @dataclass(frozen=True, slots=True)
@@ -86,6 +86,7 @@ class CostModel:
         leg_course = np.arctan2(d[:, 1], d[:, 0])
         c_in = np.broadcast_to(np.asarray(course_in, dtype=float).reshape(-1), (e,))
         turn = np.where(horiz > 1e-9, wrap_pi(leg_course - c_in), 0.0)
+        turn = np.where(np.abs(turn) < STRAIGHT_ON_RAD, 0.0, turn)  # flown straight on
         lead = np.minimum(self.r_min_km * np.tan(np.abs(turn) / 2.0), horiz)
         with np.errstate(invalid="ignore", divide="ignore"):
             unit = np.where(horiz[:, None] > 1e-9, d / horiz[:, None], 0.0)  # per horizontal km
@@ -172,5 +173,5 @@ def route_attitudes(waypoints_km, start_course_rad: float, limits):
     pitch = np.concatenate([pitch, pitch[-1:]])
     prev = np.concatenate([[start_course_rad], course[:-1]])
     turn = wrap_pi(course - prev)
-    roll = np.where(np.abs(turn) > 1e-9, -np.sign(turn) * limits.max_roll_rad, 0.0)
+    roll = np.where(np.abs(turn) >= STRAIGHT_ON_RAD, -np.sign(turn) * limits.max_roll_rad, 0.0)
     return course, pitch, roll
