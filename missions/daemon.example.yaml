@@ -58,6 +58,7 @@ decision:
   min_improvement: 0.1               # ... or it costs 10 % less at no higher peak
   hold_slack_p_net: 0.15             # same picture: unsafe only if the peak grew by this
   on_route_km: 0.3                   # judge the flown mission from the vehicle's foot point on its leg
+  adopt_new_picture: true            # a new threat picture: fly its route if no worse
 
 logs:
   tlog: null                         # e.g. /var/log/stealth-onboard/link.tlog

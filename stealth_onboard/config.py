@@ -178,6 +178,7 @@ class DecisionConfig:
     hold_slack_p_net: float = 0.15  # same picture: "unsafe" only if the peak grew by this
     on_route_km: float = 0.3  # the flown mission is judged from the vehicle's foot point on
     #                           its leg when the vehicle is this close to it (0: never)
+    adopt_new_picture: bool = True  # once per new picture, a no-worse differing route replaces it
 
 
 @dataclass(frozen=True, slots=True)
@@ -392,7 +393,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
                          f.number("min_peak_gain", 0.1, positive=True, max=1.0),
                          f.number("min_improvement", 0.1, min=0.0, max=0.99),
                          f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0),
-                         f.number("on_route_km", 0.3, min=0.0, max=5.0))
+                         f.number("on_route_km", 0.3, min=0.0, max=5.0),
+                         f.boolean("adopt_new_picture", True))
     f.reject_unknown()
     return cfg
 

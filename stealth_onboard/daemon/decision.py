@@ -13,7 +13,11 @@ and there is a reason:
    lower, or the candidate is **clearly safer**: its peak P_net lower by at least
    ``min_peak_gain`` (absolute), or it is **clearly better**: its cost (eq. 18) lower by
    ``min_improvement`` of the flown mission's cost, its peak no higher than the flown
-   mission's (cost is never bought with risk in flight) and not unsafe itself.
+   mission's (cost is never bought with risk in flight) and not unsafe itself;
+   or, with ``adopt_new_picture``, the flown mission was chosen without the threat picture
+   the candidate was planned for (a radar appeared, moved or went) and the candidate is **no
+   worse** in peak and cost and differs from it by more than ``on_route_km`` somewhere: the
+   vehicle then flies the route planned with everything now known, once per picture.
 
 Safety comes first because the peak P_net is what decides detection (P_h), and because the
 margin below the unsafe level is what absorbs the radars nobody has reported yet: a route kept
@@ -34,6 +38,7 @@ along each leg at the attitude flown there (the cost model's turn-then-level leg
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 from enum import Enum
@@ -46,8 +51,8 @@ from ..planning.cost import CostModel, route_cost
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 
-__all__ = ["Accepted", "Assessment", "Reason", "assess", "held", "route_peak_p_net",
-           "should_upload"]
+__all__ = ["Accepted", "Assessment", "Reason", "assess", "held", "route_deviation_km",
+           "route_peak_p_net", "should_upload"]
 
 _SAME_POINT_KM = 1e-3  # 1 m: the flown mission already starts at the vehicle
 
@@ -58,6 +63,7 @@ class Reason(Enum):
     CURRENT_UNSAFE = "current_unsafe"
     CLEARLY_SAFER = "clearly_safer"
     CLEARLY_BETTER = "clearly_better"
+    NEW_PICTURE = "new_picture"
     # keep the flown mission
     NOT_COMPLETE = "candidate_not_complete"
     BAD_ROUTE = "candidate_bad_route"  # too short, not finite, not from the vehicle
@@ -105,6 +111,35 @@ def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: flo
 _ON_LEG_DEG = 10.0  # the vehicle's course within this of the leg's: it is flying that leg
 
 
+def route_deviation_km(a_km, b_km, spacing_km: float = 0.1) -> float:
+    """How far apart two routes get (km, horizontal): the larger of the two one-sided
+    distances from points every ``spacing_km`` along one polyline to the other polyline."""
+    a = np.asarray(a_km, dtype=float).reshape(-1, 3)[:, :2]
+    b = np.asarray(b_km, dtype=float).reshape(-1, 3)[:, :2]
+    return max(_one_sided_km(a, b, spacing_km), _one_sided_km(b, a, spacing_km))
+
+
+def _one_sided_km(a: np.ndarray, b: np.ndarray, spacing_km: float) -> float:
+    if len(a) == 0 or len(b) == 0:
+        return 0.0
+    pts = [a[:1]]
+    for p, q in itertools.pairwise(a):
+        n = max(1, math.ceil(float(np.hypot(*(q - p))) / spacing_km))
+        pts.append(p + (q - p) * (np.arange(1, n + 1) / n)[:, None])
+    pts = np.vstack(pts)
+    if len(b) == 1:
+        return float(np.max(np.hypot(*(pts - b[0]).T)))
+    s0, s1 = b[:-1], b[1:]
+    seg = s1 - s0
+    n2 = np.maximum(np.sum(seg * seg, axis=1), 1e-18)
+    u = np.clip(np.einsum("pk,sk->ps", pts, seg) - np.sum(s0 * seg, axis=1)[None, :], 0.0,
+                None) / n2[None, :]
+    u = np.minimum(u, 1.0)
+    foot = s0[None, :, :] + u[:, :, None] * seg[None, :, :]
+    d = np.hypot(*(pts[:, None, :] - foot).transpose(2, 0, 1))
+    return float(np.max(np.min(d, axis=1)))
+
+
 def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
                   on_route_km: float = 0.0) -> tuple[PlanningProblem, np.ndarray]:
     """The flown mission's remaining waypoints as the vehicle will fly them, and the problem
@@ -131,10 +166,11 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
 
 def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
            config: DecisionConfig | None = None, samples_per_km: float = 10.0,
-           leg_start_km=None) -> Assessment:
+           leg_start_km=None, new_picture: bool = False) -> Assessment:
     """The full decision (see the module docstring). ``current_mission_km``: the flown
     mission's remaining waypoints (N, 3) km, None or empty when nothing is flown;
     ``leg_start_km``: where the leg to its first one begins (None: unknown);
+    ``new_picture``: the flown mission was not chosen for this threat picture;
     ``problem``: the problem of the current picture the candidate was planned for."""
     cfg = config or DecisionConfig()
     if not candidate.complete:
@@ -180,6 +216,12 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
                           f"peak P_net {cand_peak:.3f} < flown {cur_peak:.3f} by at least "
                           f"{cfg.min_peak_gain:g}", **figures)
     if cand_cost >= cur_cost * (1.0 - cfg.min_improvement):
+        if (new_picture and cfg.adopt_new_picture and cand_peak <= cur_peak
+                and cand_cost <= cur_cost and route_deviation_km(wp, cur) > cfg.on_route_km):
+            return Assessment(True, Reason.NEW_PICTURE,
+                              f"planned with the new picture, no worse (peak {cand_peak:.3f} "
+                              f"vs {cur_peak:.3f}, cost {cand_cost:.3f} vs {cur_cost:.3f})",
+                              **figures)
         return Assessment(False, Reason.NOT_BETTER_ENOUGH,
                           f"cost {cand_cost:.3f} vs flown {cur_cost:.3f}", **figures)
     if cand_peak > cur_peak:

@@ -558,7 +558,9 @@ class Daemon:
                   _km(current) if current is not None else "-", _km(result.waypoints_km))
         leg_start = (None if current is None
                      else self.mission.leg_start_km(self.vehicle.mission_seq))
-        a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start)
+        new_picture = self._accepted is None or self._accepted.picture_id != problem.picture_id
+        a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start,
+                   new_picture=new_picture)
         log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f "
                  "start_km=%s course_deg=%.1f seq=%s current_next=%s candidate_next=%s",
                  a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net,

@@ -18,6 +18,7 @@ from stealth_onboard.daemon.decision import (
     _from_vehicle,
     assess,
     held,
+    route_deviation_km,
     route_peak_p_net,
     should_upload,
 )
@@ -220,3 +221,36 @@ def test_flown_mission_is_judged_from_the_vehicles_foot_point_on_its_leg():
     a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on,
                DecisionConfig(on_route_km=0.0), leg_start_km=START)
     assert a.current_cost == pytest.approx(a.candidate_cost)
+
+
+def test_route_deviation():
+    a = [(0.0, 0.0, 2.0), (10.0, 0.0, 2.0)]
+    assert route_deviation_km(a, a) == pytest.approx(0.0, abs=1e-12)
+    assert route_deviation_km(a, [(0.0, 0.5, 2.0), (10.0, 0.5, 3.0)]) == pytest.approx(0.5)
+    # a dog-leg 2 km out, in either order; altitude is not counted
+    dog = [(0.0, 0.0, 2.0), (5.0, 2.0, 1.0), (10.0, 0.0, 2.0)]
+    assert route_deviation_km(a, dog) == pytest.approx(2.0)
+    assert route_deviation_km(dog, a) == pytest.approx(2.0)
+    # extra waypoints on the same line are the same route
+    assert route_deviation_km(a, [(0.0, 0.0, 2.0), (4.0, 0.0, 2.0), (10.0, 0.0, 2.0)]) \
+        == pytest.approx(0.0, abs=1e-12)
+
+
+def test_new_picture_adopts_a_no_worse_different_route_once():
+    p = problem(radars=())  # nothing to see: equal peaks, and DIRECT is the cheaper route
+    cfg = DecisionConfig(min_improvement=0.99)  # cost alone is never enough here
+    a = assess(DETOUR, cand(p, DIRECT), p, cfg, new_picture=True)
+    assert (a.upload, a.reason) == (True, Reason.NEW_PICTURE)
+    # the same picture as the flown mission's: kept
+    assert should_upload(DETOUR, cand(p, DIRECT), p, cfg)[1] is Reason.NOT_BETTER_ENOUGH
+    # switched off
+    off = DecisionConfig(min_improvement=0.99, adopt_new_picture=False)
+    assert assess(DETOUR, cand(p, DIRECT), p, off, new_picture=True).upload is False
+    # the same route (within on_route_km) is not a new route
+    assert assess(DIRECT, cand(p, DIRECT), p, cfg, new_picture=True).upload is False
+    # worse in cost: kept
+    assert assess(DIRECT, cand(p, DETOUR), p, cfg, new_picture=True).upload is False
+    # worse in peak: kept, however cheap
+    risky = problem((RadarSite("R", 10.0, 13.0, 0.0, 1.5, 1.0 / 1500.0**4),))
+    a = assess(DETOUR, cand(risky, DIRECT), risky, cfg, new_picture=True)
+    assert a.upload is False and a.candidate_peak_p_net > a.current_peak_p_net
