@@ -26,4 +26,4 @@ threats:
   - {id: T2, x_km: 13, y_km: 18, z_km: 0, <<: *radar}
   - {id: T3, x_km: 15, y_km: 15, z_km: 0, <<: *radar}
   - {id: T4, x_km: 15, y_km: 10, z_km: 0, <<: *radar, kind: popup,
-     trigger: {at_time_s: 50, within_range_km: 5}}
+     trigger: {at_time_s: 50}}

@@ -29,6 +29,6 @@ threats:
   - {id: T5, x_km: 20, y_km: 20, z_km: 0, <<: *radar}
   - {id: T6, x_km: 20, y_km: 10, z_km: 0, <<: *radar}
   - {id: T7, x_km: 15, y_km: 21, z_km: 0, <<: *radar, kind: popup,
-     trigger: {at_time_s: 60, within_range_km: 5}}
+     trigger: {at_time_s: 60}}
   - {id: T8, x_km: 22, y_km: 15, z_km: 0, <<: *radar, kind: popup,
-     trigger: {at_time_s: 100, within_range_km: 5}}
+     trigger: {at_time_s: 100}}

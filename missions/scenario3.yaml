@@ -33,8 +33,8 @@ threats:
   - {id: T9, x_km: 22, y_km: 20, z_km: 0, <<: *radar}
   - {id: T10, x_km: 15, y_km: 21, z_km: 0, <<: *radar}
   - {id: T11, x_km: 5, y_km: 15, z_km: 0, <<: *radar, kind: popup,
-     trigger: {at_time_s: 30, within_range_km: 5}}
+     trigger: {at_time_s: 30}}
   - {id: T12, x_km: 10, y_km: 10, z_km: 0, <<: *radar, kind: popup,
-     trigger: {at_time_s: 60, within_range_km: 5}}
+     trigger: {at_time_s: 60}}
   - {id: T13, x_km: 20, y_km: 10, z_km: 0, <<: *radar, kind: popup,
-     trigger: {at_time_s: 90, within_range_km: 5}}
+     trigger: {at_time_s: 90}}

@@ -111,9 +111,13 @@ def test_r50_is_an_alternative_to_c2(tmp_path):
     assert sc.threats[0].c2 == pytest.approx(1.0 / 20000.0**4)
 
 
-def test_trigger_times_time_or_range_whichever_first():
-    sc = load_scenario(MISSIONS / "scenario1.yaml")
+def test_trigger_times_time_or_range_whichever_first(tmp_path):
+    data = yaml.safe_load((MISSIONS / "scenario1.yaml").read_text())
+    pop_data = next(t for t in data["threats"] if t.get("kind") == "popup")
+    pop_data["trigger"]["within_range_km"] = 5
+    sc = load_scenario(_write(tmp_path, data))
     pop = next(t for t in sc.threats if t.popup)
+    assert pop.trigger.within_range_km == 5
     t = np.linspace(0, 200, 201)
     far = np.tile([0.0, 25.0, 3.0], (201, 1))
     assert sc.trigger_times(t, far)[-1] == pytest.approx(pop.trigger.at_time_s)
