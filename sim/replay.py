@@ -303,6 +303,7 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
     xyz = np.asarray(flown.xyz, dtype=float).reshape(-1, 3)
     violations: list = []
     p_h, dist, track = 0.0, 0.0, None
+    p_net = np.zeros(len(t))
     if len(t) >= 2:
         at = np.asarray(flown.att_t, dtype=float)
         roll = np.interp(t, at, flown.roll) if len(at) else np.zeros(len(t))
@@ -314,7 +315,7 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
         pitch = np.concatenate([pitch, pitch[-1:]])
         track = Track(xyz, s, t, wrap_pi(course), pitch, roll, np.zeros(len(t), dtype=int))
         ev = evaluate_track(sc, track)
-        p_h, dist = ev.p_h, ev.distance_km
+        p_h, dist, p_net = ev.p_h, ev.distance_km, np.asarray(ev.p_net, dtype=float)
         _write_flown(workdir / "flown-track.csv", ev)
         # the flown track's breaches: roll and pitch from ATTITUDE (eq. 4-5), the region;
         # heading change between fixes is a turn rate, bounded by the roll limit
@@ -336,14 +337,27 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
     events = summary.get("events", [])
     trig = sc.trigger_times(t, xyz) if len(t) else np.full(len(sc.threats), math.inf)
     popups = []
+    pop_times = sorted(float(trig[j]) for j, th in enumerate(sc.threats)
+                       if th.popup and math.isfinite(trig[j]))
     for j, th in enumerate(sc.threats):
         if not th.popup:
             continue
         after = [e for e in events if e["event"] == "upload_ok" and e["t_vehicle_s"] >= trig[j]]
         replans = [e for e in events if e["event"] == "replan" and e["t_vehicle_s"] >= trig[j]]
-        popups.append({"id": th.id, "trigger_s": None if math.isinf(trig[j]) else float(trig[j]),
-                       "replans_after": len(replans), "uploads_after": len(after),
-                       "first_upload_s": after[0]["t_vehicle_s"] if after else None})
+        # until the next pop-up's trigger (or the end): this pop-up's own response
+        nxt = min((u for u in pop_times if u > trig[j]), default=math.inf)
+        own = [e for e in after if e["t_vehicle_s"] < nxt]
+        window = (t >= trig[j]) & (t < nxt)
+        first = replans[0] if replans else None
+        popups.append({
+            "id": th.id, "trigger_s": None if math.isinf(trig[j]) else float(trig[j]),
+            "replans_after": len(replans), "uploads_after": len(after),
+            "first_upload_s": after[0]["t_vehicle_s"] if after else None,
+            "uploads_before_next": len(own),
+            "peak_p_net_before_next": float(p_net[window].max()) if window.any() else None,
+            "first_decision": None if first is None else {
+                k: first.get(k) for k in ("t_vehicle_s", "decision", "current_peak",
+                                          "candidate_peak")}})
     cyc = summary.get("cycle_ms", {"p50": None, "p99": None, "max": None})
     return ReplayReport(
         scenario=sc.name, reached_goal=bool(flown.reached_goal), flown_distance_km=float(dist),

@@ -571,7 +571,9 @@ class Daemon:
             self._picture_planned = problem.picture_id
             self.counters.replans += 1
             self._event("replan", picture_id=problem.picture_id,
-                        planning_ms=round(outcome.elapsed_s * 1000.0, 2))
+                        planning_ms=round(outcome.elapsed_s * 1000.0, 2),
+                        decision=a.reason.value, current_peak=_finite(a.current_peak_p_net),
+                        candidate_peak=_finite(a.candidate_peak_p_net))
         if not a.upload:
             if a.reason.value in ("candidate_breaks_limits", "candidate_unsafe",
                                   "candidate_bad_route", "candidate_not_at_goal"):
@@ -643,6 +645,11 @@ class Daemon:
             export_mission(path, np.asarray(route_km)[1:], origin=self.origin, threats=())
         except (OSError, ValueError) as exc:
             log.warning("event=mission_record_failed path=%s error=%r", path, str(exc))
+
+
+def _finite(v: float) -> float | None:
+    """A figure for the JSON summary: rounded, None for NaN (not computed)."""
+    return round(float(v), 4) if math.isfinite(v) else None
 
 
 def _km(points) -> str:
