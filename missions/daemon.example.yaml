@@ -17,6 +17,7 @@ link:
 cycle:
   rate_hz: 1.0                       # replanning cycles per second
   budget_ms: 200                     # planning time per cycle (must be below the period)
+  deadline_fraction: 0.7             # the planner stops at 70 % of it (room for its last step)
 
 planner:
   name: improved-astar               # improved-astar | improved-astar-paper | sas | dstar

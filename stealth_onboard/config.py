@@ -96,6 +96,7 @@ class CycleConfig:
 
     rate_hz: float = 1.0  # replanning cycles per second
     budget_ms: float = 200.0  # planning time allowed per cycle (monotonic clock), ms
+    deadline_fraction: float = 0.7  # the planner is told to stop at this share of the budget
 
     @property
     def period_s(self) -> float:
@@ -280,8 +281,9 @@ def _read_cycle(f: Fields) -> CycleConfig:
     if budget >= period_ms:
         raise f.error("budget_ms", f"a number < {period_ms:g} ms (the cycle period at "
                       f"{rate:g} Hz)", budget)
+    frac = f.number("deadline_fraction", 0.7, positive=True, max=1.0)
     f.reject_unknown()
-    return CycleConfig(float(rate), float(budget))
+    return CycleConfig(float(rate), float(budget), float(frac))
 
 
 def _freeze(value: Any, f: Fields, key: str) -> Any:

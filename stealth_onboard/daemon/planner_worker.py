@@ -17,7 +17,7 @@ picks it up with :meth:`PlannerWorker.poll` and asks :func:`judge` whether it ma
 One request runs at a time and at most one waits: a newer submit replaces a waiting one
 (counted in ``superseded``). Results not collected before the next one are replaced too.
 Cycle times (planning wall time per request, monotonic) are kept for p50 / p99 / max, and
-requests whose planning took longer than the budget (the planner's own deadline is 85 % of
+requests whose planning took longer than the budget (the planner's own deadline is a fraction of
 the budget, leaving room for its last expansion; a tolerance can be added for the last
 expansion of an anytime planner) are counted (``over_budget``).
 

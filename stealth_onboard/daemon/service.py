@@ -185,7 +185,8 @@ class Daemon:
             from ..config import build_planner
 
             planner = build_planner(cfg)
-        self.worker = PlannerWorker(planner, cfg.cycle.budget_s).start()
+        self.worker = PlannerWorker(planner, cfg.cycle.budget_s,
+                                    deadline_fraction=cfg.cycle.deadline_fraction).start()
 
     def main_loop(self) -> None:
         period = self.config.cycle.period_s

@@ -57,17 +57,26 @@ def test_replay_paper_scenario(paper_replay):
     assert len(accepted) >= d["uploads_ok"]
 
 
-@pytest.mark.xfail(strict=False, reason="not met reliably yet: from the states the daemon "
-                   "reaches in flight, the improved A*'s replans after some pop-ups peak above "
-                   "0.5, and a pop-up that does not threaten the flown mission is (rightly) "
-                   "not followed by an upload; see the issue note and docs/planners.md")
 def test_replay_paper_scenario_is_safe(paper_replay):
-    """The issue's target: P_h of the flown track below 0.5, an accepted upload after each
-    pop-up."""
+    """The issue's target: P_h of the flown track below 0.5."""
     d = paper_replay[0].to_dict()
     assert d["p_h"] < 0.5, d
+
+
+def test_each_popup_is_answered(paper_replay):
+    """Every pop-up gets a replan, and then either an accepted upload before the next one, or
+    the daemon's first decision for the new picture kept the flown mission because the route
+    it could offer was riskier, or no safer by min_peak_gain and worse or no different
+    otherwise (daemon/decision.py); and the flown track stays below 0.5 meanwhile."""
+    d = paper_replay[0].to_dict()
+    keep = {"candidate_not_better_enough", "candidate_not_safer", "candidate_riskier"}
     for pop in d["popups"]:
-        assert pop["uploads_after"] >= 1, pop
+        assert pop["replans_after"] >= 1, pop
+        first = pop["first_decision"]
+        assert first is not None and first["t_vehicle_s"] >= pop["trigger_s"], pop
+        if pop["uploads_before_next"] == 0:
+            assert first["decision"] in keep, pop
+        assert pop["peak_p_net_before_next"] < 0.5, pop
 
 
 def test_replay_px4_flavour(tmp_path):
