@@ -493,9 +493,14 @@ class Daemon:
         if anchor is not None and anchor[2] == picture.picture_id and self._ahead(anchor[0]):
             start, course = anchor[0], anchor[1]
         else:
-            # the swap takes effect about one cycle from now (planning, then upload); when the
-            # last plan was unfinished, two cycles, to leave it room to finish from there
-            ahead = self.config.cycle.period_s * (1 if anchor is None else 2)
+            # the swap takes effect about one cycle from now (planning, then upload). When the
+            # last plan was unfinished, start far enough ahead that the next cycle may resume
+            # from here (_ahead: one more cycle plus the swap margin, in vehicle seconds):
+            # three cycles plus the swap margin, so at least one resumption is always allowed
+            # (with two cycles, less than the margin of 3 s at 1 Hz, it never was)
+            period = self.config.cycle.period_s
+            ahead = (period if anchor is None
+                     else 3.0 * period + self.options.swap_margin_s / self.vehicle.time_scale)
             start = self.vehicle.predicted_km(self.origin, now, ahead, speed)
             start = np.clip(start, self.config.region.lo, self.config.region.hi)
             course = self.vehicle.course_rad()

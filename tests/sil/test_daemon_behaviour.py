@@ -149,6 +149,42 @@ def test_over_budget_best_so_far_is_never_uploaded(tmp_path, free_udp_port):
         assert d.worker.stats.over_budget >= 3
 
 
+class TwoCycles:
+    """A planner that needs two budgets for every route: the first call from a start answers
+    APPROXIMATE, a second call from the very same start finishes (EXACT)."""
+
+    name = "two-cycles"
+
+    def __init__(self):
+        self.starts: list[tuple] = []
+
+    def plan(self, problem, termination):
+        key = (*np.round(problem.start_km, 9).tolist(), round(problem.start_course_rad, 9))
+        done = key in self.starts
+        self.starts.append(key)
+        wp = np.vstack([problem.start_km, problem.goal_km])
+        return make_result(problem, self.name,
+                           PlannerStatus.EXACT if done else PlannerStatus.APPROXIMATE, wp)
+
+    replan = plan
+
+    def reset(self):
+        pass
+
+
+@pytest.mark.parametrize("speedup", [1.0, 5.0])
+def test_unfinished_plan_resumes_from_the_same_start(tmp_path, free_udp_port, speedup):
+    # in real time (x1) as on a real autopilot, and faster: the next cycle resumes from where
+    # the unfinished plan started, since that point was chosen far enough ahead
+    port = free_udp_port()
+    cfg = config(tmp_path, port)
+    planner = TwoCycles()
+    with vehicle(port, tmp_path, speedup=speedup), daemon_thread(cfg, planner) as d:
+        wait_for(lambda: d.counters.plans_usable >= 1, 30, "a plan finished over two cycles")
+        assert d.counters.plans_approximate >= 1
+        assert len(set(planner.starts)) < len(planner.starts)  # a start planned twice
+
+
 def test_heartbeat_lost_holds_then_resumes(tmp_path, free_udp_port):
     port = free_udp_port()
     cfg = config(tmp_path, port)
