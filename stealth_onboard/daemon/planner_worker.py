@@ -269,6 +269,11 @@ class PlannerWorker:
         with self._cond:
             self._reset_wanted = True
 
+    def ready(self) -> bool:
+        """A finished outcome is waiting to be collected (:meth:`poll`). Never blocks."""
+        with self._cond:
+            return self._outcome is not None
+
     @property
     def busy(self) -> bool:
         with self._cond:

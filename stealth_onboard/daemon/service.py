@@ -62,7 +62,10 @@ BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM
 
 
 EARLY_CYCLE_S = 0.25
-"""A changed threat picture starts a cycle at once, but not sooner than this after the last."""
+"""A changed threat picture or an unfinished plan starts a cycle at once, but not sooner than
+this after the last."""
+UPLOAD_ALLOWANCE_S = 0.3
+"""Daemon seconds allowed for uploading a mission, setting its current item and confirming."""
 STREAM_HZ = 5.0
 """Rate (vehicle time) asked for GLOBAL_POSITION_INT and ATTITUDE."""
 
@@ -193,8 +196,13 @@ class Daemon:
         while not self.stop_requested.is_set():
             self._pump(0.02)
             now = self.clock()
-            # a changed threat picture starts a cycle at once (at most every EARLY_CYCLE_S)
-            early = self._picture_changed and now - self._last_cycle_s >= EARLY_CYCLE_S
+            # a finished plan is acted on at once, not at the next tick
+            if self.worker is not None and self.worker.ready() and self._can_act(now):
+                self._collect(now)
+            # a changed threat picture, or a plan left unfinished, starts the next cycle at
+            # once (at most every EARLY_CYCLE_S), each with its own budget
+            early = ((self._picture_changed or self._anchor is not None)
+                     and now - self._last_cycle_s >= EARLY_CYCLE_S)
             if early or now - self._last_cycle_s >= period:
                 self._last_cycle_s = now
                 self._picture_changed = False
@@ -469,6 +477,12 @@ class Daemon:
             return
         self._submit(now)
 
+    def _can_act(self, now: float) -> bool:
+        """A plan result may be judged and uploaded now (what a cycle checks first)."""
+        return (self.vehicle.alive(now) and self._was_alive and self.config.goal is not None
+                and self.vehicle.has_position and self.mission is not None
+                and not self.mission_dirty and not self.goal_reached)
+
     def _at_goal(self) -> bool:
         """The vehicle reached the mission's last waypoint, at the goal: nothing left to plan."""
         if self.goal_reached:
@@ -493,27 +507,35 @@ class Daemon:
         if anchor is not None and anchor[2] == picture.picture_id and self._ahead(anchor[0]):
             start, course = anchor[0], anchor[1]
         else:
-            # the swap takes effect about one cycle from now (planning, then upload). When the
-            # last plan was unfinished, start far enough ahead that the next cycle may resume
-            # from here (_ahead: one more cycle plus the swap margin, in vehicle seconds):
-            # three cycles plus the swap margin, so at least one resumption is always allowed
-            # (with two cycles, less than the margin of 3 s at 1 Hz, it never was)
-            period = self.config.cycle.period_s
-            ahead = (period if anchor is None
-                     else 3.0 * period + self.options.swap_margin_s / self.vehicle.time_scale)
+            # the swap takes effect when planning (at most the budget) and the upload are
+            # done: the result is acted on as soon as it is ready. When the last plan was
+            # unfinished, start far enough ahead that the early cycles that follow may resume
+            # from here (see _ahead) two or three times
+            ahead = self._swap_lead_s() if anchor is None else (
+                3.0 * self._slot_s() + self.options.swap_margin_s / self.vehicle.time_scale)
             start = self.vehicle.predicted_km(self.origin, now, ahead, speed)
             start = np.clip(start, self.config.region.lo, self.config.region.hi)
             course = self.vehicle.course_rad()
         return problem_for(self.config, picture, start, course, now)
 
+    def _swap_lead_s(self) -> float:
+        """Daemon seconds from submitting a plan to its mission taking effect: the budget,
+        then the upload and set-current (UPLOAD_ALLOWANCE_S)."""
+        return self.config.cycle.budget_s + UPLOAD_ALLOWANCE_S
+
+    def _slot_s(self) -> float:
+        """Daemon seconds from submitting an unfinished plan's continuation to its result
+        taking effect: the early cycle's wait, then the swap lead."""
+        return EARLY_CYCLE_S + self._swap_lead_s()
+
     def _ahead(self, point_km) -> bool:
-        """``point_km`` lies ahead of the vehicle by more than it flies in one more cycle of
-        planning plus the swap margin (vehicle seconds)."""
+        """``point_km`` lies ahead of the vehicle by more than it flies while one more slot of
+        planning finishes and is uploaded, plus the swap margin (vehicle seconds)."""
         here = self.vehicle.local_km(self.origin)
         c = self.vehicle.course_rad()
         along = float(np.dot((np.asarray(point_km) - here)[:2], [math.cos(c), math.sin(c)]))
         vehicle_s = (self.options.swap_margin_s
-                     + self.config.cycle.period_s * self.vehicle.time_scale)
+                     + self._slot_s() * self.vehicle.time_scale)
         return along > self.config.limits.speed_m_s * vehicle_s / 1000.0
 
     def _submit(self, now: float) -> None:

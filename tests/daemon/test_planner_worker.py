@@ -208,8 +208,10 @@ def test_uncollected_outcome_replaced_by_newer():
         w.submit(PlanRequest.of(problem(1)))
         while w.stats.finished < 2 and time.monotonic() < deadline:
             time.sleep(0.005)
+        assert w.ready()  # a finished outcome waits, and looking does not take it
+        assert w.ready()
         out = w.poll()
-        assert w.poll() is None
+        assert w.poll() is None and not w.ready()
         assert out.picture_id == 1 and w.stats.uncollected == 1
 
 
