@@ -531,11 +531,15 @@ class Daemon:
     def _ahead(self, point_km) -> bool:
         """``point_km`` lies ahead of the vehicle by more than it flies while one more slot of
         planning finishes and is uploaded, plus the swap margin (vehicle seconds)."""
+        return self._ahead_by(point_km, self.options.swap_margin_s
+                              + self._slot_s() * self.vehicle.time_scale)
+
+    def _ahead_by(self, point_km, vehicle_s: float) -> bool:
+        """``point_km`` lies ahead of the vehicle, along its course, by more than it flies in
+        ``vehicle_s`` vehicle seconds."""
         here = self.vehicle.local_km(self.origin)
         c = self.vehicle.course_rad()
         along = float(np.dot((np.asarray(point_km) - here)[:2], [math.cos(c), math.sin(c)]))
-        vehicle_s = (self.options.swap_margin_s
-                     + self._slot_s() * self.vehicle.time_scale)
         return along > self.config.limits.speed_m_s * vehicle_s / 1000.0
 
     def _submit(self, now: float) -> None:
@@ -634,8 +638,13 @@ class Daemon:
     def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
+        # a route planned from well ahead (after an unfinished plan) starts with that point:
+        # dropped, the vehicle would turn onto the route's next waypoint at once and fly a
+        # shortcut nobody evaluated
+        keep_start = self._ahead_by(route_km[0], self.options.swap_margin_s
+                                    + UPLOAD_ALLOWANCE_S * self.vehicle.time_scale)
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
-                            self.vehicle.sysid, self.vehicle.compid)
+                            self.vehicle.sysid, self.vehicle.compid, keep_start=keep_start)
         t0 = self.clock()
         try:
             swap_mission(self._mission_client(), new, new.first_seq,
@@ -643,7 +652,7 @@ class Daemon:
         except SwapError as exc:
             self.counters.uploads_failed += 1
             self.mission_dirty = True
-            self._record_mission(route_km, "failed")
+            self._record_mission(new.waypoints_km, "failed")
             log.warning("event=upload_failed step=%s detail=%r", exc.step, exc.detail)
             self._event("upload_failed", step=exc.step, detail=exc.detail)
             self._say(f"UPLOAD failed at {exc.step}: retrying", MavSeverity.ERROR)
@@ -657,10 +666,10 @@ class Daemon:
         self._event("upload_ok", reason=reason, picture_id=self.store.picture_id,
                     waypoints=len(new.waypoints_km))
         self._say(f"NEW ROUTE {len(new.waypoints_km)} wp ({reason})", MavSeverity.INFO)
-        self._record_mission(route_km, "ok")
+        self._record_mission(new.waypoints_km, "ok")
         return True
 
-    def _record_mission(self, route_km, outcome: str) -> None:
+    def _record_mission(self, waypoints_km, outcome: str) -> None:
         """Every upload attempt as a QGC WPL file: ``upload-NNNN-ok`` or ``-failed``."""
         d = self.config.logs.missions_dir
         if d is None:
@@ -670,7 +679,7 @@ class Daemon:
         n = self.counters.uploads_ok + self.counters.uploads_failed
         path = Path(d) / f"upload-{n:04d}-{outcome}.waypoints"
         try:
-            export_mission(path, np.asarray(route_km)[1:], origin=self.origin, threats=())
+            export_mission(path, np.asarray(waypoints_km), origin=self.origin, threats=())
         except (OSError, ValueError) as exc:
             log.warning("event=mission_record_failed path=%s error=%r", path, str(exc))
 
