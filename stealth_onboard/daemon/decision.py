@@ -260,7 +260,8 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
     must beat what the mission was accepted with, not only its re-judged figures -- else the
     vehicle is sent the same route again and again, and every swap adds turns:
 
-    - unsafe: only if its peak grew by more than ``hold_slack_p_net`` since;
+    - unsafe: only if its peak grew by more than ``hold_slack_p_net`` since, or the candidate
+      is ``min_peak_gain`` below the accepted peak;
     - clearly safer: only if the candidate is ``min_peak_gain`` below the accepted peak too;
     - clearly better: only if it is ``min_improvement`` cheaper than the accepted cost too,
       at no higher peak than the accepted one.
@@ -269,7 +270,8 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
         return False
     d = config or DecisionConfig()
     if a.reason is Reason.CURRENT_UNSAFE:
-        return a.current_peak_p_net <= accepted.peak_p_net + d.hold_slack_p_net
+        return (a.current_peak_p_net <= accepted.peak_p_net + d.hold_slack_p_net
+                and a.candidate_peak_p_net > accepted.peak_p_net - d.min_peak_gain)
     if a.reason is Reason.CLEARLY_SAFER:
         return a.candidate_peak_p_net > accepted.peak_p_net - d.min_peak_gain
     if a.reason is Reason.CLEARLY_BETTER:

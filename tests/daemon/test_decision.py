@@ -187,6 +187,9 @@ def test_hysteresis_thresholds_are_the_decision_config():
     # unsafe: only when grown by more than the slack since it was accepted
     assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40), acc, 1, cfg)
     assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.41), acc, 1, cfg)
+    # ... or when the candidate is clearly safer than what was accepted
+    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40, candidate_peak=0.14), acc,
+                    1, cfg)
     # clearly safer: below the accepted peak by the gain as well
     assert held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.16), acc, 1, cfg)
     assert not held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.14), acc, 1, cfg)
