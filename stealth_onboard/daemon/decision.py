@@ -143,24 +143,35 @@ def _one_sided_km(a: np.ndarray, b: np.ndarray, spacing_km: float) -> float:
 def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
                   on_route_km: float = 0.0) -> tuple[PlanningProblem, np.ndarray]:
     """The flown mission's remaining waypoints as the vehicle will fly them, and the problem
-    (start state) to judge them from (see the module docstring)."""
+    (start state) to judge them from (see the module docstring).
+
+    The vehicle's predicted position may lie on the leg to the current waypoint or, when the
+    prediction runs past it, on a later leg: the nearest leg it is on (within ``on_route_km``,
+    course within _ON_LEG_DEG) is the one it will be flying."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     here = problem.start_km
     if len(wp) and np.linalg.norm(wp[0] - here) <= _SAME_POINT_KM:
         return problem, wp
     if leg_start_km is not None and len(wp) and on_route_km > 0.0:
-        a = np.asarray(leg_start_km, dtype=float)
-        leg = wp[0] - a
-        n2 = float(np.dot(leg[:2], leg[:2]))
-        if n2 > 1e-12:
+        line = np.vstack([np.asarray(leg_start_km, dtype=float).reshape(1, 3), wp])
+        best = None
+        for i in range(len(line) - 1):
+            a, leg = line[i], line[i + 1] - line[i]
+            n2 = float(np.dot(leg[:2], leg[:2]))
+            if n2 <= 1e-12:
+                continue
             u = float(np.clip(np.dot((here - a)[:2], leg[:2]) / n2, 0.0, 1.0))
             foot = a + u * leg
             course = math.atan2(leg[1], leg[0])
             off = float(np.hypot(*(here - foot)[:2]))
             turn = abs(math.remainder(problem.start_course_rad - course, 2 * math.pi))
             if (u < 1.0 and off <= on_route_km and math.degrees(turn) <= _ON_LEG_DEG
-                    and np.linalg.norm((wp[0] - foot)[:2]) > _SAME_POINT_KM):
-                return problem.moved_to(foot, course), np.vstack([foot[None, :], wp])
+                    and np.linalg.norm((line[i + 1] - foot)[:2]) > _SAME_POINT_KM
+                    and (best is None or off < best[0])):
+                best = (off, foot, course, i)
+        if best is not None:
+            _, foot, course, i = best
+            return problem.moved_to(foot, course), np.vstack([foot[None, :], line[i + 1:]])
     return problem, np.vstack([here[None, :], wp])
 
 

@@ -590,8 +590,12 @@ class Daemon:
                    else self.mission.remaining_km(self.vehicle.mission_seq))
         log.debug("event=candidate_route current=%s candidate=%s",
                   _km(current) if current is not None else "-", _km(result.waypoints_km))
-        leg_start = (None if current is None
-                     else self.mission.leg_start_km(self.vehicle.mission_seq))
+        leg_start = None
+        if current is not None:  # where the leg being flown began: the waypoint before, or
+            # for the first one (flown from wherever the vehicle was) the vehicle itself
+            leg_start = self.mission.leg_start_km(self.vehicle.mission_seq)
+            if leg_start is None:
+                leg_start = self.vehicle.local_km(self.origin)
         new_picture = self._accepted is None or self._accepted.picture_id != problem.picture_id
         a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start,
                    new_picture=new_picture)

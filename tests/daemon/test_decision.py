@@ -257,3 +257,14 @@ def test_new_picture_adopts_a_no_worse_different_route_once():
     risky = problem((RadarSite("R", 10.0, 13.0, 0.0, 1.5, 1.0 / 1500.0**4),))
     a = assess(DETOUR, cand(risky, DIRECT), risky, cfg, new_picture=True)
     assert a.upload is False and a.candidate_peak_p_net > a.current_peak_p_net
+
+
+def test_prediction_past_the_current_waypoint_is_judged_on_the_next_leg():
+    p = problem()
+    # DETOUR's first leg ends at (15, 5); predicted 1 km past it on the next leg (45 deg)
+    nxt = np.array([15.0, 5.0, 2.0]) + np.array([1.0, 1.0, 0.0]) / math.sqrt(2)
+    ahead = p.moved_to(nxt, math.pi / 4)
+    judged, route = _from_vehicle(ahead, DETOUR[1:], START, 0.3)
+    np.testing.assert_allclose(route[0], nxt, atol=1e-9)  # the foot point, on the 2nd leg
+    np.testing.assert_allclose(route[1:], DETOUR[2:])  # (15, 5) is not flown back to
+    assert judged.start_course_rad == pytest.approx(math.pi / 4)
