@@ -519,11 +519,9 @@ class Daemon:
         return problem_for(self.config, picture, start, course, now)
 
     def _swap_lead_s(self) -> float:
-        """Daemon seconds from submitting a plan to the vehicle reaching its start: the
-        budget, the upload and set-current (UPLOAD_ALLOWANCE_S), then the swap margin, so the
-        route's start is still ahead when its mission takes effect and is flown to first."""
-        return (self.config.cycle.budget_s + UPLOAD_ALLOWANCE_S
-                + self.options.swap_margin_s / self.vehicle.time_scale)
+        """Daemon seconds from submitting a plan to its mission taking effect: the budget,
+        then the upload and set-current (UPLOAD_ALLOWANCE_S)."""
+        return self.config.cycle.budget_s + UPLOAD_ALLOWANCE_S
 
     def _slot_s(self) -> float:
         """Daemon seconds from submitting an unfinished plan's continuation to its result
@@ -644,12 +642,13 @@ class Daemon:
     def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
-        # the route's start (planned a swap margin ahead on the vehicle's course) is its first
-        # waypoint: the vehicle flies straight to it and then the planned legs. Dropped, it
-        # would head for the next waypoint from wherever it is, a few degrees off the planned
-        # course, and P_net can change by 0.05 per degree of aspect. A start the vehicle is
-        # about to pass (a late upload) is left out instead of being turned back to.
-        keep_start = self._ahead_by(route_km[0], 0.5 * self.options.swap_margin_s)
+        # a route planned from well ahead (after an unfinished plan) starts with that point:
+        # dropped, the vehicle would turn onto the route's next waypoint at once and fly a
+        # shortcut nobody evaluated. A start just ahead (the usual case) is where the vehicle
+        # is when the mission takes effect, and is left out: kept, every upload would send the
+        # vehicle straight on to it first, and frequent uploads would never let it turn.
+        keep_start = self._ahead_by(route_km[0], self.options.swap_margin_s
+                                    + UPLOAD_ALLOWANCE_S * self.vehicle.time_scale)
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
                             self.vehicle.sysid, self.vehicle.compid, keep_start=keep_start)
         t0 = self.clock()
