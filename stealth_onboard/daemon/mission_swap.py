@@ -78,22 +78,18 @@ def mission_from_items(items, origin, home_first: bool) -> VehicleMission:
 
 
 def build_mission(route_km, origin, home_first: bool, home_lla=None,
-                  target_system: int = 1, target_component: int = 1,
-                  keep_start: bool = False) -> VehicleMission:
+                  target_system: int = 1, target_component: int = 1) -> VehicleMission:
     """Items for a planned route: every waypoint after the first (the vehicle's own position),
-    in MAV_FRAME_GLOBAL_INT (altitude AMSL), with ArduPilot's home item at seq 0 if asked.
-    ``keep_start``: the first point too, for a route planned from a point well ahead of the
-    vehicle (it flies there first, as planned, instead of cutting the corner)."""
+    in MAV_FRAME_GLOBAL_INT (altitude AMSL), with ArduPilot's home item at seq 0 if asked."""
     route = np.asarray(route_km, dtype=float).reshape(-1, 3)
-    wp = route if keep_start else route[1:]
+    wp = route[1:]
     items = waypoints_to_items(wp, origin, frame="amsl", home=home_first, home_lla=home_lla,
                                int_frames=True)
     msgs = tuple(to_mission_item_int(it, target_system, target_component) for it in items)
     # the waypoints as they will read back (lat/lon on the 1e-7 deg grid)
     back = np.array([geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, origin)
                      for m in msgs[1 if home_first else 0:]], dtype=float).reshape(-1, 3)
-    return VehicleMission(msgs, back, 1 if home_first else 0,
-                          None if keep_start else route[0].copy())
+    return VehicleMission(msgs, back, 1 if home_first else 0, route[0].copy())
 
 
 def _same(a: MissionItemInt, b: MissionItemInt) -> bool:

@@ -642,15 +642,13 @@ class Daemon:
     def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
-        # a route planned from well ahead (after an unfinished plan) starts with that point:
-        # dropped, the vehicle would turn onto the route's next waypoint at once and fly a
-        # shortcut nobody evaluated. A start just ahead (the usual case) is where the vehicle
-        # is when the mission takes effect, and is left out: kept, every upload would send the
-        # vehicle straight on to it first, and frequent uploads would never let it turn.
-        keep_start = self._ahead_by(route_km[0], self.options.swap_margin_s
-                                    + UPLOAD_ALLOWANCE_S * self.vehicle.time_scale)
+        # the route's first point (where the vehicle is predicted to be) is not a waypoint.
+        # Keeping it was tried twice: every route's start, and only starts planned from well
+        # ahead; either way the vehicle was past it more often than not by the next cycle, and
+        # the mission, judged with a waypoint behind, looked unsafe and was swapped every
+        # cycle (docs/operations.md)
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
-                            self.vehicle.sysid, self.vehicle.compid, keep_start=keep_start)
+                            self.vehicle.sysid, self.vehicle.compid)
         t0 = self.clock()
         try:
             swap_mission(self._mission_client(), new, new.first_seq,

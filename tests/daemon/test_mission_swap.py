@@ -26,11 +26,3 @@ def test_route_becomes_items_after_the_vehicles_own_position(home_first):
     np.testing.assert_allclose(m.leg_start_km(first + 2), m.waypoints_km[1])
     assert m.leg_start_km(None) is None and back.leg_start_km(first) is None
     np.testing.assert_allclose(m.remaining_km(first + 1), m.waypoints_km[1:])
-
-
-def test_keep_start_flies_to_the_planned_start_first():
-    m = build_mission(ROUTE, ORIGIN, True, keep_start=True)
-    assert len(m.items) == 1 + len(ROUTE)
-    np.testing.assert_allclose(m.waypoints_km, ROUTE, atol=2e-5)
-    assert m.leg_start_km(1) is None  # from wherever the vehicle is
-    np.testing.assert_allclose(m.leg_start_km(2), m.waypoints_km[0])
