@@ -33,8 +33,9 @@ def main() -> None:
             d = replay(path, ReplayOptions(speedup=args.speedup)).to_dict()
             p_h.append(d["p_h"])
             pops = "; ".join(
-                f"{p['id']} at {p['trigger_s']:.0f} s: {(p['first_decision'] or {}).get('decision')}"
-                f", flown peak {p['peak_p_net_before_next']:.3f}" for p in d["popups"])
+                f"{p['id']} at {p['trigger_s']:.0f} s: "
+                f"{(p['first_decision'] or {}).get('decision')}, "
+                f"flown peak {p['peak_p_net_before_next']:.3f}" for p in d["popups"])
             print(f"{d['scenario']} run {i + 1}: P_h {d['p_h']:.3f}, goal "
                   f"{'reached' if d['reached_goal'] else 'NOT reached'}, "
                   f"{d['uploads_ok']} uploads, cycle p99 {d['cycle_ms']['p99']:.0f} ms; {pops}",
