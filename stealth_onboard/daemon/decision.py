@@ -38,7 +38,6 @@ along each leg at the attitude flown there (the cost model's turn-then-level leg
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass
 from enum import Enum
@@ -47,6 +46,7 @@ import numpy as np
 
 from ..config import DecisionConfig
 from ..physics.limits import check_route
+from ..physics.trajectory import resample_polyline
 from ..planning.cost import CostModel, route_cost
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
@@ -114,30 +114,36 @@ _ON_LEG_DEG = 10.0  # the vehicle's course within this of the leg's: it is flyin
 def route_deviation_km(a_km, b_km, spacing_km: float = 0.1) -> float:
     """How far apart two routes get (km, horizontal): the larger of the two one-sided
     distances from points every ``spacing_km`` along one polyline to the other polyline."""
-    a = np.asarray(a_km, dtype=float).reshape(-1, 3)[:, :2]
+    return max(_one_sided_km(a_km, b_km, spacing_km), _one_sided_km(b_km, a_km, spacing_km))
+
+
+def _one_sided_km(a_km, b_km, spacing_km: float) -> float:
+    a = np.asarray(a_km, dtype=float).reshape(-1, 3)
     b = np.asarray(b_km, dtype=float).reshape(-1, 3)[:, :2]
-    return max(_one_sided_km(a, b, spacing_km), _one_sided_km(b, a, spacing_km))
-
-
-def _one_sided_km(a: np.ndarray, b: np.ndarray, spacing_km: float) -> float:
     if len(a) == 0 or len(b) == 0:
         return 0.0
-    pts = [a[:1]]
-    for p, q in itertools.pairwise(a):
-        n = max(1, math.ceil(float(np.hypot(*(q - p))) / spacing_km))
-        pts.append(p + (q - p) * (np.arange(1, n + 1) / n)[:, None])
-    pts = np.vstack(pts)
+    pts = resample_polyline(a, spacing_km)[:, :2]
     if len(b) == 1:
         return float(np.max(np.hypot(*(pts - b[0]).T)))
-    s0, s1 = b[:-1], b[1:]
-    seg = s1 - s0
-    n2 = np.maximum(np.sum(seg * seg, axis=1), 1e-18)
-    u = np.clip(np.einsum("pk,sk->ps", pts, seg) - np.sum(s0 * seg, axis=1)[None, :], 0.0,
-                None) / n2[None, :]
-    u = np.minimum(u, 1.0)
-    foot = s0[None, :, :] + u[:, :, None] * seg[None, :, :]
-    d = np.hypot(*(pts[:, None, :] - foot).transpose(2, 0, 1))
+    _, _, d = _on_segments(pts, b)
     return float(np.max(np.min(d, axis=1)))
+
+
+def _on_segments(pts: np.ndarray, line: np.ndarray):
+    """Each point's foot on each segment of a polyline, horizontally: ``(u, foot, dist)``
+    with u (P, S) the clipped fraction along the segment, foot (P, S, 2), dist (P, S) km.
+    ``pts`` (P, 2+), ``line`` (S + 1, 2+); zero-length segments give their start point."""
+    p = np.asarray(pts, dtype=float)[:, :2]
+    s0 = np.asarray(line, dtype=float)[:-1, :2]
+    seg = np.asarray(line, dtype=float)[1:, :2] - s0
+    n2 = np.sum(seg * seg, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(n2[None, :] > 1e-12,
+                     ((p[:, None, :] - s0[None, :, :]) * seg[None, :, :]).sum(axis=2)
+                     / n2[None, :], 0.0)
+    u = np.clip(u, 0.0, 1.0)
+    foot = s0[None, :, :] + u[:, :, None] * seg[None, :, :]
+    return u, foot, np.hypot(*(p[:, None, :] - foot).transpose(2, 0, 1))
 
 
 def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
@@ -154,24 +160,19 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
         return problem, wp
     if leg_start_km is not None and len(wp) and on_route_km > 0.0:
         line = np.vstack([np.asarray(leg_start_km, dtype=float).reshape(1, 3), wp])
-        best = None
-        for i in range(len(line) - 1):
-            a, leg = line[i], line[i + 1] - line[i]
-            n2 = float(np.dot(leg[:2], leg[:2]))
-            if n2 <= 1e-12:
-                continue
-            u = float(np.clip(np.dot((here - a)[:2], leg[:2]) / n2, 0.0, 1.0))
-            foot = a + u * leg
-            course = math.atan2(leg[1], leg[0])
-            off = float(np.hypot(*(here - foot)[:2]))
-            turn = abs(math.remainder(problem.start_course_rad - course, 2 * math.pi))
-            if (u < 1.0 and off <= on_route_km and math.degrees(turn) <= _ON_LEG_DEG
-                    and np.linalg.norm((line[i + 1] - foot)[:2]) > _SAME_POINT_KM
-                    and (best is None or off < best[0])):
-                best = (off, foot, course, i)
-        if best is not None:
-            _, foot, course, i = best
-            return problem.moved_to(foot, course), np.vstack([foot[None, :], line[i + 1:]])
+        u, foot2, off = (v[0] for v in _on_segments(here[None, :], line))
+        leg = np.diff(line, axis=0)
+        course = np.arctan2(leg[:, 1], leg[:, 0])
+        turn = np.abs(np.remainder(problem.start_course_rad - course + np.pi, 2 * np.pi)
+                      - np.pi)
+        ok = ((np.sum(leg[:, :2] ** 2, axis=1) > 1e-12) & (u < 1.0) & (off <= on_route_km)
+              & (np.degrees(turn) <= _ON_LEG_DEG)
+              & (np.hypot(*(line[1:, :2] - foot2).T) > _SAME_POINT_KM))
+        if ok.any():
+            i = int(np.flatnonzero(ok)[np.argmin(off[ok])])
+            foot = line[i] + u[i] * leg[i]
+            return (problem.moved_to(foot, float(course[i])),
+                    np.vstack([foot[None, :], line[i + 1:]]))
     return problem, np.vstack([here[None, :], wp])
 
 
