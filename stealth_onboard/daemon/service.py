@@ -47,7 +47,7 @@ from ..link.messages import (
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
 from ..planning.result import PlannerStatus
-from .decision import Accepted, assess, held
+from .decision import Accepted, Reason, assess, held
 from .mission_swap import SwapError, VehicleMission, build_mission, mission_from_items, swap_mission
 from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from .problem import problem_for
@@ -531,15 +531,10 @@ class Daemon:
     def _ahead(self, point_km) -> bool:
         """``point_km`` lies ahead of the vehicle by more than it flies while one more slot of
         planning finishes and is uploaded, plus the swap margin (vehicle seconds)."""
-        return self._ahead_by(point_km, self.options.swap_margin_s
-                              + self._slot_s() * self.vehicle.time_scale)
-
-    def _ahead_by(self, point_km, vehicle_s: float) -> bool:
-        """``point_km`` lies ahead of the vehicle, along its course, by more than it flies in
-        ``vehicle_s`` vehicle seconds."""
         here = self.vehicle.local_km(self.origin)
         c = self.vehicle.course_rad()
         along = float(np.dot((np.asarray(point_km) - here)[:2], [math.cos(c), math.sin(c)]))
+        vehicle_s = self.options.swap_margin_s + self._slot_s() * self.vehicle.time_scale
         return along > self.config.limits.speed_m_s * vehicle_s / 1000.0
 
     def _submit(self, now: float) -> None:
@@ -586,8 +581,9 @@ class Daemon:
         problem = outcome.request.problem
         current = (None if self.mission is None or self.mission_dirty
                    else self.mission.remaining_km(self.vehicle.mission_seq))
-        log.debug("event=candidate_route current=%s candidate=%s",
-                  _km(current) if current is not None else "-", _km(result.waypoints_km))
+        if log.isEnabledFor(logging.DEBUG):  # formatting whole routes costs, every cycle
+            log.debug("event=candidate_route current=%s candidate=%s",
+                      _km(current) if current is not None else "-", _km(result.waypoints_km))
         leg_start = None
         if current is not None:  # where the leg being flown began: the waypoint before, or
             # for the first one (flown from wherever the vehicle was) the vehicle itself
@@ -611,8 +607,8 @@ class Daemon:
                         decision=a.reason.value, current_peak=_finite(a.current_peak_p_net),
                         candidate_peak=_finite(a.candidate_peak_p_net))
         if not a.upload:
-            if a.reason.value in ("candidate_breaks_limits", "candidate_unsafe",
-                                  "candidate_bad_route", "candidate_not_at_goal"):
+            if a.reason in (Reason.LIMITS, Reason.CANDIDATE_UNSAFE, Reason.BAD_ROUTE,
+                            Reason.NOT_AT_GOAL):
                 self.counters.candidates_rejected += 1
                 log.info("event=candidate_kept_out reason=%s detail=%r", a.reason.value,
                          a.detail)
@@ -642,11 +638,8 @@ class Daemon:
     def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
-        # the route's first point (where the vehicle is predicted to be) is not a waypoint.
-        # Keeping it was tried twice: every route's start, and only starts planned from well
-        # ahead; either way the vehicle was past it more often than not by the next cycle, and
-        # the mission, judged with a waypoint behind, looked unsafe and was swapped every
-        # cycle (docs/operations.md)
+        # the route's first point (the vehicle's predicted position) is not uploaded: the
+        # vehicle is usually past it by the next cycle (docs/operations.md, "Each cycle")
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
                             self.vehicle.sysid, self.vehicle.compid)
         t0 = self.clock()
