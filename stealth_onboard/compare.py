@@ -257,24 +257,23 @@ def _algorithm_list(text: str) -> list[str]:
     return names
 
 
-def _positive_seconds(text: str) -> float:
+def _seconds(text: str, zero_ok: bool) -> float:
     try:
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    if not (math.isfinite(v) and (v >= 0 if zero_ok else v > 0)):
+        what = "a number of seconds >= 0" if zero_ok else "a positive number of seconds"
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return v
+
+
+def _positive_seconds(text: str) -> float:
+    return _seconds(text, zero_ok=False)
 
 
 def _seconds_or_zero(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise argparse.ArgumentTypeError(f"expected a number of seconds >= 0, got {text!r}")
-    return v
+    return _seconds(text, zero_ok=True)
 
 
 def cmd_compare(args) -> int:
