@@ -35,6 +35,7 @@ from stealth_onboard.link.signing import SigningConfig
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.scenario import load_scenario
+from tests.sim._sim_helpers import stop_process
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "missions" / "scenario1.yaml"
@@ -60,14 +61,7 @@ def vehicle(port: int, tmp: Path, speedup: float = 5.0, extra=()):
     try:
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGCONT)
-            proc.terminate()
-            try:
-                proc.wait(10)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(5)
+        stop_process(proc)
         log.close()
 
 

@@ -41,6 +41,7 @@ from tests.sim._sim_helpers import (
     passing_report,
     quiet_streams,
     sim_process,
+    stop_process,
     track_km,
     watcher,
 )
@@ -129,16 +130,6 @@ def mavproxy(port: int, cmd: str, log: Path) -> subprocess.Popen:
         cwd=log.parent, stdout=log.open("w"), stderr=subprocess.STDOUT)
 
 
-def stop(proc: subprocess.Popen) -> None:
-    if proc.poll() is None:
-        proc.terminate()
-        try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
-
-
 def test_mavproxy_wp_upload_download_and_flight(free_udp_port, tmp_path):
     scenario = load_scenario(SIM_SCENARIO)
     items = waypoint_items(scenario, E2E_ROUTE_KM, "ardupilot")
@@ -155,7 +146,7 @@ def test_mavproxy_wp_upload_download_and_flight(free_udp_port, tmp_path):
             w.wait_for(lambda w: any(m.text.startswith("Mission accepted")
                                      for m in w.of(StatusText)), 30, "the MAVProxy upload")
         finally:
-            stop(up)
+            stop_process(up)
         check_flight(w, scenario, items, "ardupilot")
         # Download with MAVProxy (a second instance) and with our client at full precision.
         down = mavproxy(peer, f"repeat add 2 wp save {down_file}", tmp_path / "mavproxy_dn.log")
@@ -165,7 +156,7 @@ def test_mavproxy_wp_upload_download_and_flight(free_udp_port, tmp_path):
                 assert time.monotonic() < deadline, "MAVProxy saved no mission"
                 time.sleep(0.2)
         finally:
-            stop(down)
+            stop_process(down)
         got = read_wpl(down_file)
         sent = read_wpl(up_file)
         for a, b in zip(got, sent, strict=True):
