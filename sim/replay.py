@@ -24,6 +24,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -175,6 +176,18 @@ class _Procs:
         return [n for n, p in self.items if p.poll() is not None]
 
 
+def _sigterm_raises():
+    """In the main thread, make SIGTERM raise SystemExit (so ``finally`` blocks run) and
+    return the handler it replaces; elsewhere (signals go to the main thread) None."""
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def _exit(signum, _frame):
+        raise SystemExit(128 + signum)
+
+    return signal.signal(signal.SIGTERM, _exit)
+
+
 def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
            progress: Callable[[str], None] | None = None) -> ReplayReport:
     """Fly ``scenario_path`` in SITL with the daemon replanning; see the module docstring."""
@@ -199,7 +212,8 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
     mission_log = workdir / "vehicle-missions.jsonl"
     common = ["--scenario", str(scenario_path), "--speedup", f"{opts.speedup:g}",
               "--t0-unix", f"{t0_unix:.6f}"]
-    try:
+    previous = _sigterm_raises()  # the children run in their own sessions: a SIGTERM to us
+    try:                          # must still reach the finally that stops them
         if opts.loss > 0:
             p_vehicle_side = free_udp_port()
             procs.start("relay", [py, "-m", "sim", "relay", "--listen", str(p_vehicle_side),
@@ -228,6 +242,8 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
         code = procs.stop("daemon", 15.0)
     finally:
         procs.stop_all()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
     return _report(sc, track, summary, code, opts, workdir)
 

@@ -9,9 +9,14 @@ assertions are on what was flown (the vehicle's own telemetry) and on the daemon
 from __future__ import annotations
 
 import json
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 
 from sim.replay import ReplayOptions, replay
@@ -153,3 +158,27 @@ def test_replay_plots_and_cli_json(tmp_path):
     assert "t = " in res.stderr  # progress while it runs
     pngs = sorted(plots.glob("*.png"))
     assert pngs and all(p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" for p in pngs)
+
+
+def test_terminated_replay_stops_its_processes(tmp_path):
+    """The vehicle, emitter and daemon run in their own sessions, so a SIGTERM to the replay
+    does not reach them: the replay must stop them itself."""
+    proc = subprocess.Popen([sys.executable, "-m", "stealth_onboard.cli", "replay",
+                             str(MISSIONS / "scenario1.yaml"), "--speedup", "10",
+                             "--workdir", str(tmp_path / "work")],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        parent = psutil.Process(proc.pid)
+        deadline = time.monotonic() + 60
+        children: list = []
+        while time.monotonic() < deadline and len(children) < 3:
+            children = parent.children(recursive=True)
+            time.sleep(0.2)
+        assert len(children) >= 3, children  # vehicle, threat emitter, daemon
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(60) != 0
+        _, alive = psutil.wait_procs(children, timeout=30)
+        assert alive == [], alive
+    finally:
+        if proc.poll() is None:
+            proc.kill()
