@@ -33,6 +33,7 @@ import numpy as np
 from .evaluate import Evaluation, evaluate_track
 from .physics.limits import Violation
 from .planning.base import Planner
+from .planning.refine import RefinedPlanner
 from .planning.registry import ALGORITHMS, make_planner
 from .planning.replan import FlightOutcome, fly_with_replanning, plan_original
 from .planning.termination import Deadline, Never, Termination
@@ -67,6 +68,7 @@ PAPER: dict[str, dict[str, dict[str, tuple[float, float, float]]]] = {
                        "dstar": (44.02, 0.671, 54.06)},
     },
 }
+REFINED_SUFFIX = "+refine"  # the row name of a planner wrapped in route refinement
 PAPER_TABLE = {"scenario1": "Table 5", "scenario2": "Table 7", "scenario3": "Table 9"}
 _PAPER_NAME = {"improved-astar": "improved-astar", "improved-astar-paper": "improved-astar",
                "sas": "sas", "dstar": "dstar"}
@@ -78,7 +80,8 @@ ROW_KEYS = ("scenario", "situation", "algorithm", "distance_km", "p_h", "runtime
 def paper_figures(scenario: str, situation: str, algorithm: str
                   ) -> tuple[float, float, float] | None:
     """(distance km, P_h, run time s) of the paper for this row, or None."""
-    return PAPER.get(scenario, {}).get(situation, {}).get(_PAPER_NAME.get(algorithm, ""))
+    base = algorithm.removesuffix(REFINED_SUFFIX)
+    return PAPER.get(scenario, {}).get(situation, {}).get(_PAPER_NAME.get(base, ""))
 
 
 @dataclass
@@ -132,10 +135,14 @@ def _row(scenario: Scenario, situation: str, algorithm: str,
 def run_one(scenario: Scenario, situation: str, algorithm: str,
             termination: Callable[[], Termination] = Never,
             make: Callable[[str], Planner] | None = None,
-            reaction_s: float = 0.0) -> CompareRow:
+            reaction_s: float = 0.0, refine: bool = False) -> CompareRow:
     """One row: a fresh planner ``make(algorithm)`` (default: the registry's) in
-    ``situation``; ``reaction_s`` as in :func:`fly_with_replanning`."""
+    ``situation``; ``reaction_s`` as in :func:`fly_with_replanning`; ``refine`` wraps the
+    planner in route refinement (planning/refine.py) and names the row ``algorithm+refine``."""
     planner = (make or make_planner)(algorithm)
+    if refine:
+        planner = RefinedPlanner(planner)
+        algorithm += REFINED_SUFFIX
     if situation == "original":
         outcome = plan_original(scenario, planner, termination=termination)
     elif situation == "replanning":
@@ -152,7 +159,7 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
             termination: Callable[[], Termination] = Never,
             situations: Sequence[str] = SITUATIONS,
             make: Callable[[str], Planner] | None = None,
-            reaction_s: float = 0.0) -> list[CompareRow]:
+            reaction_s: float = 0.0, refine: bool = False) -> list[CompareRow]:
     """Every (scenario, situation, algorithm) row, in that order.
 
     ``scenarios`` are :class:`Scenario` objects or paths (loaded with :func:`load_scenario`;
@@ -160,7 +167,8 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
     ``termination`` makes the :class:`Termination` of each planner call (default: none).
     ``make(name)`` builds a fresh planner for each row (default: the registry's).
     ``reaction_s``: how long after a pop-up's trigger the replanned route takes over (default
-    0, the paper's idealisation; see :func:`fly_with_replanning`).
+    0, the paper's idealisation; see :func:`fly_with_replanning`). ``refine``: every planner's
+    routes refined (planning/refine.py), the rows named ``algorithm+refine``.
     """
     scs = [s if isinstance(s, Scenario) else load_scenario(s) for s in scenarios]
     if make is None:
@@ -173,7 +181,8 @@ def compare(scenarios: Iterable[Scenario | str | Path], algorithms: Sequence[str
     for sc in scs:
         for situation in situations:
             for algorithm in algorithms:
-                rows.append(run_one(sc, situation, algorithm, termination, make, reaction_s))
+                rows.append(run_one(sc, situation, algorithm, termination, make, reaction_s,
+                                    refine))
                 if progress is not None:
                     progress(rows[-1], len(rows), total)
     return rows
@@ -285,7 +294,7 @@ def cmd_compare(args) -> int:
 
     try:
         rows = compare(scenarios, args.algorithms, progress=progress, termination=termination,
-                       reaction_s=args.reaction_s)
+                       reaction_s=args.reaction_s, refine=args.refine)
     except ImportError as exc:
         print(f"stealth-onboard: error: a planner is not available: {exc}", file=sys.stderr)
         return 1
@@ -327,5 +336,8 @@ def register_compare(subparsers) -> argparse.ArgumentParser:
                    "with the pop-up on for this long before the new route takes over: the "
                    "time a real system needs to hear of it, plan and upload (default 0, as in "
                    "the paper)")
+    c.add_argument("--refine", action="store_true",
+                   help="refine every planner's complete routes (planning/refine.py, as the "
+                   "daemon does by default); rows are named ALGORITHM+refine")
     c.set_defaults(func=cmd_compare)
     return c

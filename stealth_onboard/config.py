@@ -28,6 +28,7 @@ from .physics.fusion import FusionRule
 from .physics.limits import VehicleLimits
 from .physics.rcs import RcsModel
 from .planning.cost import CostWeights
+from .planning.refine import RefineParams
 from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
@@ -51,6 +52,7 @@ __all__ = [
     "LinkConfig",
     "LogConfig",
     "PlannerConfig",
+    "RefineConfig",
     "ReportBounds",
     "StatusTextConfig",
     "build_planner",
@@ -108,12 +110,23 @@ class CycleConfig:
 
 
 @dataclass(frozen=True, slots=True)
+class RefineConfig:
+    """Route refinement after each complete plan (planning/refine.py): on or off, the share
+    of the planner's time the search itself gets, and the refinement's knobs."""
+
+    enabled: bool = True
+    plan_share: float = 0.75
+    params: RefineParams = field(default_factory=RefineParams)
+
+
+@dataclass(frozen=True, slots=True)
 class PlannerConfig:
     """Which planner, and the keyword options handed to ``make_planner(name, **options)``."""
 
     name: str = DEFAULT_ALGORITHM
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     weights: CostWeights = field(default_factory=CostWeights)  # eq. 18 (planning/cost.py)
+    refine: RefineConfig = field(default_factory=RefineConfig)
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,6 +193,8 @@ class DecisionConfig:
     on_route_km: float = 0.3  # the flown mission is judged from the vehicle's foot point on
     #                           its leg when the vehicle is this close to it (0: never)
     adopt_new_picture: bool = True  # once per new picture, a no-worse differing route replaces it
+    peak_weight: float = 20.0  # "no worse" for a new picture: cost + this * peak P_net, as the
+    #                            route refinement weighs it (planner.refine.peak_weight)
 
 
 @dataclass(frozen=True, slots=True)
@@ -316,8 +331,34 @@ def _read_planner(f: Fields) -> PlannerConfig:
             raise f.error("options", "option names that are Python identifiers", k)
     frozen = _freeze(options, f, "options")
     weights = _read_weights(f.sub("weights", {}))
+    refine = _read_refine(f.sub("refine", {}))
     f.reject_unknown()
-    return PlannerConfig(name, frozen, weights)
+    return PlannerConfig(name, frozen, weights, refine)
+
+
+def _read_refine(f: Fields) -> RefineConfig:
+    """``planner.refine``: route refinement (planning/refine.py), each field optional."""
+    base = RefineParams()
+    enabled = f.boolean("enabled", True)
+    share = f.number("plan_share", 0.75, positive=True, max=1.0)
+    values: dict[str, Any] = {}
+    if f.has("step_km"):
+        values["step_km"] = f.number("step_km", positive=True)
+    if f.has("min_step_km"):
+        values["min_step_km"] = f.number("min_step_km", positive=True,
+                                         max=values.get("step_km", base.step_km))
+    if f.has("climb_fraction"):
+        values["climb_fraction"] = f.number("climb_fraction", min=0.0, max=1.0)
+    if f.has("peak_weight"):
+        values["peak_weight"] = f.number("peak_weight", min=0.0)
+    if f.has("samples_per_km"):
+        values["samples_per_km"] = f.number("samples_per_km", positive=True)
+    if f.has("drop_waypoints"):
+        values["drop_waypoints"] = f.boolean("drop_waypoints")
+    if f.has("max_sweeps"):
+        values["max_sweeps"] = f.number("max_sweeps", min=1, integer=True)
+    f.reject_unknown()
+    return RefineConfig(enabled, float(share), replace(base, **values))
 
 
 def _read_weights(f: Fields) -> CostWeights:
@@ -396,7 +437,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
                          f.number("min_improvement", 0.1, min=0.0, max=0.99),
                          f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0),
                          f.number("on_route_km", 0.3, min=0.0, max=5.0),
-                         f.boolean("adopt_new_picture", True))
+                         f.boolean("adopt_new_picture", True),
+                         f.number("peak_weight", 20.0, min=0.0))
     f.reject_unknown()
     return cfg
 
@@ -505,8 +547,14 @@ def build_planner(config: DaemonConfig, factory: Callable[..., Any] | None = Non
     if factory is None:
         from .planning.registry import make_planner as factory
     try:
-        return factory(config.planner.name, **dict(config.planner.options))
+        planner = factory(config.planner.name, **dict(config.planner.options))
     except (TypeError, ValueError) as exc:
         raise FieldError(config.source, "planner.options",
                          f"options that planner {config.planner.name!r} accepts",
                          dict(config.planner.options), detail=str(exc)) from exc
+    refine = config.planner.refine
+    if not refine.enabled:
+        return planner
+    from .planning.refine import RefinedPlanner
+
+    return RefinedPlanner(planner, refine.params, refine.plan_share)

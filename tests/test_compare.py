@@ -156,6 +156,21 @@ def test_cli_reaction_time_moves_the_takeover_along_the_old_route(monkeypatch, c
                  monkeypatch, capsys)
 
 
+def test_cli_refine_wraps_every_planner_and_names_its_rows(monkeypatch, capsys):
+    rc, out, _ = _run(["compare", str(MISSIONS / "scenario1.yaml"), "--json",
+                       "--algorithms", "sas,dstar", "--refine"], monkeypatch, capsys)
+    assert rc == 0
+    rows = json.loads(out)["rows"]
+    assert [r["algorithm"] for r in rows] == ["sas+refine", "dstar+refine"] * 2
+    assert cmp.paper_figures("scenario1", "original", "sas+refine") \
+        == cmp.paper_figures("scenario1", "original", "sas")
+    # the stand-in's dog-leg original plan, refined: no worse in P_h, and a different route
+    plain = json.loads(_run(["compare", str(MISSIONS / "scenario1.yaml"), "--json",
+                             "--algorithms", "sas"], monkeypatch, capsys)[1])["rows"][0]
+    assert rows[0]["p_h"] <= plain["p_h"] + 0.005  # the track samples arcs, not the cost model
+    assert rows[0]["route"] != plain["route"]
+
+
 def test_cli_table_shows_paper_figures(monkeypatch, capsys):
     rc, out, _ = _run(["compare", str(MISSIONS / "scenario2.yaml"), "--algorithms", "sas"],
                       monkeypatch, capsys)

@@ -21,11 +21,16 @@ into steps; l_ref is the paper's l_min. The choices behind this form are in docs
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..physics.kinematics import STRAIGHT_ON_RAD, wrap_pi
+
+if TYPE_CHECKING:
+    from .problem import PlanningProblem
 
 
 @dataclass(frozen=True, slots=True)
@@ -158,6 +163,26 @@ def route_cost(problem, waypoints_km) -> float:
     for i in range(len(d)):  # one edge at a time: each with its own sample count
         total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1]).cost[0])
     return total
+
+
+def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0
+                     ) -> float:
+    """Highest P_net (eq. 12) of the problem's picture along a waypoint route, flown from
+    ``problem.start_course_rad`` (turns at the bank limit, then level), 0 for < 2 points."""
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    if len(wp) < 2 or len(problem.net) == 0:
+        return 0.0
+    model = CostModel(problem)
+    d = np.diff(wp, axis=0)
+    courses = np.arctan2(d[:, 1], d[:, 0])
+    course_in = np.concatenate([[problem.start_course_rad], courses[:-1]])
+    peak = 0.0
+    for i in range(len(d)):
+        length = float(np.hypot(d[i, 0], d[i, 1]))
+        n = max(3, math.ceil(length * samples_per_km))
+        e = model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1], n_samples=n)
+        peak = max(peak, float(e.p_max[0]))
+    return peak
 
 
 def route_attitudes(waypoints_km, start_course_rad: float, limits):

@@ -121,6 +121,13 @@ BAD = [
     ("planner.name", "bfs", "planner.name"),
     ("planner.options", [1], "planner.options"),
     ("planner.options", {"not an id": 1}, "planner.options"),
+    ("planner.refine.enabled", "yes", "planner.refine.enabled"),
+    ("planner.refine.plan_share", 0, "planner.refine.plan_share"),
+    ("planner.refine.plan_share", 1.5, "planner.refine.plan_share"),
+    ("planner.refine", {"step_km": 0.2, "min_step_km": 0.3}, "planner.refine.min_step_km"),
+    ("planner.refine.climb_fraction", 2, "planner.refine.climb_fraction"),
+    ("planner.refine.max_sweeps", 2.5, "planner.refine.max_sweeps"),
+    ("planner.refine.bogus", 1, "planner.refine.bogus"),
     ("vehicle.speed_km_h", -1, "vehicle.speed_km_h"),
     ("vehicle.max_roll_deg", 90, "vehicle.max_roll_deg"),
     ("vehicle.max_pitch_deg", "60", "vehicle.max_pitch_deg"),
@@ -143,6 +150,7 @@ BAD = [
     ("bank_limit.param", "RLL", "bank_limit.param"),
     ("decision.unsafe_p_net", 1.5, "decision.unsafe_p_net"),
     ("decision.min_improvement", -0.1, "decision.min_improvement"),
+    ("decision.peak_weight", -1, "decision.peak_weight"),
     ("statustext.min_interval_s", 0, "statustext.min_interval_s"),
     ("statustext.repeat_interval_s", 0.5, "statustext.repeat_interval_s"),
     ("logs.tlog", "no/such/folder/x.tlog", "logs.tlog"),
@@ -259,8 +267,11 @@ def test_build_planner_names_options_field(tmp_path):
         seen.update(kw, name=name)
         return "planner"
 
-    assert build_planner(cfg, factory) == "planner"
+    planner = build_planner(cfg, factory)  # refined by default (planner.refine.enabled)
+    assert planner.inner == "planner" and planner.plan_share == 0.75
     assert seen == {"name": "improved-astar", "horizon": 3}
+    off = load_config(write(tmp_path, with_(MINIMAL, "planner.refine", {"enabled": False})))
+    assert build_planner(off, factory) == "planner"
 
     def refusing(name, **kw):
         raise TypeError("unexpected keyword argument 'horizon'")

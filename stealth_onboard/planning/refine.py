@@ -1,0 +1,396 @@
+"""Route refinement: local, continuous improvement of a complete waypoint route.
+
+Every planner here searches a discrete space (the improved A*'s lattice of 3 km steps and
+15 deg turns, SAS's sparse grid, D*'s cells), so its route carries the discretisation: the
+turns are where the lattice allows them, not where the radars make them cheapest, and the
+same planner gives a route translated by a few hundred metres from a start 0.1 km away. Near
+the radars P_Net changes by about 0.05 per degree of aspect, so those few hundred metres and
+degrees decide the peak the vehicle meets.
+
+:func:`refine_route` takes a complete route and moves its interior waypoints (never the start,
+never the last point) by pattern search: for each waypoint in turn, ``MOVES`` trial positions
+at distance ``step`` (8 horizontal directions and, within the region, up and down by
+``climb_fraction`` of it) are priced with the planners' own cost model (eq. 18, turns at the
+bank limit, :class:`~.cost.CostModel`), and the best one that lowers
+
+    J = sum of the edge costs + peak_weight * (peak P_Net of the route)
+
+and keeps the route flyable (eq. 3-5 from the start course, the region: the same
+:func:`~stealth_onboard.physics.limits.check_route` the daemon applies) is taken. Dropping a
+waypoint is tried too (fewer turns, each turn banks the airframe towards the radars). When a
+sweep over all waypoints finds nothing the step is halved, down to ``min_step_km``. Only the
+three edges next to a moved waypoint are priced again, in one vectorised call per waypoint.
+
+The peak term is there because the peak P_Net, not the mean, decides detection (P_h): eq. 18's
+soft limit prices P_Net only above P_c. ``peak_weight`` is in the cost's units (km of path):
+at the default 20, a route 0.05 lower in peak is worth 1 km more of path.
+
+The result is never worse than the input: at the end both are priced with
+:func:`~.cost.route_cost` and the dense peak of :func:`route_peak_p_net`, and the input is
+returned unless the refined route is no higher in peak and no higher in J. Anytime: it stops
+when ``termination`` says so and returns the best route so far. Pure, no I/O.
+
+:class:`RefinedPlanner` wraps any planner: its complete routes are refined in a share of the
+remaining time. Choices and measurements: docs/planners.md (Route refinement).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..physics.limits import check_route
+from .base import Planner, make_result
+from .cost import CostModel, route_cost, route_peak_p_net
+from .problem import PlanningProblem
+from .result import PlannerStatus, PlanResult
+from .termination import AnyOf, Deadline, Never, Termination
+
+__all__ = ["RefineParams", "RefineStats", "RefinedPlanner", "reanchor", "refine_route",
+           "remaining_s"]
+
+# 8 horizontal unit directions in the waypoint's own frame (along, left), then up and down
+_DIRS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0),
+                  (1, 1, 0), (1, -1, 0), (-1, 1, 0), (-1, -1, 0),
+                  (0, 0, 1), (0, 0, -1)], dtype=float)
+_DIRS[4:8, :2] /= math.sqrt(2.0)
+MOVES = len(_DIRS)
+
+
+@dataclass(frozen=True, slots=True)
+class RefineParams:
+    """Knobs of :func:`refine_route` (config: ``planner.refine``, docs/configuration.md)."""
+
+    step_km: float = 0.4  # first move size, horizontal
+    min_step_km: float = 0.05  # stop halving below this
+    climb_fraction: float = 0.25  # vertical move = this * the horizontal step (0: level only)
+    peak_weight: float = 20.0  # cost units per unit of the route's peak P_Net
+    samples_per_km: float = 5.0  # P_Net samples on each edge while searching
+    drop_waypoints: bool = True  # try removing waypoints
+    max_sweeps: int = 40  # sweeps over all waypoints, at most
+
+    def __post_init__(self):
+        if not (self.step_km > 0 and math.isfinite(self.step_km)):
+            raise ValueError(f"step_km must be a finite number > 0, not {self.step_km!r}")
+        if not (0 < self.min_step_km <= self.step_km):
+            raise ValueError(f"min_step_km must be in (0, step_km], not {self.min_step_km!r}")
+        if not (0 <= self.climb_fraction <= 1):
+            raise ValueError(f"climb_fraction must be in [0, 1], not {self.climb_fraction!r}")
+        if not (self.peak_weight >= 0 and math.isfinite(self.peak_weight)):
+            raise ValueError(f"peak_weight must be a finite number >= 0, not "
+                             f"{self.peak_weight!r}")
+        if not (self.samples_per_km > 0 and math.isfinite(self.samples_per_km)):
+            raise ValueError(f"samples_per_km must be a finite number > 0, not "
+                             f"{self.samples_per_km!r}")
+        if int(self.max_sweeps) != self.max_sweeps or self.max_sweeps < 1:
+            raise ValueError(f"max_sweeps must be an integer >= 1, not {self.max_sweeps!r}")
+
+
+@dataclass(frozen=True, slots=True)
+class RefineStats:
+    sweeps: int
+    moves: int  # accepted waypoint moves
+    dropped: int  # waypoints removed
+    peak_before: float
+    peak_after: float
+    cost_before: float
+    cost_after: float
+    elapsed_s: float
+    kept_input: bool  # the refined route was not better: the input came back
+    stopped_early: bool  # termination ended it before the step reached min_step_km
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__slots__}
+
+
+def remaining_s(termination: Termination | None) -> float:
+    """Seconds left before the earliest :class:`Deadline` in ``termination`` (inf: none)."""
+    if termination is None:
+        return math.inf
+    if isinstance(termination, Deadline):
+        return termination.remaining()
+    if isinstance(termination, AnyOf):
+        return min((remaining_s(p) for p in termination.parts), default=math.inf)
+    return math.inf
+
+
+class _Route:
+    """The route being refined, with its per-edge costs and peaks under one sampling."""
+
+    def __init__(self, problem: PlanningProblem, wp: np.ndarray, params: RefineParams):
+        self.problem = problem
+        self.model = CostModel(problem)
+        self.params = params
+        self.wp = wp.copy()
+        self.cost, self.peak = self._price_all()
+
+    def _courses(self, wp):
+        d = np.diff(wp, axis=0)
+        return np.arctan2(d[:, 1], d[:, 0])
+
+    def _samples(self, p0, p1) -> int:
+        longest = float(np.max(np.hypot(*(p1[:, :2] - p0[:, :2]).T), initial=0.0))
+        return max(3, math.ceil(longest * self.params.samples_per_km))
+
+    def _price(self, p0, p1, c_in):
+        e = self.model.edges(p0, p1, c_in, n_samples=self._samples(p0, p1))
+        return e.cost, e.p_max
+
+    def _price_all(self):
+        wp = self.wp
+        c = self._courses(wp)
+        c_in = np.concatenate([[self.problem.start_course_rad], c[:-1]])
+        return self._price(wp[:-1], wp[1:], c_in)
+
+    def objective(self) -> float:
+        return float(self.cost.sum() + self.params.peak_weight * self.peak.max())
+
+    def course_into(self, i: int, wp=None) -> float:
+        """Course on which the vehicle arrives at waypoint ``i`` (start course at 0)."""
+        wp = self.wp if wp is None else wp
+        if i == 0:
+            return self.problem.start_course_rad
+        d = wp[i] - wp[i - 1]
+        return float(math.atan2(d[1], d[0]))
+
+    def window_ok(self, wp: np.ndarray, lo: int, hi: int) -> bool:
+        """Eq. 3-5 and the region on waypoints lo..hi of ``wp`` (lo = 0: from the start)."""
+        lo, hi = max(lo, 0), min(hi, len(wp) - 1)
+        start_course = self.problem.start_course_rad if lo == 0 else None
+        return not check_route(wp[lo:hi + 1], self.problem.limits, self.problem.region,
+                               start_course_rad=start_course)
+
+    def improve(self, i: int, step: float, drop: bool) -> str:
+        """Waypoint ``i`` moved to the best trial position, or dropped (``drop``), whichever
+        lowers J most and keeps the route flyable: "moved", "dropped" or "" (unchanged).
+        The trial routes' touched edges are priced in one vectorised call."""
+        wp, n = self.wp, len(self.wp)
+        chord = wp[i + 1, :2] - wp[i - 1, :2]
+        norm = float(np.hypot(*chord))
+        along = chord / norm if norm > 1e-9 else np.array([1.0, 0.0])
+        left = np.array([-along[1], along[0]])
+        dz = step * self.params.climb_fraction
+        dirs = _DIRS if dz > 0 else _DIRS[:8]
+        delta = np.zeros((len(dirs), 3))
+        delta[:, :2] = (dirs[:, :1] * along + dirs[:, 1:2] * left) * step
+        delta[:, 2] = dirs[:, 2] * dz
+        cand = wp[i][None, :] + delta
+        cand = cand[self.problem.region.contains(cand)]
+        k = len(cand)
+        last_turn = i + 1 < n - 1  # the turn at i + 1 changes with the course into it
+        c_prev = self.course_into(i - 1)
+        # moves: the edges i-1 (into i), i (out of i) and i+1, each (k, 3)
+        prev = np.broadcast_to(wp[i - 1], (k, 3))
+        nxt = np.broadcast_to(wp[i + 1], (k, 3))
+        p0, p1 = [prev, cand], [cand, nxt]
+        c_in = [np.full(k, c_prev), np.arctan2(cand[:, 1] - prev[:, 1], cand[:, 0] - prev[:, 0])]
+        if last_turn:
+            p0.append(nxt)
+            p1.append(np.broadcast_to(wp[i + 2], (k, 3)))
+            c_in.append(np.arctan2(nxt[:, 1] - cand[:, 1], nxt[:, 0] - cand[:, 0]))
+        m = len(p0)  # edges per move
+        # the drop: i-1 -> i+1, then i+1's outgoing edge from the new course
+        if drop:
+            p0.append(wp[i - 1][None, :])
+            p1.append(wp[i + 1][None, :])
+            c_in.append(np.array([c_prev]))
+            if last_turn:
+                d = wp[i + 1] - wp[i - 1]
+                p0.append(wp[i + 1][None, :])
+                p1.append(wp[i + 2][None, :])
+                c_in.append(np.array([math.atan2(d[1], d[0])]))
+        if k == 0 and not drop:
+            return ""
+        cost, peak = self._price(np.vstack(p0), np.vstack(p1), np.concatenate(c_in))
+        touched = list(range(i - 1, i - 1 + m))
+        rest_cost = float(self.cost.sum() - self.cost[touched].sum())
+        others = np.delete(self.peak, touched)
+        rest_peak = float(others.max()) if len(others) else 0.0
+        mc, mp = cost[:m * k].reshape(m, k), peak[:m * k].reshape(m, k)
+        j = list(rest_cost + mc.sum(axis=0)
+                 + self.params.peak_weight * np.maximum(mp.max(axis=0), rest_peak))
+        if drop:
+            dc, dp = cost[m * k:], peak[m * k:]
+            j.append(rest_cost + dc.sum() + self.params.peak_weight * max(dp.max(), rest_peak))
+        current = self.objective()
+        for c in np.argsort(j):
+            if j[c] >= current - 1e-9:
+                return ""
+            if c == k:  # the drop
+                trial = np.delete(wp, i, axis=0)
+                if self.window_ok(trial, i - 2, i + 1):
+                    self.wp = trial
+                    self.cost = np.concatenate([self.cost[:i - 1], dc, self.cost[i - 1 + m:]])
+                    self.peak = np.concatenate([self.peak[:i - 1], dp, self.peak[i - 1 + m:]])
+                    return "dropped"
+                continue
+            trial = wp.copy()
+            trial[i] = cand[c]
+            if self.window_ok(trial, i - 2, i + 2):
+                self.wp = trial
+                self.cost[touched] = mc[:, c]
+                self.peak[touched] = mp[:, c]
+                return "moved"
+        return ""
+
+
+def refine_route(problem: PlanningProblem, waypoints_km, termination: Termination | None = None,
+                 params: RefineParams | None = None) -> tuple[np.ndarray, RefineStats]:
+    """A route no worse than ``waypoints_km`` (see the module docstring), and what was done.
+
+    ``waypoints_km`` (N, 3) must start at ``problem.start_km``; its first and last points are
+    kept. Routes of fewer than 3 points come back unchanged.
+    """
+    t0 = time.perf_counter()
+    p = params or RefineParams()
+    term = Never() if termination is None else termination
+    wp0 = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    cost0 = route_cost(problem, wp0)
+    peak0 = route_peak_p_net(problem, wp0)
+    if len(wp0) < 3:
+        return wp0, RefineStats(0, 0, 0, peak0, peak0, cost0, cost0,
+                                time.perf_counter() - t0, True, False)
+    route = _Route(problem, wp0, p)
+    step = p.step_km
+    sweeps = moves = dropped = 0
+    stopped = False
+    while sweeps < p.max_sweeps:
+        if term:
+            stopped = True
+            break
+        sweeps += 1
+        improved = False
+        i = 1
+        while i < len(route.wp) - 1:
+            if term:
+                stopped = True
+                break
+            done = route.improve(i, step, p.drop_waypoints)
+            if done:
+                improved = True
+                moves += done == "moved"
+                dropped += done == "dropped"
+            if done != "dropped":  # else the next waypoint is at i now
+                i += 1
+        if stopped:
+            break
+        if not improved:
+            if step <= p.min_step_km:
+                break
+            step = max(step / 2.0, p.min_step_km)
+    wp = route.wp
+    cost1 = route_cost(problem, wp)
+    peak1 = route_peak_p_net(problem, wp)
+    better = (peak1 <= peak0 + 1e-12
+              and cost1 + p.peak_weight * peak1 <= cost0 + p.peak_weight * peak0 + 1e-9
+              and not check_route(wp, problem.limits, problem.region,
+                                  start_course_rad=problem.start_course_rad))
+    if not better or np.array_equal(wp, wp0):
+        better = False
+        wp, cost1, peak1 = wp0, cost0, peak0
+    return wp, RefineStats(sweeps, moves, dropped, peak0, peak1, cost0, cost1,
+                           time.perf_counter() - t0, not better, stopped)
+
+
+def reanchor(route_km, start_km, max_offset_km: float = 0.5) -> np.ndarray | None:
+    """What is left of ``route_km`` seen from ``start_km``: the start, then the waypoints
+    after the foot point of ``start_km`` on the route's nearest leg. None when the start is
+    more than ``max_offset_km`` from the route (horizontally) or nothing is left."""
+    wp = np.asarray(route_km, dtype=float).reshape(-1, 3)
+    here = np.asarray(start_km, dtype=float).reshape(3)
+    if len(wp) < 2:
+        return None
+    a, seg = wp[:-1, :2], np.diff(wp[:, :2], axis=0)
+    n2 = np.sum(seg * seg, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(n2 > 1e-12, np.sum((here[:2] - a) * seg, axis=1) / n2, 0.0)
+    u = np.clip(u, 0.0, 1.0)
+    off = np.hypot(*(a + u[:, None] * seg - here[:2]).T)
+    i = int(np.argmin(off))
+    if off[i] > max_offset_km:
+        return None
+    rest = wp[i + 1:]
+    if len(rest) and np.linalg.norm(rest[0] - here) < 1e-6:
+        rest = rest[1:]
+    if len(rest) == 0:
+        return None
+    return np.vstack([here[None, :], rest])
+
+
+class RefinedPlanner:
+    """``inner``'s routes, refined (:func:`refine_route`) when complete.
+
+    The inner planner gets ``plan_share`` of the time left before the termination's deadline
+    (all of it when there is none); the refinement has the rest. Incomplete results come back
+    unrefined. ``reset`` and the learned state are the inner planner's.
+
+    **Warm start.** Like the inner planner's learned h, the refinement carries over between
+    calls: the last refined route, re-anchored at the new start (:func:`reanchor`), competes
+    with the inner planner's new route, and the one with the lower J (priced under the new
+    picture, flyable from the new start) is refined further. A receding-horizon replanner
+    called every second thus keeps improving one route instead of starting from the lattice
+    each time. ``reset`` forgets it; so does a new goal.
+    """
+
+    def __init__(self, inner: Planner, params: RefineParams | None = None,
+                 plan_share: float = 0.75, name: str | None = None, warm_start: bool = True):
+        if not 0 < plan_share <= 1:
+            raise ValueError(f"plan_share must be in (0, 1], not {plan_share!r}")
+        self.inner = inner
+        self.params = params or RefineParams()
+        self.plan_share = float(plan_share)
+        self.warm_start = bool(warm_start)
+        self.name = name or f"{getattr(inner, 'name', type(inner).__name__)}+refine"
+        self._last: tuple[tuple, np.ndarray] | None = None  # (goal, route)
+
+    def reset(self) -> None:
+        self.inner.reset()
+        self._last = None
+
+    def plan(self, problem: PlanningProblem, termination: Termination | None = None
+             ) -> PlanResult:
+        return self._run(self.inner.plan, problem, termination)
+
+    def replan(self, problem: PlanningProblem, termination: Termination | None = None
+               ) -> PlanResult:
+        return self._run(self.inner.replan, problem, termination)
+
+    def _warm(self, problem: PlanningProblem) -> np.ndarray | None:
+        if not self.warm_start or self._last is None:
+            return None
+        goal, route = self._last
+        if goal != tuple(problem.goal_km):
+            return None
+        wp = reanchor(route, problem.start_km)
+        if wp is None or check_route(wp, problem.limits, problem.region,
+                                     start_course_rad=problem.start_course_rad):
+            return None
+        return wp
+
+    def _run(self, call, problem, termination) -> PlanResult:
+        term = Never() if termination is None else termination
+        left = remaining_s(term)
+        inner_term = term if math.isinf(left) else term | Deadline(self.plan_share * left)
+        result = call(problem, inner_term)
+        if result.status is not PlannerStatus.EXACT:
+            return result
+        start = np.asarray(result.waypoints_km, dtype=float)
+        origin = "planner"
+        warm = self._warm(problem)
+        if warm is not None:
+            w = self.params.peak_weight
+
+            def j(wp):
+                return route_cost(problem, wp) + w * route_peak_p_net(problem, wp)
+
+            if j(warm) < j(start):
+                start, origin = warm, "previous"
+        wp, stats = refine_route(problem, start, term, self.params)
+        self._last = (tuple(problem.goal_km), wp.copy())
+        info = dict(stats.to_dict(), start=origin)
+        out = make_result(problem, self.name, result.status, wp,
+                          dict(result.stats, refine=info), result.message)
+        return replace(out, algorithm=self.name)

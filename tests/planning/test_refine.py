@@ -1,0 +1,236 @@
+"""Route refinement: never worse, better where the lattice route is poor, anytime, wrapped."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from stealth_onboard.physics.detection import NettedRadar, RadarSite
+from stealth_onboard.physics.limits import VehicleLimits, check_route
+from stealth_onboard.planning.base import make_result
+from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+from stealth_onboard.planning.problem import PlanningProblem
+from stealth_onboard.planning.refine import (
+    RefinedPlanner,
+    RefineParams,
+    reanchor,
+    refine_route,
+    remaining_s,
+)
+from stealth_onboard.planning.registry import make_planner
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.planning.termination import Cancelled, Deadline, ExpansionCap, Never
+from stealth_onboard.scenario import Region, load_scenario
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
+W = RefineParams().peak_weight
+
+
+@pytest.fixture(scope="module")
+def scen1():
+    return load_scenario(MISSIONS / "scenario1.yaml")
+
+
+def _problem(scenario, radars_xy, start=(2.0, 10.0, 1.0), goal=(22.0, 10.0, 1.0), c2=6.25e-15):
+    # c2 6.25e-15: P_net about 0.6 at 4 km from a radar at 1 km altitude, falling off within a
+    # few km (the paper's c2 makes a plateau of P_net ~ 1 that no local move gets out of)
+    sites = [RadarSite(f"R{i}", x, y, 0.0, 1.5, c2) for i, (x, y) in enumerate(radars_xy)]
+    net = NettedRadar(tuple(sites), scenario.net.rcs, scenario.net.scans, scenario.net.fusion)
+    course = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    return PlanningProblem(np.array(start), course, np.array(goal), VehicleLimits(), REGION, net,
+                           np.ones(len(sites), bool))
+
+
+def _line(a, b, n):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    return a + (b - a) * (np.arange(n + 1) / n)[:, None]
+
+
+def _j(problem, wp):
+    return route_cost(problem, wp) + W * route_peak_p_net(problem, wp)
+
+
+def test_straight_route_past_a_radar_is_bent_away_and_gets_safer(scen1):
+    # A radar 4 km beside a straight route: moving the waypoints away lowers the peak a lot.
+    problem = _problem(scen1, [(12.0, 14.0)])
+    wp = _line(problem.start_km, problem.goal_km, 6)
+    out, stats = refine_route(problem, wp)
+    assert not stats.kept_input and stats.moves > 0
+    assert stats.peak_before > 0.5
+    assert route_peak_p_net(problem, out) < stats.peak_before - 0.2
+    assert _j(problem, out) < _j(problem, wp)
+    np.testing.assert_allclose(out[0], wp[0])
+    np.testing.assert_allclose(out[-1], wp[-1])
+    assert check_route(out, problem.limits, problem.region, problem.start_course_rad) == []
+    # away from the radar: farther from it, or higher (P_net falls with altitude here)
+    def clearance(route):
+        d = np.hypot(route[1:-1, 0] - 12.0, route[1:-1, 1] - 14.0)
+        return float(np.min(d + route[1:-1, 2]))
+
+    assert clearance(out) > clearance(wp)
+
+
+def test_needless_waypoints_are_dropped_in_an_empty_sky(scen1):
+    problem = _problem(scen1, [(12.0, 24.5)])  # far away: P_net ~ 0 on the route
+    zigzag = np.array([[2, 10, 1], [6, 11, 1], [10, 9, 1], [14, 11, 1], [18, 9, 1], [22, 10, 1]],
+                      float)
+    out, stats = refine_route(problem, zigzag)
+    assert stats.dropped >= 1 and len(out) < len(zigzag)
+    assert route_cost(problem, out) < route_cost(problem, zigzag) - 0.2
+
+
+_SCEN1 = load_scenario(MISSIONS / "scenario1.yaml")
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.floats(4.0, 20.0), st.floats(4.0, 16.0)), min_size=1, max_size=4),
+       st.lists(st.floats(-2.0, 2.0), min_size=4, max_size=4),
+       st.sampled_from([Never, "expired", "tiny"]))
+def test_never_worse_never_unflyable(radars, bumps, stop):
+    problem = _problem(_SCEN1, radars)
+    wp = _line(problem.start_km, problem.goal_km, 5)
+    wp[1:5, 1] += np.asarray(bumps)  # a wiggly but (often) flyable route
+    flyable = not check_route(wp, problem.limits, problem.region, problem.start_course_rad)
+    term = (Never() if stop is Never else Deadline(0.0) if stop == "expired"
+            else ExpansionCap(0) | Deadline(0.01))
+    out, stats = refine_route(problem, wp, term)
+    p0, p1 = route_peak_p_net(problem, wp), route_peak_p_net(problem, out)
+    assert p1 <= p0 + 1e-12
+    assert _j(problem, out) <= _j(problem, wp) + 1e-9
+    np.testing.assert_allclose(out[0], wp[0])
+    np.testing.assert_allclose(out[-1], wp[-1])
+    if stats.kept_input:
+        np.testing.assert_array_equal(out, wp)
+    else:  # a changed route is always flyable, whatever the input was
+        assert check_route(out, problem.limits, problem.region, problem.start_course_rad) == []
+    if flyable:
+        assert check_route(out, problem.limits, problem.region, problem.start_course_rad) == []
+    if stop == "expired":
+        assert stats.stopped_early and stats.kept_input
+
+
+def test_refinement_of_planner_routes_on_a_paper_scenario_is_no_worse_and_often_better():
+    scen = load_scenario(MISSIONS / "scenario2.yaml")
+    problem = PlanningProblem.from_scenario(scen, all_threats=True)
+    res = make_planner("improved-astar").plan(problem)
+    out, stats = refine_route(problem, res.waypoints_km)
+    assert stats.peak_after <= stats.peak_before
+    assert stats.peak_after == pytest.approx(route_peak_p_net(problem, out))
+    assert stats.cost_after == pytest.approx(route_cost(problem, out))
+    assert check_route(out, problem.limits, problem.region, problem.start_course_rad) == []
+
+
+def test_remaining_s_finds_the_earliest_deadline():
+    assert remaining_s(None) == math.inf
+    assert remaining_s(Never() | Cancelled()) == math.inf
+    t = remaining_s(Cancelled() | (Deadline(5.0) | Deadline(0.5)))
+    assert 0.0 < t <= 0.5
+
+
+class _Inner:
+    name = "fake"
+
+    def __init__(self, status=PlannerStatus.EXACT, wp=None):
+        self.status, self.wp, self.seen, self.resets = status, wp, [], 0
+
+    def _answer(self, problem, termination):
+        self.seen.append(remaining_s(termination))
+        return make_result(problem, self.name, self.status, self.wp)
+
+    plan = replan = _answer
+
+    def reset(self):
+        self.resets += 1
+
+
+def test_refined_planner_gives_the_inner_planner_its_share_and_refines_exact_routes(scen1):
+    problem = _problem(scen1, [(12.0, 14.0)])
+    wp = _line(problem.start_km, problem.goal_km, 6)
+    inner = _Inner(wp=wp)
+    planner = RefinedPlanner(inner, plan_share=0.5)
+    assert planner.name == "fake+refine"
+    res = planner.replan(problem, Deadline(2.0))
+    assert 0.9 < inner.seen[0] <= 1.0  # half of the two seconds left
+    assert res.status is PlannerStatus.EXACT and res.algorithm == "fake+refine"
+    assert res.stats["refine"]["peak_after"] < res.stats["refine"]["peak_before"]
+    assert res.cost == pytest.approx(route_cost(problem, res.waypoints_km))
+    planner.reset()
+    assert inner.resets == 1
+    # no deadline: the inner planner runs unbounded, then the refinement to convergence
+    planner.plan(problem, None)
+    assert inner.seen[-1] == math.inf
+
+
+def test_refined_planner_passes_incomplete_results_through(scen1):
+    problem = _problem(scen1, [(12.0, 14.0)])
+    part = _line(problem.start_km, (12.0, 10.0, 1.0), 3)
+    res = RefinedPlanner(_Inner(PlannerStatus.APPROXIMATE, part)).replan(problem, Deadline(1.0))
+    assert res.status is PlannerStatus.APPROXIMATE and "refine" not in res.stats
+    np.testing.assert_array_equal(res.waypoints_km, part)
+
+
+def test_refinement_stops_at_its_deadline(scen1):
+    problem = _problem(scen1, [(8.0, 12.5), (12.0, 7.5), (16.0, 12.5)])
+    wp = _line(problem.start_km, problem.goal_km, 8)
+    t = time.monotonic()
+    _, stats = refine_route(problem, wp, Deadline(0.02), RefineParams(min_step_km=0.001))
+    # generous: the check is that it stops on its own, not how fast the machine is
+    assert time.monotonic() - t < 2.0
+    assert stats.stopped_early
+
+
+@pytest.mark.parametrize(("kw", "word"), [
+    ({"step_km": 0}, "step_km"), ({"min_step_km": 1.0}, "min_step_km"),
+    ({"climb_fraction": -0.1}, "climb_fraction"), ({"peak_weight": math.inf}, "peak_weight"),
+    ({"samples_per_km": 0}, "samples_per_km"), ({"max_sweeps": 0}, "max_sweeps")])
+def test_bad_params_are_refused_by_name(kw, word):
+    with pytest.raises(ValueError, match=word):
+        RefineParams(**kw)
+    with pytest.raises(ValueError, match="plan_share"):
+        RefinedPlanner(_Inner(), plan_share=0.0)
+
+
+def test_reanchor_keeps_what_is_ahead_of_the_start():
+    route = np.array([[0, 0, 1], [4, 0, 1], [8, 3, 1], [12, 3, 1]], float)
+    out = reanchor(route, (5.0, 0.9, 1.2))  # on the second leg, 0.1 km off it
+    np.testing.assert_allclose(out, [[5.0, 0.9, 1.2], [8, 3, 1], [12, 3, 1]])
+    np.testing.assert_allclose(reanchor(route, (4.0, 0.0, 1.0)), [[4, 0, 1], [8, 3, 1], [12, 3, 1]])
+    assert reanchor(route, (5.0, -2.0, 1.0)) is None  # 2 km off the route
+    assert reanchor(route, (12.0, 3.0, 1.0)) is None  # nothing left
+    assert reanchor(route[:1], (0.0, 0.0, 1.0)) is None
+
+
+def test_warm_start_carries_the_refined_route_to_the_next_call(scen1):
+    from dataclasses import replace as dc_replace
+
+    problem = _problem(scen1, [(12.0, 14.0)])
+    straight = _line(problem.start_km, problem.goal_km, 6)
+    inner = _Inner(wp=straight)
+    planner = RefinedPlanner(inner)
+    first = planner.replan(problem, None)
+    assert first.stats["refine"]["start"] == "planner"
+    # one second later, 0.14 km on, the inner planner offers the poor straight route again
+    later = problem.moved_to(problem.start_km + np.array([0.14, 0.0, 0.0]),
+                             problem.start_course_rad)
+    inner.wp = straight.copy()
+    inner.wp[0] = later.start_km
+    second = planner.replan(later, None)
+    assert second.stats["refine"]["start"] == "previous"
+    assert second.stats["refine"]["peak_after"] <= first.stats["refine"]["peak_after"] + 1e-9
+    cold = RefinedPlanner(_Inner(wp=inner.wp), warm_start=False).replan(later, Deadline(0.0))
+    assert cold.stats["refine"]["start"] == "planner"
+    # a new goal, or a reset, forgets the route
+    moved_goal = dc_replace(later, goal_km=np.array([22.0, 12.0, 1.0]))
+    inner.wp = _line(later.start_km, moved_goal.goal_km, 6)
+    assert planner.replan(moved_goal, None).stats["refine"]["start"] == "planner"
+    planner.reset()
+    inner.wp = straight.copy()
+    inner.wp[0] = later.start_km
+    assert planner.replan(later, None).stats["refine"]["start"] == "planner"
