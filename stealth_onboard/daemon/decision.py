@@ -16,8 +16,10 @@ and there is a reason:
    mission's (cost is never bought with risk in flight) and not unsafe itself;
    or, with ``adopt_new_picture``, the flown mission was chosen without the threat picture
    the candidate was planned for (a radar appeared, moved or went) and the candidate is **no
-   worse** in peak and cost and differs from it by more than ``on_route_km`` somewhere: the
-   vehicle then flies the route planned with everything now known, once per picture.
+   worse**: its peak no higher, and cost + ``peak_weight`` x peak (the trade-off the route
+   refinement optimises, planning/refine.py) no higher, and it differs from the flown mission
+   by more than ``on_route_km`` somewhere: the vehicle then flies the route planned with
+   everything now known, once per picture.
 
 Safety comes first because the peak P_net is what decides detection (P_h), and because the
 margin below the unsafe level is what absorbs the radars nobody has reported yet: a route kept
@@ -47,7 +49,7 @@ import numpy as np
 from ..config import DecisionConfig
 from ..physics.limits import check_route
 from ..physics.trajectory import resample_polyline
-from ..planning.cost import CostModel, route_cost
+from ..planning.cost import route_cost, route_peak_p_net
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 
@@ -86,26 +88,6 @@ class Assessment:
     candidate_peak_p_net: float = math.nan
     current_cost: float = math.nan
     candidate_cost: float = math.nan
-
-
-def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0
-                     ) -> float:
-    """Highest P_net (eq. 12) of the problem's picture along a waypoint route, flown from
-    ``problem.start_course_rad`` (turns at the bank limit, then level), 0 for < 2 points."""
-    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
-    if len(wp) < 2 or len(problem.net) == 0:
-        return 0.0
-    model = CostModel(problem)
-    d = np.diff(wp, axis=0)
-    courses = np.arctan2(d[:, 1], d[:, 0])
-    course_in = np.concatenate([[problem.start_course_rad], courses[:-1]])
-    peak = 0.0
-    for i in range(len(d)):
-        length = float(np.hypot(d[i, 0], d[i, 1]))
-        n = max(3, math.ceil(length * samples_per_km))
-        e = model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1], n_samples=n)
-        peak = max(peak, float(e.p_max[0]))
-    return peak
 
 
 _ON_LEG_DEG = 10.0  # the vehicle's course within this of the leg's: it is flying that leg
@@ -228,8 +210,10 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
                           f"peak P_net {cand_peak:.3f} < flown {cur_peak:.3f} by at least "
                           f"{cfg.min_peak_gain:g}", **figures)
     if cand_cost >= cur_cost * (1.0 - cfg.min_improvement):
+        w = cfg.peak_weight
         if (new_picture and cfg.adopt_new_picture and cand_peak <= cur_peak
-                and cand_cost <= cur_cost and route_deviation_km(wp, cur) > cfg.on_route_km):
+                and cand_cost + w * cand_peak <= cur_cost + w * cur_peak
+                and route_deviation_km(wp, cur) > cfg.on_route_km):
             return Assessment(True, Reason.NEW_PICTURE,
                               f"planned with the new picture, no worse (peak {cand_peak:.3f} "
                               f"vs {cur_peak:.3f}, cost {cand_cost:.3f} vs {cur_cost:.3f})",

@@ -257,6 +257,14 @@ def test_new_picture_adopts_a_no_worse_different_route_once():
     risky = problem((RadarSite("R", 10.0, 13.0, 0.0, 1.5, 1.0 / 1500.0**4),))
     a = assess(DETOUR, cand(risky, DIRECT), risky, cfg, new_picture=True)
     assert a.upload is False and a.candidate_peak_p_net > a.current_peak_p_net
+    # safer but longer: adopted when the peak it saves is worth more than the extra cost at
+    # peak_weight (cost units per unit of peak), else kept
+    for w, upload in ((20.0, False), (1000.0, True)):
+        c = DecisionConfig(min_improvement=0.99, peak_weight=w)
+        a = assess(DIRECT, cand(risky, DETOUR), risky, c, new_picture=True)
+        assert a.candidate_peak_p_net < a.current_peak_p_net - 0.05
+        assert a.candidate_cost > a.current_cost + 4.0
+        assert (a.upload, a.reason is Reason.NEW_PICTURE) == (upload, upload)
 
 
 def test_prediction_past_the_current_waypoint_is_judged_on_the_next_leg():
