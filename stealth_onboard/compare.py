@@ -220,13 +220,14 @@ def print_table(rows: Sequence[CompareRow], scenarios: dict[str, Scenario] | Non
             head += (f"; paper = Zhang et al. {PAPER_TABLE[name]} "
                      "(run times: MATLAB 2017, unspecified PC)")
         print(head, file=out)
-        print(f"  {'situation':<11} {'algorithm':<21} {'dist_km':>8} {'paper':>7} "
+        aw = max([21, *(len(r.algorithm) for r in group)])  # "improved-astar-paper+refine"
+        print(f"  {'situation':<11} {'algorithm':<{aw}} {'dist_km':>8} {'paper':>7} "
               f"{'P_h':>6} {'paper':>6} {'run_s':>7} {'paper':>6} {'replan_s':>8} "
               f"{'replans':>7} {'goal':>4} {'viol':>4}", file=out)
         for r in group:
             p = r.paper or (None, None, None)
             replan = _fmt(r.replan_s, ".2f", 8) if r.situation == "replanning" else f"{'-':>8}"
-            print(f"  {r.situation:<11} {r.algorithm:<21} {r.distance_km:>8.2f} "
+            print(f"  {r.situation:<11} {r.algorithm:<{aw}} {r.distance_km:>8.2f} "
                   f"{_fmt(p[0], '.2f', 7)} {r.p_h:>6.3f} {_fmt(p[1], '.3f', 6)} "
                   f"{r.runtime_s:>7.2f} {_fmt(p[2], '.2f', 6)} {replan} {r.n_replans:>7} "
                   f"{'yes' if r.reached_goal else 'NO':>4} {len(r.violations):>4}", file=out)

@@ -9,8 +9,9 @@ For a step of flown (3D) length L (km) from p0 to p1, entered on course ``course
       + delta u^2                                            (eq. 18: control effort)
 
 P_Net is evaluated at samples along the step *at the attitude flown there*: the turn onto the
-step at p0 -- the arc of radius r_min that starts r_min tan(turn / 2) before p0 on the incoming
-course and ends as far after it, banked at the roll limit with the course turning -- and then
+step at p0 -- points on the arc of radius r_min that starts r_min tan(turn / 2) before p0 on
+the incoming course and ends as far after it, banked at the roll limit with the course
+turning -- and then
 the straight part, level on the step's course. So turning and banking change the RCS the
 radars see (eq. 6). The arc's first half overlaps the end of the previous step, which was
 priced level (that step did not know the next turn): the overlap is counted twice, which errs
@@ -28,6 +29,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..physics.kinematics import STRAIGHT_ON_RAD, wrap_pi
+from ..physics.trajectory import sample_route
 
 if TYPE_CHECKING:
     from .problem import PlanningProblem
@@ -56,6 +58,50 @@ class EdgeCosts:
 
 TURN_SAMPLES = 4
 """P_Net samples on the turn at the start of each edge (both halves of the arc)."""
+
+START_ARC_SAMPLES = 6
+"""P_Net samples on the start turn's arc (:meth:`CostModel.start_edges`)."""
+
+
+@dataclass
+class StartEdgeCosts:
+    cost: np.ndarray
+    p_max: np.ndarray
+    course_out: np.ndarray  # the course the vehicle arrives at p1 on (tangent point -> p1)
+    straight_km: np.ndarray  # horizontal length of the straight part (-1: p1 unreachable)
+
+
+def start_arc(p0, course0: float, courses, lengths, r_min: float, geometry: bool = False):
+    """The start turn ``sample_route`` flies from ``p0`` on ``course0`` onto legs of the given
+    courses and horizontal lengths: an arc of radius r_min from p0 to the tangent point T, then
+    straight to the leg's end W. Returns (|W - T| horizontally, course of T -> W), both (E,);
+    the length is -1 where W lies inside the turn circle (no arc reaches it). With
+    ``geometry`` also (centre x, y, start angle, signed sweep), relative to p0, (E,) each."""
+    courses = np.asarray(courses, dtype=float)
+    L = np.asarray(lengths, dtype=float)
+    u0 = np.array([math.cos(course0), math.sin(course0)])
+    wx, wy = L * np.cos(courses), L * np.sin(courses)  # W relative to p0
+    cross = u0[0] * wy - u0[1] * wx
+    ang = np.arctan2(cross, u0[0] * wx + u0[1] * wy)
+    left = cross > 0
+    sgn = np.where(left, 1.0, -1.0)
+    cx, cy = -u0[1] * r_min * sgn, u0[0] * r_min * sgn  # centre relative to p0
+    rx, ry = wx - cx, wy - cy
+    d = np.hypot(rx, ry)
+    inside = d <= r_min * (1 + 1e-9)
+    with np.errstate(invalid="ignore"):
+        a_t = np.arctan2(ry, rx) - sgn * np.arccos(np.clip(r_min / d, -1.0, 1.0))
+        tx, ty = cx + r_min * np.cos(a_t), cy + r_min * np.sin(a_t)
+        s = np.where(inside, -1.0, np.hypot(wx - tx, wy - ty))
+        c_t = np.arctan2(wy - ty, wx - tx)
+    straight = np.abs(ang) < STRAIGHT_ON_RAD  # already on the line: no arc is flown
+    s = np.where(straight, L, s)
+    c_t = np.where(straight, courses, c_t)
+    if not geometry:
+        return s, c_t
+    a0 = np.arctan2(-cy, -cx)
+    sweep = np.where(straight | inside, 0.0, sgn * np.mod(sgn * (a_t - a0), 2 * math.pi))
+    return s, c_t, cx, cy, a0, sweep
 
 
 class CostModel:
@@ -101,13 +147,26 @@ class CostModel:
         along = lead[:, None] + (horiz - lead)[:, None] * f[None, :]  # (E, k) km
         pts_s = p0[:, None, :] + unit[:, None, :] * along[:, :, None]
         course_s = np.broadcast_to(leg_course[:, None], (e, k))
-        # the turn at p0, both halves (positions along the two tangent lines)
-        g = (np.arange(TURN_SAMPLES) + 0.5) / TURN_SAMPLES
-        before = (g < 0.5)[None, :, None]
-        u_in = np.column_stack([np.cos(c_in), np.sin(c_in), np.zeros(e)])
-        back = p0[:, None, :] - u_in[:, None, :] * (lead[:, None] * (1.0 - 2.0 * g))[:, :, None]
-        ahead = p0[:, None, :] + unit[:, None, :] * (lead[:, None] * (2.0 * g - 1.0))[:, :, None]
-        pts_t = np.where(before, back, ahead)
+        # the turn at p0, both halves, on its arc: tangent to the incoming course ``lead``
+        # before p0 and to the step ``lead`` after it (as trajectory.sample_route flies it)
+        g = np.linspace(0.0, 1.0, TURN_SAMPLES + 1)[1:]  # to the arc end, banked there
+        half = np.abs(turn) / 2.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            radius = np.where(half > 0, lead / np.tan(half), 0.0)
+        u_in = np.column_stack([np.cos(c_in), np.sin(c_in)])
+        left_of_in = np.column_stack([-u_in[:, 1], u_in[:, 0]])
+        centre = (p0[:, :2] - u_in * lead[:, None]
+                  + left_of_in * (np.sign(turn) * radius)[:, None])
+        ang = (np.arctan2(-left_of_in[:, 1] * np.sign(turn), -left_of_in[:, 0] * np.sign(turn))
+               [:, None] + turn[:, None] * g[None, :])
+        pts_t = np.empty((e, TURN_SAMPLES, 3))
+        pts_t[:, :, 0] = centre[:, :1] + radius[:, None] * np.cos(ang)
+        pts_t[:, :, 1] = centre[:, 1:] + radius[:, None] * np.sin(ang)
+        # altitude: held before p0, along the step after it
+        climb = np.where(horiz > 1e-9, d[:, 2] / np.where(horiz > 1e-9, horiz, 1.0), 0.0)
+        pts_t[:, :, 2] = p0[:, 2:3] + (climb * lead)[:, None] * np.maximum(2.0 * g - 1.0, 0.0)
+        straight_on = half <= 0
+        pts_t[straight_on] = p0[straight_on, None, :]
         course_t = c_in[:, None] + turn[:, None] * g[None, :]
         roll_t = np.broadcast_to((-np.sign(turn) * self.bank)[:, None], (e, TURN_SAMPLES))
         pts = np.concatenate([pts_t, pts_s], axis=1).reshape(-1, 3)
@@ -136,6 +195,52 @@ class CostModel:
         self.evaluated += e
         return EdgeCosts(cost, length, turn, p_mean, p_max)
 
+    def start_edges(self, p0, course0: float, p1, courses=None, n_samples: int | None = None
+                    ) -> StartEdgeCosts:
+        """eq. 18 of first steps from the start state (``p0`` (3,) on ``course0``) to each of
+        ``p1`` (E, 3), as ``sample_route`` flies them: an arc from p0 banked at the roll limit
+        to the tangent point T (:func:`start_arc`), priced on ``START_ARC_SAMPLES`` points
+        with the eq. 18 terms per km of arc, then the straight T -> p1 priced by
+        :meth:`edges` (no turn: it starts on the arc's final course). The control term uses
+        the whole step's mean normal acceleration, as :meth:`edges` does. (:meth:`edges`
+        prices a waypoint's turn, half of it before p0, which a vehicle taking over a new
+        route at p0 never flies.) ``courses``: the steps' courses (default: towards p1)."""
+        prob, w, lim = self.problem, self.w, self.problem.limits
+        r = lim.min_turn_radius_km
+        p0 = np.asarray(p0, dtype=float).reshape(3)
+        p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
+        if courses is None:
+            courses = np.arctan2(p1[:, 1] - p0[1], p1[:, 0] - p0[0])
+        L = np.hypot(p1[:, 0] - p0[0], p1[:, 1] - p0[1])
+        s, c_t, cx, cy, a0, sweep = start_arc(p0, course0, courses, L, r, geometry=True)
+        f = np.linspace(0.0, 1.0, START_ARC_SAMPLES + 1)[1:]  # to the arc end, banked there
+        ang = a0[:, None] + sweep[:, None] * f[None, :]
+        e = len(p1)
+        pts = np.stack([p0[0] + cx[:, None] + r * np.cos(ang), p0[1] + cy[:, None]
+                        + r * np.sin(ang), np.full((e, START_ARC_SAMPLES), p0[2])], axis=-1)
+        roll = np.broadcast_to((-np.sign(sweep) * lim.max_roll_rad)[:, None], ang.shape)
+        crs = course0 + sweep[:, None] * f[None, :]
+        arc = np.abs(sweep) > 1e-9
+        p_arc = np.zeros((e, START_ARC_SAMPLES))
+        if arc.any():
+            p_arc[arc] = prob.p_net(pts[arc].reshape(-1, 3), crs[arc].reshape(-1),
+                                    roll[arc].reshape(-1)).reshape(-1, START_ARC_SAMPLES)
+        t_pos = np.column_stack([p0[0] + np.where(arc, p1[:, 0] - p0[0] - s * np.cos(c_t), 0.0),
+                                 p0[1] + np.where(arc, p1[:, 1] - p0[1] - s * np.sin(c_t), 0.0),
+                                 np.full(e, p0[2])])
+        n = self.samples_for(float(L.max(initial=0.0))) if n_samples is None else n_samples
+        st = self.edges(t_pos, p1, c_t, n_samples=n)
+        arc_len = r * np.abs(sweep)
+        arc_cost = (w.length * arc_len + (arc_len / w.l_ref_km)
+                    * (w.threat * p_arc.mean(axis=1)
+                       + w.peak * np.maximum(p_arc.max(axis=1) - w.p_limit, 0.0)))
+        total = arc_len + st.length_km
+        with np.errstate(invalid="ignore", divide="ignore"):
+            u = np.where(total > 1e-9, lim.speed_m_s**2 * np.abs(sweep) / (total * 1000.0), 0.0)
+        cost = st.cost + arc_cost + w.control * u * u
+        p_max = np.where(arc, np.maximum(st.p_max, p_arc.max(axis=1)), st.p_max)
+        return StartEdgeCosts(cost, p_max, c_t, s)
+
     def heuristic(self, xyz_km, max_step_km: float | None = None) -> np.ndarray:
         """An admissible estimate of the cost to the goal: the length term over the straight
         distance, plus the goal-distance term's lower bound for steps of at most
@@ -151,38 +256,39 @@ class CostModel:
 
 
 def route_cost(problem, waypoints_km) -> float:
-    """eq. 18 summed over a waypoint route from the problem's start course."""
+    """eq. 18 summed over a waypoint route as it is flown from the problem's start state: the
+    first step with the start turn (:meth:`CostModel.start_edges`), each later one with the
+    turn at its first waypoint from the course the vehicle arrives there on."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     if len(wp) < 2:
         return 0.0
     model = CostModel(problem)
-    d = np.diff(wp, axis=0)
-    courses = np.arctan2(d[:, 1], d[:, 0])
-    course_in = np.concatenate([[problem.start_course_rad], courses[:-1]])
-    total = 0.0
-    for i in range(len(d)):  # one edge at a time: each with its own sample count
-        total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1]).cost[0])
+    first = model.start_edges(wp[0], problem.start_course_rad, wp[1:2])
+    total = float(first.cost[0])
+    course_in = float(first.course_out[0])
+    for i in range(1, len(wp) - 1):  # one edge at a time: each with its own sample count
+        total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], [course_in]).cost[0])
+        d = wp[i + 1] - wp[i]
+        course_in = math.atan2(d[1], d[0])
     return total
 
 
 def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0
                      ) -> float:
-    """Highest P_net (eq. 12) of the problem's picture along a waypoint route, flown from
-    ``problem.start_course_rad`` (turns at the bank limit, then level), 0 for < 2 points."""
+    """Highest P_net (eq. 12) of the problem's picture along the track flown on a waypoint
+    route from ``problem.start_course_rad``: :func:`~..physics.trajectory.sample_route`'s
+    track (the start turn, then straight legs joined by arcs at the bank limit, each sample at
+    its course and roll), every ``1 / samples_per_km`` km at most; 0 for < 2 points.
+
+    This is the peak P_h measures on a flown track, not the cost model's per-edge estimate:
+    the cost model prices a turn on a few points at its corner, which can miss the arc's peak
+    by a few hundredths, and an optimiser finds such misses (planning/refine.py)."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     if len(wp) < 2 or len(problem.net) == 0:
         return 0.0
-    model = CostModel(problem)
-    d = np.diff(wp, axis=0)
-    courses = np.arctan2(d[:, 1], d[:, 0])
-    course_in = np.concatenate([[problem.start_course_rad], courses[:-1]])
-    peak = 0.0
-    for i in range(len(d)):
-        length = float(np.hypot(d[i, 0], d[i, 1]))
-        n = max(3, math.ceil(length * samples_per_km))
-        e = model.edges(wp[i:i + 1], wp[i + 1:i + 2], course_in[i:i + 1], n_samples=n)
-        peak = max(peak, float(e.p_max[0]))
-    return peak
+    track = sample_route(wp, problem.limits, spacing_km=1.0 / samples_per_km,
+                         start_course_rad=problem.start_course_rad)
+    return float(np.max(problem.p_net(track.xyz_km, track.course_rad, track.roll_rad)))
 
 
 def route_attitudes(waypoints_km, start_course_rad: float, limits):

@@ -13,7 +13,7 @@ Flyability is judged as ``check_route`` judges the route and as ``sample_route``
 from the start state (a takeover after a pop-up) the vehicle turns where it is, on an arc of
 radius r_min to the tangent of the first leg, so the first leg's straight part -- the room the
 next turn's lead must fit in -- and the course it arrives on are those of that arc, not of the
-waypoint polyline (``_start_arc``). Edges are priced once per picture (a cache keyed by the
+waypoint polyline (``cost.start_arc``). Edges are priced once per picture (a cache keyed by the
 edge's start, course and end): the next step's look-ahead re-walks much of this one's tree.
 
 Completeness (the paper's "dead loops" remark): look-ahead sequences that leave the region or
@@ -36,7 +36,7 @@ import numpy as np
 from ..physics.kinematics import wrap_pi
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
-from .cost import CostModel, route_cost
+from .cost import CostModel, route_cost, start_arc
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .termination import Never, Termination
@@ -65,7 +65,6 @@ _DEFAULTS = {
 
 _BIN_BIAS = 1e-7  # rad: see _HTable.keys
 _COARSE_CUTS = 2  # loops cut per coarse loop key and trial (loop_cell_km)
-_ARC_SAMPLES = 6  # P_Net samples on a start turn's arc (start_turn="flown")
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
 
@@ -577,44 +576,10 @@ class ImprovedAStar:
         return _Priced(cost, p_max)
 
     def _start_edges(self, p0, course0: float, p1, courses) -> _Priced:
-        """eq. 18 of first legs from the start state as ``sample_route`` flies them (the
-        shared ``CostModel.edges`` prices a waypoint turn, half of it before p0, which the
-        vehicle never flies from a takeover): the arc from p0 banked at the roll limit, priced
-        on ``_ARC_SAMPLES`` points with the eq. 18 terms per km of arc, plus the straight
-        T -> p1 priced by ``CostModel.edges`` (no turn: it starts on the arc's final course).
-        The control term uses the whole edge's mean normal acceleration, as the model's."""
-        prob, w = self._problem, self._problem.weights
-        lim = prob.limits
-        r = lim.min_turn_radius_km
-        p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
-        L = np.hypot(p1[:, 0] - p0[0], p1[:, 1] - p0[1])
-        s, c_t, cx, cy, a0, sweep = _start_arc(p0, course0, courses, L, r, geometry=True)
-        f = (np.arange(_ARC_SAMPLES) + 0.5) / _ARC_SAMPLES
-        ang = a0[:, None] + sweep[:, None] * f[None, :]
-        e = len(p1)
-        pts = np.stack([p0[0] + cx[:, None] + r * np.cos(ang), p0[1] + cy[:, None]
-                        + r * np.sin(ang), np.full((e, _ARC_SAMPLES), p0[2])], axis=-1)
-        roll = np.broadcast_to((-np.sign(sweep) * lim.max_roll_rad)[:, None], ang.shape)
-        crs = course0 + sweep[:, None] * f[None, :]
-        arc = np.abs(sweep) > 1e-9
-        p_arc = np.zeros((e, _ARC_SAMPLES))
-        if arc.any():
-            p_arc[arc] = prob.p_net(pts[arc].reshape(-1, 3), crs[arc].reshape(-1),
-                                    roll[arc].reshape(-1)).reshape(-1, _ARC_SAMPLES)
-        t_pos = np.column_stack([p0[0] + np.where(arc, p1[:, 0] - p0[0] - s * np.cos(c_t), 0.0),
-                                 p0[1] + np.where(arc, p1[:, 1] - p0[1] - s * np.sin(c_t), 0.0),
-                                 np.full(e, p0[2])])
-        st = self._model.edges(t_pos, p1, c_t, n_samples=self._model.samples_for(float(L.max())))
-        arc_len = r * np.abs(sweep)
-        arc_cost = (w.length * arc_len + (arc_len / w.l_ref_km)
-                    * (w.threat * p_arc.mean(axis=1)
-                       + w.peak * np.maximum(p_arc.max(axis=1) - w.p_limit, 0.0)))
-        total = arc_len + st.length_km
-        with np.errstate(invalid="ignore", divide="ignore"):
-            u = np.where(total > 1e-9, lim.speed_m_s**2 * np.abs(sweep) / (total * 1000.0), 0.0)
-        cost = st.cost + arc_cost + w.control * u * u
-        p_max = np.where(arc, np.maximum(st.p_max, p_arc.max(axis=1)), st.p_max)
-        return _Priced(cost, p_max)
+        """eq. 18 of first legs from the start state as ``sample_route`` flies them
+        (:meth:`CostModel.start_edges`)."""
+        e = self._model.start_edges(p0, course0, p1, courses)
+        return _Priced(e.cost, e.p_max)
 
     def _lookahead(self, root: _Node) -> _Lookahead:
         la = self._lookahead_once(root, self.beam_width, self.horizon)
@@ -672,7 +637,7 @@ class ImprovedAStar:
                    & _turn_ok(gc - C, gc - Cf, Lp, dh, r_min, phi_max)
                    & (np.abs(g[:, 2]) <= tan_beta * dh + 1e-9))
             if depth == 1 and at_start and gok[0]:
-                s_leg, _ = _start_arc(P[0], C[0], gc[:1], dh[:1], r_min)
+                s_leg, _ = start_arc(P[0], C[0], gc[:1], dh[:1], r_min)
                 gok[0] = s_leg[0] > 0 and abs(g[0, 2]) <= tan_beta * s_leg[0] + 1e-9
             if gok.any():
                 idx = np.flatnonzero(gok)
@@ -716,7 +681,7 @@ class ImprovedAStar:
             if depth == 1 and at_start:
                 # the vehicle turns from its course where it is (sample_route's start turn):
                 # an arc at the roll limit to the tangent to the new leg, then straight on
-                s_leg, c_t = _start_arc(P[0], C[0], crs, ll, r_min)
+                s_leg, c_t = start_arc(P[0], C[0], crs, ll, r_min)
                 ok &= (s_leg > 0) & (np.abs(dz) <= tan_beta * np.maximum(s_leg, 0) + 1e-9)
                 flown, room = c_t, np.maximum(s_leg, 0.0)
             if not ok.any():
@@ -776,36 +741,3 @@ def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.nd
     half = np.minimum(leg_in, leg_out) / 2 + 1e-9
     return (tp <= phi_max) & (r_min * np.tan(tp / 2) <= half) & (r_min * np.tan(
         np.minimum(tf, 3.0) / 2) <= half)
-
-
-def _start_arc(p0, course0: float, courses, lengths, r_min: float, geometry: bool = False):
-    """The start turn ``sample_route`` flies from ``p0`` on ``course0`` onto legs of the given
-    courses and horizontal lengths: an arc of radius r_min from p0 to the tangent point T, then
-    straight to the leg's end W. Returns (|W - T| horizontally, course of T -> W), both (E,);
-    the length is -1 where W lies inside the turn circle (no arc reaches it). With
-    ``geometry`` also (centre x, y, start angle, signed sweep), relative to p0, (E,) each."""
-    courses = np.asarray(courses, dtype=float)
-    L = np.asarray(lengths, dtype=float)
-    u0 = np.array([math.cos(course0), math.sin(course0)])
-    wx, wy = L * np.cos(courses), L * np.sin(courses)  # W relative to p0
-    cross = u0[0] * wy - u0[1] * wx
-    ang = np.arctan2(cross, u0[0] * wx + u0[1] * wy)
-    left = cross > 0
-    sgn = np.where(left, 1.0, -1.0)
-    cx, cy = -u0[1] * r_min * sgn, u0[0] * r_min * sgn  # centre relative to p0
-    rx, ry = wx - cx, wy - cy
-    d = np.hypot(rx, ry)
-    inside = d <= r_min * (1 + 1e-9)
-    with np.errstate(invalid="ignore"):
-        a_t = np.arctan2(ry, rx) - sgn * np.arccos(np.clip(r_min / d, -1.0, 1.0))
-        tx, ty = cx + r_min * np.cos(a_t), cy + r_min * np.sin(a_t)
-        s = np.where(inside, -1.0, np.hypot(wx - tx, wy - ty))
-        c_t = np.arctan2(wy - ty, wx - tx)
-    straight = np.abs(ang) < math.radians(0.5)  # already on the line: no arc is flown
-    s = np.where(straight, L, s)
-    c_t = np.where(straight, courses, c_t)
-    if not geometry:
-        return s, c_t
-    a0 = np.arctan2(-cy, -cx)
-    sweep = np.where(straight | inside, 0.0, sgn * np.mod(sgn * (a_t - a0), 2 * math.pi))
-    return s, c_t, cx, cy, a0, sweep

@@ -44,7 +44,7 @@ import numpy as np
 
 from ..physics.limits import check_route
 from .base import Planner, make_result
-from .cost import CostModel, route_cost, route_peak_p_net
+from .cost import CostModel, route_cost, route_peak_p_net, start_arc
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .termination import AnyOf, Deadline, Never, Termination
@@ -118,7 +118,11 @@ def remaining_s(termination: Termination | None) -> float:
 
 
 class _Route:
-    """The route being refined, with its per-edge costs and peaks under one sampling."""
+    """The route being refined, with its per-edge costs and peaks under one sampling.
+
+    Edge 0 is priced as flown from the start state (:meth:`CostModel.start_edges`, the start
+    turn from ``problem.start_course_rad``), every later edge with its waypoint turn from the
+    course the vehicle arrives on, as :func:`~.cost.route_cost` prices the route."""
 
     def __init__(self, problem: PlanningProblem, wp: np.ndarray, params: RefineParams):
         self.problem = problem
@@ -126,10 +130,6 @@ class _Route:
         self.params = params
         self.wp = wp.copy()
         self.cost, self.peak = self._price_all()
-
-    def _courses(self, wp):
-        d = np.diff(wp, axis=0)
-        return np.arctan2(d[:, 1], d[:, 0])
 
     def _samples(self, p0, p1) -> int:
         longest = float(np.max(np.hypot(*(p1[:, :2] - p0[:, :2]).T), initial=0.0))
@@ -139,20 +139,37 @@ class _Route:
         e = self.model.edges(p0, p1, c_in, n_samples=self._samples(p0, p1))
         return e.cost, e.p_max
 
+    def _price_start(self, ends):
+        """(cost, p_max, arrival course) of start edges from the start state to ``ends``."""
+        e = self.model.start_edges(self.wp[0], self.problem.start_course_rad, ends,
+                                   n_samples=self._samples(self.wp[:1], ends))
+        return e.cost, e.p_max, e.course_out
+
     def _price_all(self):
         wp = self.wp
-        c = self._courses(wp)
-        c_in = np.concatenate([[self.problem.start_course_rad], c[:-1]])
-        return self._price(wp[:-1], wp[1:], c_in)
+        c0, p0, arrive = self._price_start(wp[1:2])
+        if len(wp) == 2:
+            return c0, p0
+        d = np.diff(wp[1:], axis=0)
+        c_in = np.concatenate([arrive, np.arctan2(d[:-1, 1], d[:-1, 0])])
+        c, p = self._price(wp[1:-1], wp[2:], c_in)
+        return np.concatenate([c0, c]), np.concatenate([p0, p])
 
     def objective(self) -> float:
         return float(self.cost.sum() + self.params.peak_weight * self.peak.max())
 
-    def course_into(self, i: int, wp=None) -> float:
-        """Course on which the vehicle arrives at waypoint ``i`` (start course at 0)."""
-        wp = self.wp if wp is None else wp
+    def course_into(self, i: int) -> float:
+        """Course on which the vehicle arrives at waypoint ``i`` (the start course at 0, the
+        start turn's final course at 1)."""
+        wp = self.wp
         if i == 0:
             return self.problem.start_course_rad
+        if i == 1:
+            d = wp[1] - wp[0]
+            _, c_t = start_arc(wp[0], self.problem.start_course_rad,
+                               [math.atan2(d[1], d[0])], [math.hypot(d[0], d[1])],
+                               self.problem.limits.min_turn_radius_km)
+            return float(c_t[0])
         d = wp[i] - wp[i - 1]
         return float(math.atan2(d[1], d[0]))
 
@@ -166,7 +183,7 @@ class _Route:
     def improve(self, i: int, step: float, drop: bool) -> str:
         """Waypoint ``i`` moved to the best trial position, or dropped (``drop``), whichever
         lowers J most and keeps the route flyable: "moved", "dropped" or "" (unchanged).
-        The trial routes' touched edges are priced in one vectorised call."""
+        The trial routes' touched edges are priced in two vectorised calls."""
         wp, n = self.wp, len(self.wp)
         chord = wp[i + 1, :2] - wp[i - 1, :2]
         norm = float(np.hypot(*chord))
@@ -180,41 +197,42 @@ class _Route:
         cand = wp[i][None, :] + delta
         cand = cand[self.problem.region.contains(cand)]
         k = len(cand)
+        if k == 0 and not drop:
+            return ""
         last_turn = i + 1 < n - 1  # the turn at i + 1 changes with the course into it
-        c_prev = self.course_into(i - 1)
-        # moves: the edges i-1 (into i), i (out of i) and i+1, each (k, 3)
-        prev = np.broadcast_to(wp[i - 1], (k, 3))
+        m = 3 if last_turn else 2  # edges a move touches: i - 1, i and (its turn) i + 1
+        # the edge into i for each candidate, and for the drop the edge i - 1 -> i + 1
+        ends = np.vstack([cand, wp[i + 1][None, :]]) if drop else cand
+        if i == 1:
+            in_cost, in_peak, in_course = self._price_start(ends)
+        else:
+            start = np.broadcast_to(wp[i - 1], ends.shape)
+            in_cost, in_peak = self._price(start, ends, np.full(len(ends),
+                                                                self.course_into(i - 1)))
+            in_course = np.arctan2(ends[:, 1] - wp[i - 1, 1], ends[:, 0] - wp[i - 1, 0])
         nxt = np.broadcast_to(wp[i + 1], (k, 3))
-        p0, p1 = [prev, cand], [cand, nxt]
-        c_in = [np.full(k, c_prev), np.arctan2(cand[:, 1] - prev[:, 1], cand[:, 0] - prev[:, 0])]
+        p0, p1, c_in = [cand], [nxt], [in_course[:k]]
         if last_turn:
             p0.append(nxt)
             p1.append(np.broadcast_to(wp[i + 2], (k, 3)))
             c_in.append(np.arctan2(nxt[:, 1] - cand[:, 1], nxt[:, 0] - cand[:, 0]))
-        m = len(p0)  # edges per move
-        # the drop: i-1 -> i+1, then i+1's outgoing edge from the new course
-        if drop:
-            p0.append(wp[i - 1][None, :])
-            p1.append(wp[i + 1][None, :])
-            c_in.append(np.array([c_prev]))
-            if last_turn:
-                d = wp[i + 1] - wp[i - 1]
+            if drop:
                 p0.append(wp[i + 1][None, :])
                 p1.append(wp[i + 2][None, :])
-                c_in.append(np.array([math.atan2(d[1], d[0])]))
-        if k == 0 and not drop:
-            return ""
+                c_in.append(in_course[k:])
         cost, peak = self._price(np.vstack(p0), np.vstack(p1), np.concatenate(c_in))
+        mc = np.vstack([in_cost[:k], cost[:(m - 1) * k].reshape(m - 1, k)])
+        mp = np.vstack([in_peak[:k], peak[:(m - 1) * k].reshape(m - 1, k)])
         touched = list(range(i - 1, i - 1 + m))
         rest_cost = float(self.cost.sum() - self.cost[touched].sum())
         others = np.delete(self.peak, touched)
         rest_peak = float(others.max()) if len(others) else 0.0
-        mc, mp = cost[:m * k].reshape(m, k), peak[:m * k].reshape(m, k)
-        j = list(rest_cost + mc.sum(axis=0)
-                 + self.params.peak_weight * np.maximum(mp.max(axis=0), rest_peak))
+        w = self.params.peak_weight
+        j = list(rest_cost + mc.sum(axis=0) + w * np.maximum(mp.max(axis=0), rest_peak))
         if drop:
-            dc, dp = cost[m * k:], peak[m * k:]
-            j.append(rest_cost + dc.sum() + self.params.peak_weight * max(dp.max(), rest_peak))
+            dc = np.concatenate([in_cost[k:], cost[(m - 1) * k:]])
+            dp = np.concatenate([in_peak[k:], peak[(m - 1) * k:]])
+            j.append(rest_cost + dc.sum() + w * max(dp.max(), rest_peak))
         current = self.objective()
         for c in np.argsort(j):
             if j[c] >= current - 1e-9:

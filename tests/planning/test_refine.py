@@ -221,11 +221,14 @@ def test_warm_start_carries_the_refined_route_to_the_next_call(scen1):
                              problem.start_course_rad)
     inner.wp = straight.copy()
     inner.wp[0] = later.start_km
-    second = planner.replan(later, None)
+    # no time to refine at all: the warm start alone gives the good route back
+    second = planner.replan(later, Deadline(0.0))
     assert second.stats["refine"]["start"] == "previous"
-    assert second.stats["refine"]["peak_after"] <= first.stats["refine"]["peak_after"] + 1e-9
     cold = RefinedPlanner(_Inner(wp=inner.wp), warm_start=False).replan(later, Deadline(0.0))
     assert cold.stats["refine"]["start"] == "planner"
+    assert route_peak_p_net(later, second.waypoints_km) < route_peak_p_net(
+        later, cold.waypoints_km) - 0.2
+    np.testing.assert_allclose(second.waypoints_km[1:], first.waypoints_km[1:])
     # a new goal, or a reset, forgets the route
     moved_goal = dc_replace(later, goal_km=np.array([22.0, 12.0, 1.0]))
     inner.wp = _line(later.start_km, moved_goal.goal_km, 6)
@@ -234,3 +237,29 @@ def test_warm_start_carries_the_refined_route_to_the_next_call(scen1):
     inner.wp = straight.copy()
     inner.wp[0] = later.start_km
     assert planner.replan(later, None).stats["refine"]["start"] == "planner"
+
+
+@pytest.mark.parametrize("course_deg", [0.0, 40.0, -70.0])
+def test_incremental_edge_prices_match_a_fresh_pricing(scen1, course_deg):
+    # The refinement re-prices only the edges a move touches: after every accepted move or
+    # drop the kept per-edge figures must equal pricing the whole route again.
+    from stealth_onboard.planning.refine import _Route
+
+    problem = _problem(scen1, [(8.0, 13.0), (15.0, 7.0)])
+    problem = problem.moved_to(problem.start_km, math.radians(course_deg))
+    wp = _line(problem.start_km, problem.goal_km, 7)
+    wp[2:6, 1] += [0.6, -0.5, 0.4, -0.3]
+    route = _Route(problem, wp, RefineParams())
+    changes = 0
+    for step in (0.4, 0.2):
+        i = 1
+        while i < len(route.wp) - 1:
+            done = route.improve(i, step, drop=True)
+            changes += bool(done)
+            cost, peak = route._price_all()
+            # (the sample count of a batch follows its longest edge: tiny differences)
+            np.testing.assert_allclose(route.cost, cost, rtol=1e-4, atol=1e-6)
+            np.testing.assert_allclose(route.peak, peak, rtol=1e-3, atol=1e-3)
+            if done != "dropped":
+                i += 1
+    assert changes >= 3
