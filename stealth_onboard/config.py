@@ -195,6 +195,8 @@ class DecisionConfig:
     adopt_new_picture: bool = True  # once per new picture, a no-worse differing route replaces it
     peak_weight: float = 20.0  # "no worse" for a new picture: cost + this * peak P_net, as the
     #                            route refinement weighs it (planner.refine.peak_weight)
+    settle_s: float = 20.0  # vehicle s after a swap: while not yet on one of its legs, the
+    #                         mission is judged by the figures it was accepted with
 
 
 @dataclass(frozen=True, slots=True)
@@ -438,7 +440,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
                          f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0),
                          f.number("on_route_km", 0.3, min=0.0, max=5.0),
                          f.boolean("adopt_new_picture", True),
-                         f.number("peak_weight", 20.0, min=0.0))
+                         f.number("peak_weight", 20.0, min=0.0),
+                         f.number("settle_s", 20.0, min=0.0, max=600.0))
     f.reject_unknown()
     return cfg
 

@@ -28,6 +28,13 @@ at 0.35 because it is "safe enough" is one pop-up away from detection, one at 0.
 Hysteresis (:func:`held`): a swap for the picture the flown mission was itself chosen for must
 also beat the figures it was accepted with.
 
+Settling: for ``settle_s`` vehicle seconds after a swap, while the vehicle has not yet
+joined one of the new mission's legs (it is turning onto the route from where the upload
+found it), the mission is judged by the figures it was accepted with: judged from a
+position predicted straight on from mid-turn, the same route looked 0.4 of P_net worse one
+cycle after its upload, and was replaced three times in 8 s by routes worse than itself, each
+swap adding a banked turn next to the radar. A new picture ends the settling.
+
 Both routes are judged under the same (new) picture and from the vehicle's position. The
 flown mission is judged as the vehicle flies it: when the vehicle is on the leg it is flying
 (within ``on_route_km`` of it, course within 10 deg of the leg's), from the vehicle's foot
@@ -54,7 +61,7 @@ from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 
 __all__ = ["Accepted", "Assessment", "Reason", "assess", "held", "route_deviation_km",
-           "route_peak_p_net", "should_upload"]
+           "route_peak_p_net", "should_upload", "unsafe_unanswered"]
 
 _SAME_POINT_KM = 1e-3  # 1 m: the flown mission already starts at the vehicle
 
@@ -160,12 +167,16 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
 
 def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
            config: DecisionConfig | None = None, samples_per_km: float = 10.0,
-           leg_start_km=None, new_picture: bool = False) -> Assessment:
+           leg_start_km=None, new_picture: bool = False,
+           settling: Accepted | None = None) -> Assessment:
     """The full decision (see the module docstring). ``current_mission_km``: the flown
     mission's remaining waypoints (N, 3) km, None or empty when nothing is flown;
     ``leg_start_km``: where the leg to its first one begins (None: unknown);
     ``new_picture``: the flown mission was not chosen for this threat picture;
-    ``problem``: the problem of the current picture the candidate was planned for."""
+    ``problem``: the problem of the current picture the candidate was planned for;
+    ``settling``: the flown mission was uploaded moments ago for this picture, with these
+    figures, and the vehicle may still be turning onto it: when it is not yet on one of its
+    legs, the mission is judged by the figures it was accepted with, not from the vehicle."""
     cfg = config or DecisionConfig()
     if not candidate.complete:
         return Assessment(False, Reason.NOT_COMPLETE, f"status {candidate.status.value}")
@@ -189,8 +200,11 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
         return Assessment(True, Reason.NO_CURRENT_MISSION, "", math.nan, cand_peak, math.nan,
                           cand_cost)
     cur_problem, cur = _from_vehicle(problem, current, leg_start_km, cfg.on_route_km)
-    cur_peak = route_peak_p_net(cur_problem, cur, samples_per_km)
-    cur_cost = route_cost(cur_problem, cur)
+    if settling is not None and cur_problem is problem:  # not on a leg: still turning onto it
+        cur_peak, cur_cost = settling.peak_p_net, settling.cost
+    else:
+        cur_peak = route_peak_p_net(cur_problem, cur, samples_per_km)
+        cur_cost = route_cost(cur_problem, cur)
     figures = dict(current_peak_p_net=cur_peak, candidate_peak_p_net=cand_peak,
                    current_cost=cur_cost, candidate_cost=cand_cost)
     if cur_peak > cfg.unsafe_p_net:
@@ -227,6 +241,14 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
     return Assessment(True, Reason.CLEARLY_BETTER,
                       f"cost {cand_cost:.3f} < {cur_cost:.3f} by more than "
                       f"{cfg.min_improvement:.0%}", **figures)
+
+
+def unsafe_unanswered(a: Assessment, config: DecisionConfig | None = None) -> bool:
+    """The flown mission was judged unsafe (peak P_net above ``unsafe_p_net``) and this
+    candidate does not replace it: the daemon plans again at once instead of a cycle later,
+    since every cycle flies the vehicle on along the unsafe route."""
+    cfg = config or DecisionConfig()
+    return (not a.upload) and a.current_peak_p_net > cfg.unsafe_p_net
 
 
 def should_upload(current_mission_km, candidate: PlanResult, problem: PlanningProblem,

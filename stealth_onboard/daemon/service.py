@@ -47,7 +47,7 @@ from ..link.messages import (
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
 from ..planning.result import PlannerStatus
-from .decision import Accepted, Reason, assess, held
+from .decision import Accepted, Reason, assess, held, unsafe_unanswered
 from .mission_swap import SwapError, VehicleMission, build_mission, mission_from_items, swap_mission
 from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from .problem import problem_for
@@ -62,8 +62,8 @@ BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM
 
 
 EARLY_CYCLE_S = 0.25
-"""A changed threat picture or an unfinished plan starts a cycle at once, but not sooner than
-this after the last."""
+"""A changed threat picture, an unfinished plan or a flown mission judged unsafe with no
+better route found yet starts a cycle at once, but not sooner than this after the last."""
 UPLOAD_ALLOWANCE_S = 0.3
 """Daemon seconds allowed for uploading a mission, setting its current item and confirming."""
 STREAM_HZ = 5.0
@@ -136,6 +136,8 @@ class Daemon:
         self._was_alive = False
         self.goal_reached = False
         self._picture_changed = False  # a report changed the picture since the last cycle
+        self._unsafe_unanswered = False  # the flown mission is unsafe, no better route yet
+        self._swapped_s: float | None = None  # daemon time of the last accepted swap
         # where an unfinished (best-so-far) plan started: planning resumes from the same
         # state next cycle while the vehicle has not reached it, so a route too long for one
         # budget completes over a few cycles: (start_km, course_rad, picture_id)
@@ -199,9 +201,11 @@ class Daemon:
             # a finished plan is acted on at once, not at the next tick
             if self.worker is not None and self.worker.ready() and self._can_act(now):
                 self._collect(now)
-            # a changed threat picture, or a plan left unfinished, starts the next cycle at
-            # once (at most every EARLY_CYCLE_S), each with its own budget
-            early = ((self._picture_changed or self._anchor is not None)
+            # a changed threat picture, a plan left unfinished, or an unsafe flown mission
+            # without a better route yet starts the next cycle at once (at most every
+            # EARLY_CYCLE_S), each with its own budget
+            early = ((self._picture_changed or self._anchor is not None
+                      or self._unsafe_unanswered)
                      and now - self._last_cycle_s >= EARLY_CYCLE_S)
             if early or now - self._last_cycle_s >= period:
                 self._last_cycle_s = now
@@ -591,8 +595,13 @@ class Daemon:
             if leg_start is None:
                 leg_start = self.vehicle.local_km(self.origin)
         new_picture = self._accepted is None or self._accepted.picture_id != problem.picture_id
+        settling = None
+        if (not new_picture and self._swapped_s is not None
+                and (now - self._swapped_s) * self.vehicle.time_scale
+                < self.config.decision.settle_s):
+            settling = self._accepted
         a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start,
-                   new_picture=new_picture)
+                   new_picture=new_picture, settling=settling)
         log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f "
                  "start_km=%s course_deg=%.1f seq=%s current_next=%s candidate_next=%s",
                  a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net,
@@ -606,6 +615,9 @@ class Daemon:
                         planning_ms=round(outcome.elapsed_s * 1000.0, 2),
                         decision=a.reason.value, current_peak=_finite(a.current_peak_p_net),
                         candidate_peak=_finite(a.candidate_peak_p_net))
+        # the flown mission is unsafe and this candidate did not replace it: plan again at
+        # once rather than a cycle later (at x1 a cycle is 140 m of flight towards the threat)
+        self._unsafe_unanswered = unsafe_unanswered(a, self.config.decision)
         if not a.upload:
             if a.reason in (Reason.LIMITS, Reason.CANDIDATE_UNSAFE, Reason.BAD_ROUTE,
                             Reason.NOT_AT_GOAL):
@@ -622,6 +634,7 @@ class Daemon:
         if self._swap(result.waypoints_km, a.reason.value):
             self._accepted = Accepted(problem.picture_id, float(a.candidate_peak_p_net),
                                       float(a.candidate_cost))
+            self._swapped_s = self.clock()
 
     def _swap_window_open(self) -> bool:
         """The vehicle is well short of its current target (ArduPilot writes in place)."""

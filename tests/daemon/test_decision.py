@@ -21,6 +21,7 @@ from stealth_onboard.daemon.decision import (
     route_deviation_km,
     route_peak_p_net,
     should_upload,
+    unsafe_unanswered,
 )
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits
@@ -276,3 +277,43 @@ def test_prediction_past_the_current_waypoint_is_judged_on_the_next_leg():
     np.testing.assert_allclose(route[0], nxt, atol=1e-9)  # the foot point, on the 2nd leg
     np.testing.assert_allclose(route[1:], DETOUR[2:])  # (15, 5) is not flown back to
     assert judged.start_course_rad == pytest.approx(math.pi / 4)
+
+
+def test_an_unsafe_flown_mission_without_a_better_candidate_asks_for_an_early_cycle():
+    p = problem()
+    # flown DIRECT (over the radar, unsafe); a candidate as bad as it is: not safer -> again
+    a = assess(DIRECT, cand(p, DIRECT), p)
+    assert (a.upload, a.reason) == (False, Reason.NOT_SAFER)
+    assert unsafe_unanswered(a)
+    # the safe DETOUR replaces it: answered
+    a = assess(DIRECT, cand(p, DETOUR), p)
+    assert a.upload and not unsafe_unanswered(a)
+    # a safe flown mission kept: nothing urgent
+    a = assess(DETOUR, cand(p, DIRECT), p)
+    assert not a.upload and not unsafe_unanswered(a)
+    # a candidate refused before the figures (breaks limits): current peak unknown, not urgent
+    a = assess(DIRECT, cand(p, [START, (5.0, 5.5, 2.0), GOAL]), p)
+    assert a.reason is Reason.LIMITS and not unsafe_unanswered(a)
+    # the threshold is the configured one
+    a = assess(DIRECT, cand(p, DIRECT), p)
+    assert not unsafe_unanswered(a, DecisionConfig(unsafe_p_net=1.0))  # P_net <= 1
+
+
+def test_settling_judges_a_fresh_mission_by_its_accepted_figures_until_the_vehicle_joins_it():
+    p = problem()
+    acc = Accepted(picture_id=0, peak_p_net=0.123, cost=45.6)
+    # 1 km off DETOUR's first leg, turning onto it: judged by what it was accepted with
+    off = p.moved_to(np.array([8.0, 6.0, 2.0]), 0.0)
+    a = assess(DETOUR[1:], cand(off, [off.start_km, *DETOUR[1:]]), off, leg_start_km=START,
+               settling=acc)
+    assert a.reason is not Reason.LIMITS
+    assert (a.current_peak_p_net, a.current_cost) == (0.123, 45.6)
+    plain = assess(DETOUR[1:], cand(off, [off.start_km, *DETOUR[1:]]), off, leg_start_km=START)
+    assert plain.current_cost != pytest.approx(45.6)
+    # on the leg (its foot point found): judged from there, settling or not
+    on = p.moved_to(np.array([8.0, 5.1, 2.0]), 0.0)
+    a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on, leg_start_km=START,
+               settling=acc)
+    b = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on, leg_start_km=START)
+    assert a.current_peak_p_net == b.current_peak_p_net != 0.123
+    assert a.current_cost == pytest.approx(b.current_cost)
