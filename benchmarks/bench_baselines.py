@@ -44,7 +44,8 @@ PAPER = {
 
 
 def peak_p(problem: PlanningProblem, waypoints) -> float:
-    tr = sample_route(waypoints, problem.limits, spacing_km=0.1)
+    tr = sample_route(waypoints, problem.limits, spacing_km=0.1,
+                      start_course_rad=problem.start_course_rad)
     return float(problem.net.p_net(tr.xyz_km, tr.course_rad, tr.roll_rad, problem.active).max())
 
 

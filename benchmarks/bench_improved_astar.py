@@ -43,7 +43,7 @@ def bench(name: str, variant: str, runs: int):
         plan_t.append(time.perf_counter() - t)
         plan_h.append(r.stats.get("h_init_s", 0.0))
         # the vehicle's state at the first pop-up's trigger time along the original route
-        track = sample_route(r.waypoints_km, pr.limits, 0.1)
+        track = sample_route(r.waypoints_km, pr.limits, 0.1, start_course_rad=pr.start_course_rad)
         trig = sc.trigger_times(track.t_s, track.xyz_km)
         first = float(np.min(trig[sc.popup_mask])) if sc.popup_mask.any() else np.inf
         i = int(np.searchsorted(track.t_s, min(first, track.t_s[-1])))

@@ -54,6 +54,15 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _flown_at(route, t_s):
+    """Where a flight along ``route`` from scenario 1's start state is at ``t_s``."""
+    from stealth_onboard.physics.trajectory import sample_route
+
+    sc = load_scenario(MISSIONS / "scenario1.yaml")
+    tr = sample_route(np.array(route), sc.limits, 0.1, start_course_rad=sc.start_course_rad)
+    return [float(np.interp(t_s, tr.t_s, tr.xyz_km[:, k])) for k in range(3)]
+
+
 def _run(argv, monkeypatch, capsys, stand_in=True):
     if stand_in:
         monkeypatch.setattr(cmp, "make_planner", Straight)
@@ -132,10 +141,9 @@ def test_cli_json_has_exactly_the_documented_keys(monkeypatch, capsys):
     # the route is the waypoints given, not a sampled track: original start, dog-leg, goal;
     # replanned start, takeover (50 s at 500 km/h along the first leg: the time trigger), goal
     assert [len(r["route"]) for r in doc["rows"]] == [3, 3, 3, 3]
-    first_leg = np.array([16.0, 14.0, 2.0]) - [5, 5, 2]
-    takeover = [5, 5, 2] + first_leg / np.linalg.norm(first_leg) * (50 * 500 / 3600)
+    takeover = _flown_at(doc["rows"][0]["route"], 50.0)  # the original flight at 50 s
     for row in doc["rows"][2:]:
-        np.testing.assert_allclose(row["route"][1], takeover, atol=1e-6)
+        np.testing.assert_allclose(row["route"][1], takeover, atol=1e-3)
     # progress: one line per row on stderr
     lines = [ln for ln in err.splitlines() if ln.startswith("[")]
     assert len(lines) == 4 and lines[-1].startswith("[4/4] scenario1 replanning dstar")
@@ -146,10 +154,11 @@ def test_cli_reaction_time_moves_the_takeover_along_the_old_route(monkeypatch, c
                        "--algorithms", "sas", "--reaction-s", "6"], monkeypatch, capsys)
     assert rc == 0
     original, replanned = json.loads(out)["rows"]
-    # the takeover: 50 s (the trigger) + 6 s along the original route's first leg
-    first = np.array(original["route"][1]) - [5, 5, 2]
-    takeover = [5, 5, 2] + first / np.linalg.norm(first) * (56 * 500 / 3600)
-    np.testing.assert_allclose(replanned["route"][1], takeover, atol=1e-6)
+    # the takeover: 50 s (the trigger) + 6 s along the original flight (its start turn from
+    # the scenario's 45 deg, then the first leg)
+    np.testing.assert_allclose(replanned["route"][1], _flown_at(original["route"], 56.0),
+                               atol=1e-3)
+    assert not np.allclose(replanned["route"][1], _flown_at(original["route"], 50.0), atol=0.1)
     for bad in ("-1", "nan", "soon"):
         with pytest.raises(SystemExit):
             _run(["compare", str(MISSIONS / "scenario1.yaml"), "--reaction-s", bad],

@@ -239,7 +239,8 @@ def plan_original(scenario: Scenario, planner: Planner, all_threats: bool = Fals
     route, note = _route_of(res, problem.start_km)
     if note:
         res = replace(res, message=(res.message + "; " if res.message else "") + note)
-    track = sample_route(route, scenario.limits, spacing_km=spacing_km, t0_s=problem.t0_s)
+    track = sample_route(route, scenario.limits, spacing_km=spacing_km, t0_s=problem.t0_s,
+                         start_course_rad=problem.start_course_rad)
     return _outcome(scenario, getattr(planner, "name", type(planner).__name__), route, track,
                     [res], [], secs, problem, [_Segment(route, problem.start_course_rad)])
 
@@ -269,7 +270,8 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
         res = replace(res, message=(res.message + "; " if res.message else "") + note)
     results = [res]
     segments = [_Segment(route, problem.start_course_rad)]
-    track = sample_route(route, scenario.limits, spacing_km=spacing_km, t0_s=problem.t0_s)
+    track = sample_route(route, scenario.limits, spacing_km=spacing_km, t0_s=problem.t0_s,
+                         start_course_rad=problem.start_course_rad)
     active = problem.active.copy()
     ids = [t.id for t in scenario.threats]
     replans: list[ReplanRecord] = []

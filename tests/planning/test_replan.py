@@ -222,7 +222,11 @@ def test_violations_are_those_of_the_routes_given_where_flown(sc1):
     out = fly_with_replanning(sc1, SharpTurns())
     rec = out.replans[0]
     assert rec.t_s == pytest.approx(50.0) and rec.route_index == 1
-    np.testing.assert_allclose(rec.position_km, [5 + 50 * 500 / 3600, 5, 2], atol=1e-9)
+    # where the original flight (its start turn from 45 deg onto the leg east, then the leg)
+    # is at 50 s
+    at = [np.interp(50.0, orig.track.t_s, orig.track.xyz_km[:, k]) for k in range(3)]
+    np.testing.assert_allclose(rec.position_km, at, atol=1e-3)
+    assert rec.position_km[1] > 5.0 and orig.track.roll_rad[0] != 0.0  # turned, not teleported
     # the replanned route breaks eq. 3 at the takeover, judged from the vehicle's course there;
     # and its first waypoint, 2 km off at 90 deg, lies inside the turn circle at the roll
     # limit (r_min 1.97 km): no turn at the limit reaches it (eq. 5)
