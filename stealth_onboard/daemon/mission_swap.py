@@ -11,6 +11,7 @@ mission, so a half-written one never stays).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,19 +78,37 @@ def mission_from_items(items, origin, home_first: bool) -> VehicleMission:
     return VehicleMission(items, np.array(pts, dtype=float).reshape(-1, 3), first)
 
 
+def start_worth_keeping(start_km, here_km, course_rad: float, min_ahead_km: float,
+                        max_off_km: float = 0.2) -> bool:
+    """Whether a route's start (the vehicle's predicted position it was planned from) should
+    be uploaded as its first waypoint: when it lies ahead on the vehicle's course line (within
+    ``max_off_km`` of it) by more than ``min_ahead_km``. A route planned from well ahead (a
+    resumed plan starts several cycles ahead of the vehicle) is otherwise flown from where the
+    vehicle is straight to its second point, cutting the corner the planner placed; one
+    planned from just ahead is passed before the upload takes effect."""
+    d = (np.asarray(start_km, dtype=float) - np.asarray(here_km, dtype=float))[:2]
+    u = np.array([math.cos(course_rad), math.sin(course_rad)])
+    along = float(d @ u)
+    off = abs(float(d[0] * u[1] - d[1] * u[0]))
+    return along > min_ahead_km and off <= max_off_km
+
+
 def build_mission(route_km, origin, home_first: bool, home_lla=None,
-                  target_system: int = 1, target_component: int = 1) -> VehicleMission:
-    """Items for a planned route: every waypoint after the first (the vehicle's own position),
-    in MAV_FRAME_GLOBAL_INT (altitude AMSL), with ArduPilot's home item at seq 0 if asked."""
+                  target_system: int = 1, target_component: int = 1,
+                  keep_start: bool = False) -> VehicleMission:
+    """Items for a planned route: every waypoint after the first (the vehicle's own position;
+    with ``keep_start`` the first too), in MAV_FRAME_GLOBAL_INT (altitude AMSL), with
+    ArduPilot's home item at seq 0 if asked."""
     route = np.asarray(route_km, dtype=float).reshape(-1, 3)
-    wp = route[1:]
+    wp = route if keep_start else route[1:]
     items = waypoints_to_items(wp, origin, frame="amsl", home=home_first, home_lla=home_lla,
                                int_frames=True)
     msgs = tuple(to_mission_item_int(it, target_system, target_component) for it in items)
     # the waypoints as they will read back (lat/lon on the 1e-7 deg grid)
     back = np.array([geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, origin)
                      for m in msgs[1 if home_first else 0:]], dtype=float).reshape(-1, 3)
-    return VehicleMission(msgs, back, 1 if home_first else 0, route[0].copy())
+    return VehicleMission(msgs, back, 1 if home_first else 0,
+                          None if keep_start else route[0].copy())
 
 
 def _same(a: MissionItemInt, b: MissionItemInt) -> bool:

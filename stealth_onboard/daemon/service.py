@@ -48,7 +48,14 @@ from ..link.messages import (
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
 from ..planning.result import PlannerStatus
 from .decision import Accepted, Reason, assess, held, unsafe_unanswered
-from .mission_swap import SwapError, VehicleMission, build_mission, mission_from_items, swap_mission
+from .mission_swap import (
+    SwapError,
+    VehicleMission,
+    build_mission,
+    mission_from_items,
+    start_worth_keeping,
+    swap_mission,
+)
 from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from .problem import problem_for
 from .status import StatusReporter
@@ -651,10 +658,15 @@ class Daemon:
     def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
-        # the route's first point (the vehicle's predicted position) is not uploaded: the
-        # vehicle is usually past it by the next cycle (docs/operations.md, "Each cycle")
+        # the route's first point (the vehicle's predicted position) is uploaded only when it
+        # lies well ahead on the vehicle's course (a resumed plan's start): a point just ahead
+        # is passed before the upload takes effect (docs/operations.md, "Each cycle")
+        route_km = np.asarray(route_km, dtype=float)
+        margin_km = self.config.limits.speed_m_s * self.options.swap_margin_s / 1000.0
+        keep = start_worth_keeping(route_km[0], self.vehicle.local_km(self.origin),
+                                   self.vehicle.course_rad(), margin_km)
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
-                            self.vehicle.sysid, self.vehicle.compid)
+                            self.vehicle.sysid, self.vehicle.compid, keep_start=keep)
         t0 = self.clock()
         try:
             swap_mission(self._mission_client(), new, new.first_seq,

@@ -26,3 +26,25 @@ def test_route_becomes_items_after_the_vehicles_own_position(home_first):
     np.testing.assert_allclose(m.leg_start_km(first + 2), m.waypoints_km[1])
     assert m.leg_start_km(None) is None and back.leg_start_km(first) is None
     np.testing.assert_allclose(m.remaining_km(first + 1), m.waypoints_km[1:])
+
+
+def test_a_route_start_well_ahead_on_the_course_is_kept_as_its_first_waypoint():
+    import math
+
+    from stealth_onboard.daemon.mission_swap import build_mission, start_worth_keeping
+    from stealth_onboard.scenario import Origin
+
+    here, course = np.array([10.0, 10.0, 2.0]), math.radians(45.0)
+    ahead = here + np.array([1.0, 1.0, 0.0])  # 1.41 km ahead on the course line
+    assert start_worth_keeping(ahead, here, course, min_ahead_km=0.42)
+    assert not start_worth_keeping(here + [0.2, 0.2, 0.0], here, course, 0.42)  # passed soon
+    assert not start_worth_keeping(here - [1.0, 1.0, 0.0], here, course, 0.42)  # behind
+    assert not start_worth_keeping(ahead + [0.5, -0.5, 0.0], here, course, 0.42)  # 0.7 km off
+    origin = Origin(-35.36, 149.16, 584.0)
+    route = np.array([ahead, [14.0, 12.0, 2.5], [20.0, 20.0, 2.0]])
+    kept = build_mission(route, origin, home_first=True, keep_start=True)
+    plain = build_mission(route, origin, home_first=True)
+    assert len(kept.waypoints_km) == 3 and len(plain.waypoints_km) == 2
+    np.testing.assert_allclose(kept.waypoints_km, route, atol=1e-5)
+    assert kept.start_km is None  # its first leg starts wherever the vehicle is
+    np.testing.assert_allclose(plain.start_km, route[0])
