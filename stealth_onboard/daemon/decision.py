@@ -278,10 +278,8 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
     must beat what the mission was accepted with, not only its re-judged figures -- else the
     vehicle is sent the same route again and again, and every swap adds turns:
 
-    - unsafe: only if the candidate is below the accepted peak, and the flown mission's peak
-      grew by more than ``hold_slack_p_net`` since or the candidate is ``min_peak_gain``
-      below the accepted peak (a scenario-2 replay swapped a route accepted at 0.495, judged
-      0.734 a second later, for one at 0.571, and met 0.627 on it);
+    - unsafe: only if its peak grew by more than ``hold_slack_p_net`` since, or the candidate
+      is ``min_peak_gain`` below the accepted peak;
     - clearly safer: only if the candidate is ``min_peak_gain`` below the accepted peak too;
     - clearly better: only if it is ``min_improvement`` cheaper than the accepted cost too,
       at no higher peak than the accepted one.
@@ -290,8 +288,6 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
         return False
     d = config or DecisionConfig()
     if a.reason is Reason.CURRENT_UNSAFE:
-        if a.candidate_peak_p_net >= accepted.peak_p_net:
-            return True  # no better than the flown mission was believed to be when chosen
         return (a.current_peak_p_net <= accepted.peak_p_net + d.hold_slack_p_net
                 and a.candidate_peak_p_net > accepted.peak_p_net - d.min_peak_gain)
     if a.reason is Reason.CLEARLY_SAFER:

@@ -191,14 +191,6 @@ def test_hysteresis_thresholds_are_the_decision_config():
     # ... or when the candidate is clearly safer than what was accepted
     assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40, candidate_peak=0.14), acc,
                     1, cfg)
-    # never for a candidate no better than the flown mission was accepted with, however bad
-    # the flown mission looks when judged again
-    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.73, candidate_peak=0.25), acc, 1,
-                cfg)
-    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.73, candidate_peak=0.57), acc, 1,
-                cfg)
-    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.73, candidate_peak=0.24), acc,
-                    1, cfg)
     # clearly safer: below the accepted peak by the gain as well
     assert held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.16), acc, 1, cfg)
     assert not held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.14), acc, 1, cfg)
