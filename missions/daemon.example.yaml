@@ -23,6 +23,10 @@ planner:
   name: improved-astar               # improved-astar | improved-astar-paper | sas | dstar
   options: {}                        # keyword options of the planner's constructor
   weights: {}                        # eq. 18 cost weights, e.g. {p_limit: 0.4, peak: 400}
+  refine:                            # route refinement of each complete plan (planning/refine.py)
+    enabled: true
+    plan_share: 0.75                 # the search gets 75 % of the planner's deadline
+    peak_weight: 20                  # km of path one unit of peak P_net is worth
 
 vehicle:
   speed_km_h: 500
@@ -60,6 +64,8 @@ decision:
   hold_slack_p_net: 0.15             # same picture: unsafe only if the peak grew by this
   on_route_km: 0.3                   # judge the flown mission from the vehicle's foot point on its leg
   adopt_new_picture: true            # a new threat picture: fly its route if no worse
+  peak_weight: 20                    # ... "no worse" by cost + 20 x peak P_net
+  settle_s: 20                       # after a swap, judge it by its accepted figures until joined
 
 logs:
   tlog: null                         # e.g. /var/log/stealth-onboard/link.tlog
