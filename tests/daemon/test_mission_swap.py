@@ -37,9 +37,9 @@ def test_a_route_start_well_ahead_on_the_course_is_kept_as_its_first_waypoint():
     here, course = np.array([10.0, 10.0, 2.0]), math.radians(45.0)
     ahead = here + np.array([1.0, 1.0, 0.0])  # 1.41 km ahead on the course line
     assert start_worth_keeping(ahead, here, course, min_ahead_km=0.42)
-    assert not start_worth_keeping(here + [0.2, 0.2, 0.0], here, course, 0.42)  # passed soon
-    assert not start_worth_keeping(here - [1.0, 1.0, 0.0], here, course, 0.42)  # behind
-    assert not start_worth_keeping(ahead + [0.5, -0.5, 0.0], here, course, 0.42)  # 0.7 km off
+    assert not start_worth_keeping(here + np.array([0.2, 0.2, 0]), here, course, 0.42)  # soon past
+    assert not start_worth_keeping(here - np.array([1.0, 1.0, 0]), here, course, 0.42)  # behind
+    assert not start_worth_keeping(ahead + np.array([0.5, -0.5, 0]), here, course, 0.42)  # off
     origin = Origin(-35.36, 149.16, 584.0)
     route = np.array([ahead, [14.0, 12.0, 2.5], [20.0, 20.0, 2.0]])
     kept = build_mission(route, origin, home_first=True, keep_start=True)
