@@ -131,19 +131,35 @@ class _Route:
         self.wp = wp.copy()
         self.cost, self.peak = self._price_all()
 
-    def _samples(self, p0, p1) -> int:
-        longest = float(np.max(np.hypot(*(p1[:, :2] - p0[:, :2]).T), initial=0.0))
-        return max(3, math.ceil(longest * self.params.samples_per_km))
+    def _samples(self, p0, p1) -> np.ndarray:
+        """Each edge's own sample count (never its batch's: an edge's price must not depend
+        on the edges priced with it, or the kept figures drift from a fresh pricing)."""
+        length = np.hypot(*(np.asarray(p1)[:, :2] - np.asarray(p0)[:, :2]).T)
+        return np.maximum(3, np.ceil(length * self.params.samples_per_km - 1e-9)).astype(int)
 
     def _price(self, p0, p1, c_in):
-        e = self.model.edges(p0, p1, c_in, n_samples=self._samples(p0, p1))
-        return e.cost, e.p_max
+        p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
+        p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
+        c_in = np.asarray(c_in, dtype=float).reshape(-1)
+        n = self._samples(p0, p1)
+        cost, peak = np.empty(len(n)), np.empty(len(n))
+        for k in np.unique(n):  # one vectorised call per sample count
+            m = n == k
+            e = self.model.edges(p0[m], p1[m], c_in[m], n_samples=int(k))
+            cost[m], peak[m] = e.cost, e.p_max
+        return cost, peak
 
     def _price_start(self, ends):
         """(cost, p_max, arrival course) of start edges from the start state to ``ends``."""
-        e = self.model.start_edges(self.wp[0], self.problem.start_course_rad, ends,
-                                   n_samples=self._samples(self.wp[:1], ends))
-        return e.cost, e.p_max, e.course_out
+        ends = np.asarray(ends, dtype=float).reshape(-1, 3)
+        n = self._samples(np.broadcast_to(self.wp[0], ends.shape), ends)
+        cost, peak, course = np.empty(len(n)), np.empty(len(n)), np.empty(len(n))
+        for k in np.unique(n):
+            m = n == k
+            e = self.model.start_edges(self.wp[0], self.problem.start_course_rad, ends[m],
+                                       n_samples=int(k))
+            cost[m], peak[m], course[m] = e.cost, e.p_max, e.course_out
+        return cost, peak, course
 
     def _price_all(self):
         wp = self.wp

@@ -257,9 +257,31 @@ def test_incremental_edge_prices_match_a_fresh_pricing(scen1, course_deg):
             done = route.improve(i, step, drop=True)
             changes += bool(done)
             cost, peak = route._price_all()
-            # (the sample count of a batch follows its longest edge: tiny differences)
-            np.testing.assert_allclose(route.cost, cost, rtol=1e-4, atol=1e-6)
-            np.testing.assert_allclose(route.peak, peak, rtol=1e-3, atol=1e-3)
+            np.testing.assert_allclose(route.cost, cost, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(route.peak, peak, rtol=1e-9, atol=1e-9)
             if done != "dropped":
                 i += 1
     assert changes >= 3
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.tuples(st.floats(4.0, 20.0), st.floats(4.0, 16.0)), min_size=1, max_size=3),
+       st.floats(-3.0, 3.0), st.lists(st.floats(-2.0, 2.0), min_size=5, max_size=5))
+def test_kept_edge_prices_never_drift_on_random_routes(radars, course, bumps):
+    from stealth_onboard.planning.refine import _Route
+
+    problem = _problem(_SCEN1, radars).moved_to(np.array([2.0, 10.0, 1.0]), course)
+    wp = _line(problem.start_km, problem.goal_km, 6)
+    wp[1:6, 1] += np.asarray(bumps)
+    route = _Route(problem, wp, RefineParams())
+    for step in (0.8, 0.4, 0.1):
+        i = 1
+        while i < len(route.wp) - 1:
+            before = route.objective()
+            done = route.improve(i, step, drop=True)
+            cost, peak = route._price_all()
+            np.testing.assert_allclose(route.cost, cost, rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose(route.peak, peak, rtol=1e-9, atol=1e-9)
+            assert route.objective() <= before + 1e-9
+            if done != "dropped":
+                i += 1
