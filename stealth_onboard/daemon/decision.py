@@ -30,7 +30,9 @@ also beat the figures it was accepted with.
 
 Settling: for ``settle_s`` vehicle seconds after a swap, while the vehicle has not yet
 joined one of the new mission's legs (it is turning onto the route from where the upload
-found it), the mission is judged by the figures it was accepted with: judged from a
+found it), the mission is judged by the figures it was accepted with, and only for safety
+(unsafe or not): those figures include the stretch flown since, so a candidate priced from
+further on would look cheaper or safer than the same route. Judged from a
 position predicted straight on from mid-turn, the same route looked 0.4 of P_net worse one
 cycle after its upload, and was replaced three times in 8 s by routes worse than itself, each
 swap adding a banked turn next to the radar. A new picture ends the settling.
@@ -200,7 +202,8 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
         return Assessment(True, Reason.NO_CURRENT_MISSION, "", math.nan, cand_peak, math.nan,
                           cand_cost)
     cur_problem, cur = _from_vehicle(problem, current, leg_start_km, cfg.on_route_km)
-    if settling is not None and cur_problem is problem:  # not on a leg: still turning onto it
+    settled = settling is not None and cur_problem is problem  # not on a leg: still turning
+    if settled:
         cur_peak, cur_cost = settling.peak_p_net, settling.cost
     else:
         cur_peak = route_peak_p_net(cur_problem, cur, samples_per_km)
@@ -215,6 +218,11 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
         return Assessment(False, Reason.NOT_SAFER,
                           f"flown peak P_net {cur_peak:.3f}, candidate {cand_peak:.3f}",
                           **figures)
+    if settled:  # the accepted figures include what has been flown since: no comparison of
+        # a candidate from further on against them but for safety (above)
+        return Assessment(False, Reason.NOT_BETTER_ENOUGH,
+                          "settling: the vehicle is still turning onto the mission uploaded "
+                          "for this picture", **figures)
     if cand_peak > cfg.unsafe_p_net:
         return Assessment(False, Reason.CANDIDATE_UNSAFE,
                           f"candidate peak P_net {cand_peak:.3f} > {cfg.unsafe_p_net:g}",

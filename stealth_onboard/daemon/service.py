@@ -635,10 +635,14 @@ class Daemon:
         if held(a, self._accepted, problem.picture_id, self.config.decision):
             self.counters.uploads_held += 1
             return
+        # a swap not made now (window closed, or the upload failed) leaves an unsafe flown
+        # mission unanswered: try again at once
+        self._unsafe_unanswered = a.current_peak_p_net > self.config.decision.unsafe_p_net
         if not self._swap_window_open():
             self.counters.uploads_postponed += 1
             return
         if self._swap(result.waypoints_km, a.reason.value):
+            self._unsafe_unanswered = False
             self._accepted = Accepted(problem.picture_id, float(a.candidate_peak_p_net),
                                       float(a.candidate_cost))
             self._swapped_s = self.clock()

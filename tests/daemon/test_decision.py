@@ -310,6 +310,14 @@ def test_settling_judges_a_fresh_mission_by_its_accepted_figures_until_the_vehic
     assert (a.current_peak_p_net, a.current_cost) == (0.123, 45.6)
     plain = assess(DETOUR[1:], cand(off, [off.start_km, *DETOUR[1:]]), off, leg_start_km=START)
     assert plain.current_cost != pytest.approx(45.6)
+    # ... for safety only: the same route from further on is cheaper than its accepted cost
+    # (the stretch flown since is in it), which must not make it "clearly better"
+    assert a.candidate_cost < 0.9 * 45.6 and (a.upload, a.reason) == (False,
+                                                                       Reason.NOT_BETTER_ENOUGH)
+    unsafe = Accepted(picture_id=0, peak_p_net=0.45, cost=45.6)
+    a = assess(DETOUR[1:], cand(off, [off.start_km, *DETOUR[1:]]), off, leg_start_km=START,
+               settling=unsafe)
+    assert (a.upload, a.reason) == (True, Reason.CURRENT_UNSAFE)  # judged, then held() decides
     # on the leg (its foot point found): judged from there, settling or not
     on = p.moved_to(np.array([8.0, 5.1, 2.0]), 0.0)
     a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on, leg_start_km=START,
