@@ -135,7 +135,9 @@ class _Route:
         """Each edge's own sample count (never its batch's: an edge's price must not depend
         on the edges priced with it, or the kept figures drift from a fresh pricing)."""
         length = np.hypot(*(np.asarray(p1)[:, :2] - np.asarray(p0)[:, :2]).T)
-        return np.maximum(3, np.ceil(length * self.params.samples_per_km - 1e-9)).astype(int)
+        # per started km, so the trial edges of one waypoint mostly share a count (one call)
+        per_km = math.ceil(self.params.samples_per_km)
+        return np.maximum(3, per_km * np.ceil(length - 1e-9)).astype(int)
 
     def _price(self, p0, p1, c_in):
         p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
