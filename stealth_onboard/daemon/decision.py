@@ -57,7 +57,7 @@ import numpy as np
 
 from ..config import DecisionConfig
 from ..physics.limits import check_route
-from ..physics.trajectory import resample_polyline
+from ..physics.trajectory import feet_on_segments, resample_polyline
 from ..planning.cost import route_cost, route_peak_p_net
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
@@ -116,25 +116,8 @@ def _one_sided_km(a_km, b_km, spacing_km: float) -> float:
     pts = resample_polyline(a, spacing_km)[:, :2]
     if len(b) == 1:
         return float(np.max(np.hypot(*(pts - b[0]).T)))
-    _, _, d = _on_segments(pts, b)
+    _, _, d = feet_on_segments(pts, b)
     return float(np.max(np.min(d, axis=1)))
-
-
-def _on_segments(pts: np.ndarray, line: np.ndarray):
-    """Each point's foot on each segment of a polyline, horizontally: ``(u, foot, dist)``
-    with u (P, S) the clipped fraction along the segment, foot (P, S, 2), dist (P, S) km.
-    ``pts`` (P, 2+), ``line`` (S + 1, 2+); zero-length segments give their start point."""
-    p = np.asarray(pts, dtype=float)[:, :2]
-    s0 = np.asarray(line, dtype=float)[:-1, :2]
-    seg = np.asarray(line, dtype=float)[1:, :2] - s0
-    n2 = np.sum(seg * seg, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(n2[None, :] > 1e-12,
-                     ((p[:, None, :] - s0[None, :, :]) * seg[None, :, :]).sum(axis=2)
-                     / n2[None, :], 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    foot = s0[None, :, :] + u[:, :, None] * seg[None, :, :]
-    return u, foot, np.hypot(*(p[:, None, :] - foot).transpose(2, 0, 1))
 
 
 def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
@@ -151,7 +134,7 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
         return problem, wp
     if leg_start_km is not None and len(wp) and on_route_km > 0.0:
         line = np.vstack([np.asarray(leg_start_km, dtype=float).reshape(1, 3), wp])
-        u, foot2, off = (v[0] for v in _on_segments(here[None, :], line))
+        u, foot2, off = (v[0] for v in feet_on_segments(here[None, :], line))
         leg = np.diff(line, axis=0)
         course = np.arctan2(leg[:, 1], leg[:, 0])
         turn = np.abs(np.remainder(problem.start_course_rad - course + np.pi, 2 * np.pi)

@@ -211,3 +211,20 @@ def resample_polyline(points_km, spacing_km: float = 0.1) -> np.ndarray:
         f = (np.arange(1, n + 1) / n)[:, None]
         out.append(a + (b - a) * f)
     return np.vstack(out)
+
+
+def feet_on_segments(pts: np.ndarray, line: np.ndarray):
+    """Each point's foot on each segment of a polyline, horizontally: ``(u, foot, dist)``
+    with u (P, S) the clipped fraction along the segment, foot (P, S, 2), dist (P, S) km.
+    ``pts`` (P, 2+), ``line`` (S + 1, 2+); zero-length segments give their start point."""
+    p = np.asarray(pts, dtype=float)[:, :2]
+    s0 = np.asarray(line, dtype=float)[:-1, :2]
+    seg = np.asarray(line, dtype=float)[1:, :2] - s0
+    n2 = np.sum(seg * seg, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = np.where(n2[None, :] > 1e-12,
+                     ((p[:, None, :] - s0[None, :, :]) * seg[None, :, :]).sum(axis=2)
+                     / n2[None, :], 0.0)
+    u = np.clip(u, 0.0, 1.0)
+    foot = s0[None, :, :] + u[:, :, None] * seg[None, :, :]
+    return u, foot, np.hypot(*(p[:, None, :] - foot).transpose(2, 0, 1))

@@ -43,6 +43,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from ..physics.limits import check_route
+from ..physics.trajectory import feet_on_segments
 from .base import Planner, make_result
 from .cost import CostModel, route_cost, route_peak_p_net, start_arc
 from .problem import PlanningProblem
@@ -339,12 +340,7 @@ def reanchor(route_km, start_km, max_offset_km: float = 0.5) -> np.ndarray | Non
     here = np.asarray(start_km, dtype=float).reshape(3)
     if len(wp) < 2:
         return None
-    a, seg = wp[:-1, :2], np.diff(wp[:, :2], axis=0)
-    n2 = np.sum(seg * seg, axis=1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(n2 > 1e-12, np.sum((here[:2] - a) * seg, axis=1) / n2, 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    off = np.hypot(*(a + u[:, None] * seg - here[:2]).T)
+    off = feet_on_segments(here[None, :], wp)[2][0]
     i = int(np.argmin(off))
     if off[i] > max_offset_km:
         return None
