@@ -13,8 +13,7 @@ import argparse
 import time
 from pathlib import Path
 
-from stealth_onboard.planning.cost import route_cost, route_peak_p_net
-from stealth_onboard.planning.refine import RefineParams, refine_route
+from stealth_onboard.planning.refine import RefineParams, refine_route, route_figures
 from stealth_onboard.planning.registry import ALGORITHMS, make_planner
 from stealth_onboard.planning.termination import Deadline
 from stealth_onboard.scenario import load_scenario
@@ -64,7 +63,8 @@ def main() -> None:
             if not res.complete:
                 continue
             wp = res.waypoints_km
-            j0 = route_cost(problem, wp) + w * route_peak_p_net(problem, wp)
+            cost0, peak0 = route_figures(problem, wp)
+            j0 = cost0 + w * peak0
             for limit in [None, *deadlines]:
                 term = None if limit is None else Deadline(limit / 1000.0)
                 t = time.perf_counter()

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -51,7 +51,7 @@ from .result import PlannerStatus, PlanResult
 from .termination import AnyOf, Deadline, Never, Termination
 
 __all__ = ["RefineParams", "RefineStats", "RefinedPlanner", "reanchor", "refine_route",
-           "remaining_s"]
+           "remaining_s", "route_figures"]
 
 # 8 horizontal unit directions in the waypoint's own frame (along, left), then up and down
 _DIRS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0),
@@ -274,19 +274,25 @@ class _Route:
         return ""
 
 
+def route_figures(problem: PlanningProblem, waypoints_km) -> tuple[float, float]:
+    """``(route_cost, route_peak_p_net)`` of a route: what refinement is judged by."""
+    return route_cost(problem, waypoints_km), route_peak_p_net(problem, waypoints_km)
+
+
 def refine_route(problem: PlanningProblem, waypoints_km, termination: Termination | None = None,
-                 params: RefineParams | None = None) -> tuple[np.ndarray, RefineStats]:
+                 params: RefineParams | None = None,
+                 figures: tuple[float, float] | None = None) -> tuple[np.ndarray, RefineStats]:
     """A route no worse than ``waypoints_km`` (see the module docstring), and what was done.
 
     ``waypoints_km`` (N, 3) must start at ``problem.start_km``; its first and last points are
-    kept. Routes of fewer than 3 points come back unchanged.
+    kept. Routes of fewer than 3 points come back unchanged. ``figures``: the input's
+    :func:`route_figures` when the caller has them already.
     """
     t0 = time.perf_counter()
     p = params or RefineParams()
     term = Never() if termination is None else termination
     wp0 = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
-    cost0 = route_cost(problem, wp0)
-    peak0 = route_peak_p_net(problem, wp0)
+    cost0, peak0 = route_figures(problem, wp0) if figures is None else figures
     if len(wp0) < 3:
         return wp0, RefineStats(0, 0, 0, peak0, peak0, cost0, cost0,
                                 time.perf_counter() - t0, True, False)
@@ -319,8 +325,7 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
                 break
             step = max(step / 2.0, p.min_step_km)
     wp = route.wp
-    cost1 = route_cost(problem, wp)
-    peak1 = route_peak_p_net(problem, wp)
+    cost1, peak1 = route_figures(problem, wp)
     better = (peak1 <= peak0 + 1e-12
               and cost1 + p.peak_weight * peak1 <= cost0 + p.peak_weight * peak0 + 1e-9
               and not check_route(wp, problem.limits, problem.region,
@@ -410,19 +415,15 @@ class RefinedPlanner:
         if result.status is not PlannerStatus.EXACT:
             return result
         start = np.asarray(result.waypoints_km, dtype=float)
-        origin = "planner"
+        origin, figures = "planner", None
         warm = self._warm(problem)
         if warm is not None:
             w = self.params.peak_weight
-
-            def j(wp):
-                return route_cost(problem, wp) + w * route_peak_p_net(problem, wp)
-
-            if j(warm) < j(start):
-                start, origin = warm, "previous"
-        wp, stats = refine_route(problem, start, term, self.params)
+            figures, warm_figures = route_figures(problem, start), route_figures(problem, warm)
+            if warm_figures[0] + w * warm_figures[1] < figures[0] + w * figures[1]:
+                start, origin, figures = warm, "previous", warm_figures
+        wp, stats = refine_route(problem, start, term, self.params, figures)
         self._last = (tuple(problem.goal_km), wp.copy())
         info = dict(stats.to_dict(), start=origin)
-        out = make_result(problem, self.name, result.status, wp,
-                          dict(result.stats, refine=info), result.message)
-        return replace(out, algorithm=self.name)
+        return make_result(problem, self.name, result.status, wp,
+                           dict(result.stats, refine=info), result.message)
