@@ -52,6 +52,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -120,10 +121,36 @@ def _one_sided_km(a_km, b_km, spacing_km: float) -> float:
     return float(np.max(np.min(d, axis=1)))
 
 
+class _Flown(NamedTuple):
+    """The flown mission as :func:`_from_vehicle` judges it."""
+
+    problem: PlanningProblem  # the state it is judged from: the foot point, or the vehicle
+    route: np.ndarray  # the waypoints still to fly, from that state on
+    leg_from_km: np.ndarray | None = None  # on a leg: where that leg began
+    flown_km: float = 0.0  # on a leg: how far along it the foot point is (3D)
+
+    @property
+    def on_leg(self) -> bool:
+        return self.leg_from_km is not None
+
+    def peak_p_net(self, samples_per_km: float) -> float:
+        """The route's peak P_net ahead of the judged state. On a leg it is sampled from the
+        leg's start, without the stretch already flown: the turn at the leg's end then has
+        the lead the autopilot gives it (r_min tan(theta / 2), at most half of the whole leg,
+        not of what is left of it; sim/guidance.py). Sampled from the foot point, the lead
+        shrank with the leg left and the turn came out sharper than flown: a route accepted
+        at 0.49 was judged 0.67 a second later."""
+        if not self.on_leg:
+            return route_peak_p_net(self.problem, self.route, samples_per_km)
+        start = self.problem.moved_to(self.leg_from_km, self.problem.start_course_rad)
+        return route_peak_p_net(start, np.vstack([self.leg_from_km[None, :], self.route[1:]]),
+                                samples_per_km, self.flown_km)
+
+
 def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
-                  on_route_km: float = 0.0) -> tuple[PlanningProblem, np.ndarray]:
-    """The flown mission's remaining waypoints as the vehicle will fly them, and the problem
-    (start state) to judge them from (see the module docstring).
+                  on_route_km: float = 0.0) -> _Flown:
+    """The flown mission's remaining waypoints as the vehicle will fly them, and the state
+    to judge them from (see the module docstring).
 
     The vehicle's predicted position may lie on the leg to the current waypoint or, when the
     prediction runs past it, on a later leg: the nearest leg it is on (within ``on_route_km``,
@@ -131,7 +158,7 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     here = problem.start_km
     if len(wp) and np.linalg.norm(wp[0] - here) <= _SAME_POINT_KM:
-        return problem, wp
+        return _Flown(problem, wp)
     if leg_start_km is not None and len(wp) and on_route_km > 0.0:
         line = np.vstack([np.asarray(leg_start_km, dtype=float).reshape(1, 3), wp])
         u, foot2, off = (v[0] for v in feet_on_segments(here[None, :], line))
@@ -145,9 +172,10 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
         if ok.any():
             i = int(np.flatnonzero(ok)[np.argmin(off[ok])])
             foot = line[i] + u[i] * leg[i]
-            return (problem.moved_to(foot, float(course[i])),
-                    np.vstack([foot[None, :], line[i + 1:]]))
-    return problem, np.vstack([here[None, :], wp])
+            return _Flown(problem.moved_to(foot, float(course[i])),
+                          np.vstack([foot[None, :], line[i + 1:]]), line[i].copy(),
+                          float(u[i] * np.linalg.norm(leg[i])))
+    return _Flown(problem, np.vstack([here[None, :], wp]))
 
 
 def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
@@ -184,13 +212,14 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
     if current is None or len(current) == 0:
         return Assessment(True, Reason.NO_CURRENT_MISSION, "", math.nan, cand_peak, math.nan,
                           cand_cost)
-    cur_problem, cur = _from_vehicle(problem, current, leg_start_km, cfg.on_route_km)
-    settled = settling is not None and cur_problem is problem  # not on a leg: still turning
+    flown = _from_vehicle(problem, current, leg_start_km, cfg.on_route_km)
+    cur = flown.route
+    settled = settling is not None and not flown.on_leg  # not on a leg: still turning
     if settled:
         cur_peak, cur_cost = settling.peak_p_net, settling.cost
     else:
-        cur_peak = route_peak_p_net(cur_problem, cur, samples_per_km)
-        cur_cost = route_cost(cur_problem, cur)
+        cur_peak = flown.peak_p_net(samples_per_km)
+        cur_cost = route_cost(flown.problem, cur)
     figures = dict(current_peak_p_net=cur_peak, candidate_peak_p_net=cand_peak,
                    current_cost=cur_cost, candidate_cost=cand_cost)
     if cur_peak > cfg.unsafe_p_net:

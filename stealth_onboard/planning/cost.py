@@ -273,12 +273,15 @@ def route_cost(problem, waypoints_km) -> float:
     return total
 
 
-def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0
-                     ) -> float:
+def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0,
+                     flown_km: float = 0.0) -> float:
     """Highest P_net (eq. 12) of the problem's picture along the track flown on a waypoint
     route from ``problem.start_course_rad``: :func:`~..physics.trajectory.sample_route`'s
     track (the start turn, then straight legs joined by arcs at the bank limit, each sample at
     its course and roll), every ``1 / samples_per_km`` km at most; 0 for < 2 points.
+    ``flown_km``: the first so many km of the track are behind the vehicle and not counted
+    (a route judged from the start of the leg being flown, so that the turn at that leg's end
+    has the lead the autopilot gives it).
 
     This is the peak P_h measures on a flown track, not the cost model's per-edge estimate:
     the cost model prices a turn on a few points at its corner, which can miss the arc's peak
@@ -288,7 +291,11 @@ def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: flo
         return 0.0
     track = sample_route(wp, problem.limits, spacing_km=1.0 / samples_per_km,
                          start_course_rad=problem.start_course_rad)
-    return float(np.max(problem.p_net(track.xyz_km, track.course_rad, track.roll_rad)))
+    ahead = track.s_km >= flown_km - 1e-9
+    if not ahead.any():
+        return 0.0
+    return float(np.max(problem.p_net(track.xyz_km[ahead], track.course_rad[ahead],
+                                      track.roll_rad[ahead])))
 
 
 def route_attitudes(waypoints_km, start_course_rad: float, limits):

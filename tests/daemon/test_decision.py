@@ -216,7 +216,7 @@ def test_flown_mission_is_judged_from_the_vehicles_foot_point_on_its_leg():
     # not on the leg: 1 km off, or at a right angle to it -> from the vehicle, as before
     for off in (p.moved_to(np.array([8.0, 6.0, 2.0]), 0.0),
                 p.moved_to(np.array([8.0, 5.12, 2.0]), math.pi / 2)):
-        judged, route = _from_vehicle(off, DETOUR[1:], START, 0.3)
+        judged, route, *_ = _from_vehicle(off, DETOUR[1:], START, 0.3)
         assert judged is off
         np.testing.assert_allclose(route, [off.start_km, *DETOUR[1:]])
     # unknown leg start, or on_route_km = 0: from the vehicle
@@ -225,6 +225,25 @@ def test_flown_mission_is_judged_from_the_vehicles_foot_point_on_its_leg():
     a = assess(DETOUR[1:], cand(on, [on.start_km, *DETOUR[1:]]), on,
                DecisionConfig(on_route_km=0.0), leg_start_km=START)
     assert a.current_cost == pytest.approx(a.candidate_cost)
+
+
+def test_the_turn_ahead_is_judged_with_the_lead_of_the_whole_leg():
+    # a radar just outside DETOUR's first corner (15, 5): the sharper the turn there, the
+    # closer the track passes it. 1 km short of the corner, what is left of the leg is too
+    # short for the turn's lead (0.81 km at the 45 deg bank limit), but the autopilot took
+    # the lead from the whole leg (sim/guidance.py): the mission is judged the same as when
+    # it was accepted at START, not as a sharper turn from the foot point
+    p = problem((RadarSite("C", 16.5, 3.5, 0.0, 1.5, 1.0 / 2500.0**4),))
+    accepted = route_peak_p_net(p.moved_to(np.array(START), 0.0), DETOUR)
+    on = p.moved_to(np.array([14.0, 5.0, 2.0]), 0.0)
+    flown = _from_vehicle(on, DETOUR[1:], START, 0.3)
+    assert flown.on_leg and flown.flown_km == pytest.approx(9.0)
+    assert flown.peak_p_net(10.0) == pytest.approx(accepted, abs=1e-9)
+    assert route_peak_p_net(flown.problem, flown.route) > accepted + 0.01  # from the foot
+    # what is behind the vehicle does not count: leaving the radar, the peak is at the start
+    away = p.moved_to(np.array([16.5, 5.0, 2.0]), 0.0)
+    leg = [away.start_km, (24.0, 5.0, 2.0)]
+    assert route_peak_p_net(away, leg, flown_km=3.0) < route_peak_p_net(away, leg) - 0.1
 
 
 def test_route_deviation():
@@ -273,7 +292,7 @@ def test_prediction_past_the_current_waypoint_is_judged_on_the_next_leg():
     # DETOUR's first leg ends at (15, 5); predicted 1 km past it on the next leg (45 deg)
     nxt = np.array([15.0, 5.0, 2.0]) + np.array([1.0, 1.0, 0.0]) / math.sqrt(2)
     ahead = p.moved_to(nxt, math.pi / 4)
-    judged, route = _from_vehicle(ahead, DETOUR[1:], START, 0.3)
+    judged, route, *_ = _from_vehicle(ahead, DETOUR[1:], START, 0.3)
     np.testing.assert_allclose(route[0], nxt, atol=1e-9)  # the foot point, on the 2nd leg
     np.testing.assert_allclose(route[1:], DETOUR[2:])  # (15, 5) is not flown back to
     assert judged.start_course_rad == pytest.approx(math.pi / 4)
