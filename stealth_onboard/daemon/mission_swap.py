@@ -20,6 +20,8 @@ from ..geo import geodetic_to_enu_km
 from ..link.messages import MavCmd, MissionItemInt
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts, normalized
 from ..mission.items import to_mission_item_int, waypoints_to_items
+from ..physics.kinematics import STRAIGHT_ON_RAD, wrap_pi
+from ..planning.cost import start_arc
 
 
 class SwapError(Exception):
@@ -93,22 +95,62 @@ def start_worth_keeping(start_km, here_km, course_rad: float, min_ahead_km: floa
     return along > min_ahead_km and off <= max_off_km
 
 
+def entry_corner(route_km, here_km, course_rad: float, limits) -> np.ndarray:
+    """The waypoint to upload for a kept start (:func:`start_worth_keeping`): the corner the
+    autopilot turns at so that it flies the start turn the route was planned and judged
+    with.
+
+    The route's first edge was priced as flown from its start P on ``course_rad``: an arc at
+    the bank limit from P, then straight to the second point W (``cost.start_arc``). A
+    waypoint is flown with turn anticipation instead: the turn begins r_min tan(theta / 2)
+    before it (sim/guidance.py; ArduPilot and PX4 anticipate turns too). Uploading P made the
+    vehicle turn that much earlier than planned: one route accepted at P_net 0.42 was flown
+    at 0.72. The corner C = P + r_min tan(theta / 2) on the course line is where the arc's
+    two tangents meet, so the turn anticipated at C is the planned arc from P. When that lead
+    does not fit (more than half the leg from the vehicle to C or from C to W, where the
+    autopilot shortens it), or there is no turn, P itself is returned. C's altitude is P's
+    and W's interpolated by distance."""
+    route = np.asarray(route_km, dtype=float).reshape(-1, 3)
+    p, w = route[0], route[1]
+    d = w - p
+    length = float(np.hypot(d[0], d[1]))
+    if length <= 1e-9:
+        return p.copy()
+    r = limits.min_turn_radius_km
+    remaining, out = start_arc(p[:2], float(course_rad), [math.atan2(d[1], d[0])], [length], r)
+    theta = abs(float(wrap_pi(out[0] - course_rad)))
+    if remaining[0] < 0 or theta < STRAIGHT_ON_RAD:
+        return p.copy()
+    lead = r * math.tan(theta / 2.0)
+    u = np.array([math.cos(course_rad), math.sin(course_rad)])
+    c = p[:2] + lead * u
+    leg_in = float(np.hypot(*(c - np.asarray(here_km, dtype=float)[:2])))
+    leg_out = float(np.hypot(*(w[:2] - c)))
+    if lead > 0.5 * min(leg_in, leg_out):
+        return p.copy()
+    z = p[2] + (w[2] - p[2]) * lead / (lead + leg_out)
+    return np.array([c[0], c[1], z])
+
+
 def build_mission(route_km, origin, home_first: bool, home_lla=None,
                   target_system: int = 1, target_component: int = 1,
-                  keep_start: bool = False) -> VehicleMission:
-    """Items for a planned route: every waypoint after the first (the vehicle's own position;
-    with ``keep_start`` the first too), in MAV_FRAME_GLOBAL_INT (altitude AMSL), with
-    ArduPilot's home item at seq 0 if asked."""
+                  entry_km=None, here_km=None) -> VehicleMission:
+    """Items for a planned route: every waypoint after the first (the vehicle's own position),
+    in MAV_FRAME_GLOBAL_INT (altitude AMSL), with ArduPilot's home item at seq 0 if asked.
+    ``entry_km``: a waypoint flown first, in place of the route's start (a kept start, as
+    :func:`entry_corner` places it); its leg begins at ``here_km``, the vehicle's position."""
     route = np.asarray(route_km, dtype=float).reshape(-1, 3)
-    wp = route if keep_start else route[1:]
+    wp = route[1:] if entry_km is None else np.vstack(
+        [np.asarray(entry_km, dtype=float).reshape(1, 3), route[1:]])
     items = waypoints_to_items(wp, origin, frame="amsl", home=home_first, home_lla=home_lla,
                                int_frames=True)
     msgs = tuple(to_mission_item_int(it, target_system, target_component) for it in items)
     # the waypoints as they will read back (lat/lon on the 1e-7 deg grid)
     back = np.array([geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, origin)
                      for m in msgs[1 if home_first else 0:]], dtype=float).reshape(-1, 3)
+    leg_from = route[0] if entry_km is None else here_km
     return VehicleMission(msgs, back, 1 if home_first else 0,
-                          None if keep_start else route[0].copy())
+                          None if leg_from is None else np.array(leg_from, dtype=float))
 
 
 def _same(a: MissionItemInt, b: MissionItemInt) -> bool:

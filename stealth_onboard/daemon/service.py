@@ -52,6 +52,7 @@ from .mission_swap import (
     SwapError,
     VehicleMission,
     build_mission,
+    entry_corner,
     mission_from_items,
     start_worth_keeping,
     swap_mission,
@@ -662,15 +663,18 @@ class Daemon:
     def _swap(self, route_km, reason: str) -> bool:
         home = self.vehicle.home
         home_lla = None if home is None else (home.lat_deg, home.lon_deg, home.alt_m)
-        # the route's first point (the vehicle's predicted position) is uploaded only when it
+        # the route's first point (the vehicle's predicted position) is flown to only when it
         # lies well ahead on the vehicle's course (a resumed plan's start): a point just ahead
-        # is passed before the upload takes effect (docs/operations.md, "Each cycle")
+        # is passed before the upload takes effect (docs/operations.md, "Each cycle"). It is
+        # then uploaded as the corner where the planned start turn is anticipated
         route_km = np.asarray(route_km, dtype=float)
         margin_km = self.config.limits.speed_m_s * self.options.swap_margin_s / 1000.0
-        keep = start_worth_keeping(route_km[0], self.vehicle.local_km(self.origin),
-                                   self.vehicle.course_rad(), margin_km)
+        here, course = self.vehicle.local_km(self.origin), self.vehicle.course_rad()
+        entry = (entry_corner(route_km, here, course, self.config.limits)
+                 if start_worth_keeping(route_km[0], here, course, margin_km) else None)
         new = build_mission(route_km, self.origin, self._home_first, home_lla,
-                            self.vehicle.sysid, self.vehicle.compid, keep_start=keep)
+                            self.vehicle.sysid, self.vehicle.compid, entry_km=entry,
+                            here_km=here)
         t0 = self.clock()
         try:
             swap_mission(self._mission_client(), new, new.first_seq,
