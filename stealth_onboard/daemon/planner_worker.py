@@ -71,19 +71,26 @@ def copy_problem(problem: PlanningProblem) -> PlanningProblem:
 
 @dataclass(frozen=True)
 class PlanRequest:
-    """What one cycle asks for. ``request_s`` is the monotonic time of the request."""
+    """What one cycle asks for. ``request_s`` is the monotonic time of the request;
+    ``seed_km`` a route offered to a planner that takes offers (``planner.offer``, e.g.
+    :class:`~stealth_onboard.planning.refine.RefinedPlanner`): the mission being flown."""
 
     problem: PlanningProblem
     picture_id: int
     request_s: float
     cycle: int = 0
+    seed_km: np.ndarray | None = None
 
     @classmethod
-    def of(cls, problem: PlanningProblem, request_s: float | None = None, cycle: int = 0
-           ) -> PlanRequest:
+    def of(cls, problem: PlanningProblem, request_s: float | None = None, cycle: int = 0,
+           seed_km=None) -> PlanRequest:
         """A request for a copy of ``problem`` (its ``picture_id``), stamped now by default."""
+        seed = None
+        if seed_km is not None:
+            seed = np.array(seed_km, dtype=float).reshape(-1, 3)
+            seed.setflags(write=False)
         return cls(copy_problem(problem), problem.picture_id,
-                   time.monotonic() if request_s is None else request_s, cycle)
+                   time.monotonic() if request_s is None else request_s, cycle, seed)
 
 
 @dataclass(frozen=True)
@@ -319,12 +326,14 @@ class PlannerWorker:
         termination = Deadline(self.deadline_s, start=started) | cancel
         result, error = None, ""
         try:
-            if fresh or frame != self._last_frame:
-                if self._last_frame is not None or fresh:
-                    self.planner.reset()
-                result = self.planner.plan(problem, termination)
-            else:
-                result = self.planner.replan(problem, termination)
+            anew = fresh or frame != self._last_frame
+            if anew and (self._last_frame is not None or fresh):
+                self.planner.reset()
+            offer = getattr(self.planner, "offer", None)
+            if request.seed_km is not None and offer is not None:
+                offer(request.seed_km)
+            call = self.planner.plan if anew else self.planner.replan
+            result = call(problem, termination)
             self._last_frame = frame
         except Exception as exc:  # the worker must outlive a failing planner: report it
             log.exception("planner %s raised on picture %d", getattr(self.planner, "name", "?"),

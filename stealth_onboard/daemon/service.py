@@ -555,8 +555,30 @@ class Daemon:
         except ValueError as exc:
             log.warning("event=no_problem error=%r", str(exc))
             return
-        self.worker.submit(PlanRequest.of(problem, request_s=now, cycle=self.counters.cycles))
+        self.worker.submit(PlanRequest.of(problem, request_s=now, cycle=self.counters.cycles,
+                                          seed_km=self._flown_route()))
         self.counters.plans_submitted += 1
+
+    def _flown_route(self):
+        """The mission being flown as a route: where its current leg began, then the
+        waypoints still to fly (None when no mission is known). Offered to the planner
+        (``planner.offer``), so a candidate is never worse than flying on."""
+        if self.mission is None or self.mission_dirty:
+            return None
+        seq = self.vehicle.mission_seq
+        rest = self.mission.remaining_km(seq)
+        if len(rest) == 0:
+            return None
+        return np.vstack([self._leg_start().reshape(1, 3), rest])
+
+    def _leg_start(self) -> np.ndarray:
+        """Where the leg being flown began: the waypoint before the current one, or for the
+        first one the route's start (flown from wherever the vehicle was: the vehicle itself
+        when that is not known)."""
+        leg_from = self.mission.leg_start_km(self.vehicle.mission_seq)
+        if leg_from is None:
+            leg_from = self.vehicle.local_km(self.origin)
+        return np.asarray(leg_from, dtype=float)
 
     def _collect(self, now: float) -> None:
         outcome = self.worker.poll()
@@ -596,12 +618,7 @@ class Daemon:
         if log.isEnabledFor(logging.DEBUG):  # formatting whole routes costs, every cycle
             log.debug("event=candidate_route current=%s candidate=%s",
                       _km(current) if current is not None else "-", _km(result.waypoints_km))
-        leg_start = None
-        if current is not None:  # where the leg being flown began: the waypoint before, or
-            # for the first one (flown from wherever the vehicle was) the vehicle itself
-            leg_start = self.mission.leg_start_km(self.vehicle.mission_seq)
-            if leg_start is None:
-                leg_start = self.vehicle.local_km(self.origin)
+        leg_start = None if current is None else self._leg_start()
         new_picture = self._accepted is None or self._accepted.picture_id != problem.picture_id
         settling = None
         if (not new_picture and self._swapped_s is not None

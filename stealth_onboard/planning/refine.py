@@ -361,8 +361,8 @@ class RefinedPlanner:
     """``inner``'s routes, refined (:func:`refine_route`) when complete.
 
     The inner planner gets ``plan_share`` of the time left before the termination's deadline
-    (all of it when there is none); the refinement has the rest. Incomplete results come back
-    unrefined. ``reset`` and the learned state are the inner planner's.
+    (all of it when there is none); the refinement has the rest. ``reset`` and the learned
+    state are the inner planner's.
 
     **Warm start.** Like the inner planner's learned h, the refinement carries over between
     calls: the last refined route, re-anchored at the new start (:func:`reanchor`), competes
@@ -370,6 +370,19 @@ class RefinedPlanner:
     picture, flyable from the new start) is refined further. A receding-horizon replanner
     called every second thus keeps improving one route instead of starting from the lattice
     each time. ``reset`` forgets it; so does a new goal.
+
+    **Seeds.** :meth:`offer` adds a route for the next call only: the daemon offers the
+    mission being flown. It competes, re-anchored, like the last refined route, so what
+    comes back is never worse (in J, under the call's picture) than flying on, and after a
+    pop-up the flown route is moved off the new radar's coverage rather than replaced by a
+    lattice route planned from scratch in one budget.
+
+    **An unfinished search** (inner status APPROXIMATE, its best so far not reaching the
+    goal): when a previous or offered route is flyable from the start, the best of them is
+    refined in the time left and returned as a complete route (EXACT, ``stats["refine"]
+    ["inner_status"]`` says the search did not finish), so a complete answer exists every
+    call once one ever did; the search's learned h is kept for the next call. Without one,
+    the unfinished result comes back as it is.
     """
 
     def __init__(self, inner: Planner, params: RefineParams | None = None,
@@ -382,10 +395,19 @@ class RefinedPlanner:
         self.warm_start = bool(warm_start)
         self.name = name or f"{getattr(inner, 'name', type(inner).__name__)}+refine"
         self._last: tuple[tuple, np.ndarray] | None = None  # (goal, route)
+        self._offered: list[np.ndarray] = []
 
     def reset(self) -> None:
         self.inner.reset()
         self._last = None
+        self._offered = []
+
+    def offer(self, route_km) -> None:
+        """A route (N, 3) km to compete in the next call only (see the class docstring).
+        It need not start at that call's start: it is re-anchored there."""
+        wp = np.asarray(route_km, dtype=float).reshape(-1, 3)
+        if len(wp) >= 2 and np.all(np.isfinite(wp)):
+            self._offered.append(wp.copy())
 
     def plan(self, problem: PlanningProblem, termination: Termination | None = None
              ) -> PlanResult:
@@ -395,35 +417,47 @@ class RefinedPlanner:
                ) -> PlanResult:
         return self._run(self.inner.replan, problem, termination)
 
-    def _warm(self, problem: PlanningProblem) -> np.ndarray | None:
-        if not self.warm_start or self._last is None:
-            return None
-        goal, route = self._last
-        if goal != tuple(problem.goal_km):
-            return None
-        wp = reanchor(route, problem.start_km)
-        if wp is None or check_route(wp, problem.limits, problem.region,
-                                     start_course_rad=problem.start_course_rad):
-            return None
-        return wp
+    def _alternatives(self, problem: PlanningProblem) -> list[tuple[str, np.ndarray]]:
+        """The last refined route (same goal) and the offered ones, re-anchored at the start,
+        that are flyable from it and end at the goal."""
+        routes = []
+        if self.warm_start and self._last is not None and self._last[0] == tuple(
+                problem.goal_km):
+            routes.append(("previous", self._last[1]))
+        routes += [("offered", r) for r in self._offered]
+        self._offered = []
+        out = []
+        for origin, route in routes:
+            wp = reanchor(route, problem.start_km)
+            if (wp is not None and problem.at_goal(wp[-1])[0]
+                    and not check_route(wp, problem.limits, problem.region,
+                                        start_course_rad=problem.start_course_rad)):
+                out.append((origin, wp))
+        return out
 
     def _run(self, call, problem, termination) -> PlanResult:
         term = Never() if termination is None else termination
         left = remaining_s(term)
         inner_term = term if math.isinf(left) else term | Deadline(self.plan_share * left)
         result = call(problem, inner_term)
-        if result.status is not PlannerStatus.EXACT:
+        complete = result.status is PlannerStatus.EXACT
+        if not complete and result.status is not PlannerStatus.APPROXIMATE:
+            self._offered = []
             return result
-        start = np.asarray(result.waypoints_km, dtype=float)
-        origin, figures = "planner", None
-        warm = self._warm(problem)
-        if warm is not None:
-            w = self.params.peak_weight
-            figures, warm_figures = route_figures(problem, start), route_figures(problem, warm)
-            if warm_figures[0] + w * warm_figures[1] < figures[0] + w * figures[1]:
-                start, origin, figures = warm, "previous", warm_figures
+        options = ([("planner", np.asarray(result.waypoints_km, dtype=float))] if complete
+                   else [])
+        options += self._alternatives(problem)
+        if not options:
+            return result
+        w = self.params.peak_weight
+        priced = [(origin, wp, route_figures(problem, wp)) for origin, wp in options]
+        origin, start, figures = min(priced, key=lambda o: o[2][0] + w * o[2][1])
         wp, stats = refine_route(problem, start, term, self.params, figures)
         self._last = (tuple(problem.goal_km), wp.copy())
         info = dict(stats.to_dict(), start=origin)
-        return make_result(problem, self.name, result.status, wp,
-                           dict(result.stats, refine=info), result.message)
+        message = result.message
+        if not complete:
+            info["inner_status"] = result.status.value
+            message = f"search unfinished, the {origin} route refined"
+        return make_result(problem, self.name, PlannerStatus.EXACT, wp,
+                           dict(result.stats, refine=info), message, cost=stats.cost_after)

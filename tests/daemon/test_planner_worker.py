@@ -167,6 +167,31 @@ def test_plan_then_replan_reset_on_new_goal_or_request():
                              "reset", "plan"]
 
 
+def test_a_seed_is_offered_after_any_reset_and_only_to_planners_that_take_offers():
+    class Offers(StandIn):
+        def offer(self, route):
+            self.calls.append(("offer", len(route)))
+
+    seed = np.array([[5.0, 5.0, 2.0], [10.0, 12.0, 2.0], [20.0, 20.0, 2.0]])
+    planner = Offers(work=1)
+    with PlannerWorker(planner, budget_s=0.5) as w:
+        w.submit(PlanRequest.of(problem(0), seed_km=seed))
+        assert w.wait(5.0) is not None
+        w.submit(PlanRequest.of(problem(1)))  # no seed: nothing offered
+        assert w.wait(5.0) is not None
+        w.submit(PlanRequest.of(problem(2, goal=(22, 22, 2)), seed_km=seed))  # a new goal
+        assert w.wait(5.0) is not None
+    assert planner.calls == [("offer", 3), "plan", "replan", "reset", ("offer", 3), "plan"]
+    req = PlanRequest.of(problem(0), seed_km=seed)
+    seed[:] = 0.0  # the caller reuses its array: the request has its own, read-only
+    assert req.seed_km[1, 0] == 10.0 and not req.seed_km.flags.writeable
+    plain = StandIn(work=1)  # no offer(): the seed is simply not used
+    with PlannerWorker(plain, budget_s=0.5) as w:
+        w.submit(req)
+        assert w.wait(5.0).result.complete
+    assert plain.calls == ["plan"]
+
+
 def test_request_is_a_copy():
     start = np.array([5.0, 5.0, 2.0])
     p = problem()

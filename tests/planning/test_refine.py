@@ -174,6 +174,47 @@ def test_refined_planner_passes_incomplete_results_through(scen1):
     res = RefinedPlanner(_Inner(PlannerStatus.APPROXIMATE, part)).replan(problem, Deadline(1.0))
     assert res.status is PlannerStatus.APPROXIMATE and "refine" not in res.stats
     np.testing.assert_array_equal(res.waypoints_km, part)
+    # a failed search is never covered up, whatever was offered
+    planner = RefinedPlanner(_Inner(PlannerStatus.INFEASIBLE, part))
+    planner.offer(_line(problem.start_km, problem.goal_km, 6))
+    assert planner.replan(problem, Deadline(1.0)).status is PlannerStatus.INFEASIBLE
+
+
+def test_an_offered_route_competes_once_and_answers_an_unfinished_search(scen1):
+    problem = _problem(scen1, [(12.0, 14.0)])
+    straight = _line(problem.start_km, problem.goal_km, 6)  # over the radar
+    planner = RefinedPlanner(_Inner(wp=straight))
+    good = planner.replan(problem, None).waypoints_km  # refined off the radar
+    flown = np.vstack([problem.start_km - np.array([0.5, 0.0, 0.0]), good[1:]])
+    # the vehicle flies ``good``; a fresh planner (no previous route) is offered it, 0.3 km on
+    later = problem.moved_to(problem.start_km + np.array([0.3, 0.0, 0.0]),
+                             problem.start_course_rad)
+    fresh = _Inner(wp=np.vstack([later.start_km, straight[1:]]))
+    planner = RefinedPlanner(fresh)
+    planner.offer(flown)
+    res = planner.replan(later, Deadline(0.0))
+    assert res.stats["refine"]["start"] == "offered"
+    np.testing.assert_allclose(res.waypoints_km[0], later.start_km)  # re-anchored
+    assert route_peak_p_net(later, res.waypoints_km) < route_peak_p_net(
+        later, fresh.wp) - 0.2
+    # once only: the next call has its own refined route, not the offer
+    assert planner.replan(later, Deadline(0.0)).stats["refine"]["start"] == "previous"
+    # an unfinished search with a flyable alternative: that one, refined, as a complete route
+    stuck = RefinedPlanner(_Inner(PlannerStatus.APPROXIMATE,
+                                  _line(later.start_km, (12.0, 10.0, 1.0), 3)))
+    stuck.offer(flown)
+    res = stuck.replan(later, Deadline(1.0))
+    assert res.status is PlannerStatus.EXACT and problem.at_goal(res.waypoints_km[-1])[0]
+    assert res.stats["refine"]["inner_status"] == PlannerStatus.APPROXIMATE.value
+    assert res.stats["refine"]["start"] == "offered"
+    assert "unfinished" in res.message
+    # an offer that does not reach the goal, or is not flyable from the start, is ignored
+    stuck = RefinedPlanner(_Inner(PlannerStatus.APPROXIMATE, flown[:2]))
+    stuck.offer(flown[:-1])
+    assert stuck.replan(later, Deadline(1.0)).status is PlannerStatus.APPROXIMATE
+    behind = problem.moved_to(later.start_km, problem.start_course_rad + math.pi)
+    stuck.offer(flown)
+    assert stuck.replan(behind, Deadline(1.0)).status is PlannerStatus.APPROXIMATE
 
 
 def test_refinement_stops_at_its_deadline(scen1):
