@@ -37,13 +37,13 @@ position predicted straight on from mid-turn, the same route looked 0.4 of P_net
 cycle after its upload, and was replaced three times in 8 s by routes worse than itself, each
 swap adding a banked turn next to the radar. A new picture ends the settling.
 
-Both routes are judged under the same (new) picture and from the vehicle's position. The
-flown mission is judged as the vehicle flies it: when the vehicle is on the leg it is flying
-(within ``on_route_km`` of it, course within 10 deg of the leg's), from the vehicle's foot
-point on that leg at the leg's course, so the figures are those the mission was accepted with,
-less what has been flown (its peak sampled from the leg's start, so that the turn at the
-leg's end keeps the lead the autopilot gives it: :meth:`_Flown.peak_p_net`); otherwise the remaining waypoints get ``problem.start_km`` put in
-front (the vehicle has to turn onto them). P_net is sampled
+Both routes are judged under the same (new) picture and from the vehicle's position. The flown
+mission is judged as the vehicle flies it: when the vehicle is on the leg it is flying (within
+``on_route_km`` of it, course within 10 deg of the leg's), from the vehicle's foot point on
+that leg at the leg's course, so the figures are those the mission was accepted with, less what
+has been flown (its peak sampled from the leg's start, so that the turn at the leg's end keeps
+the lead the autopilot gives it: :meth:`_Flown.peak_p_net`); otherwise the remaining waypoints
+get ``problem.start_km`` put in front (the vehicle has to turn onto them). P_net is sampled
 along each leg at the attitude flown there (the cost model's turn-then-level legs),
 ``samples_per_km`` per km. Pure functions, no I/O.
 """
