@@ -100,6 +100,14 @@ class LatticeCostToGo:
     knows that a broadside leg or a turn near the radars is expensive. A state within
     ``goal_reach_km`` of the goal ends with a straight leg priced by length. Not a lower bound.
 
+    P_Net is tabled at the goal's altitude and, with ``levels`` >= 2, at that many altitudes
+    evenly across the region's band too; each node takes the lowest (the field is 2D: it
+    assumes the vehicle flies each place at its best altitude, which the search's climbs can
+    reach). At the goal's altitude alone, a field for a region whose ceiling is safer than
+    the goal's altitude steered the search into the corridor that was best at that altitude:
+    from a takeover at 2 km the improved A* chose a route peaking at 0.79 after refinement,
+    while the corridor it found from 2.5 or 3 km peaked at 0.36-0.43.
+
     ``values`` is the *threat excess*: the lattice cost-to-go minus the same lattice's
     threat-free cost-to-go (a second Dijkstra on the same moves priced by length only). The
     planner adds it to the straight-line bound, so snapping errors of the lattice cancel and in
@@ -107,7 +115,8 @@ class LatticeCostToGo:
     """
 
     def __init__(self, problem, step_km: float, turns, ref_course: float, n_bins: int = 12,
-                 cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5):
+                 cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5,
+                 levels: int = 0):
         region, w, lim = problem.region, problem.weights, problem.limits
         lo, hi = region.lo, region.hi
         ext = max(hi[0] - lo[0], hi[1] - lo[1])
@@ -127,11 +136,21 @@ class LatticeCostToGo:
         nodes = np.column_stack([gx.ravel(), gy.ravel(), np.full(n, z)])
         courses = ref_course + self.bin * np.arange(n_bins)
         bank = lim.max_roll_rad
-        pts = np.broadcast_to(nodes, (n_bins, n, 3)).reshape(-1, 3)
-        crs = np.repeat(courses, n)
-        level = problem.p_net(pts, crs, 0.0).reshape(n_bins, n)
-        left = problem.p_net(pts, crs, -bank).reshape(n_bins, n)  # left turn: left wing down
-        right = problem.p_net(pts, crs, bank).reshape(n_bins, n)
+        self.altitudes = np.unique(np.concatenate(
+            [[z], np.linspace(lo[2], hi[2], levels) if levels >= 2 else []]))
+        level = left = right = None
+        for alt in self.altitudes:  # the lower envelope over the altitudes (see the docstring)
+            at = nodes.copy()
+            at[:, 2] = alt
+            pts = np.broadcast_to(at, (n_bins, n, 3)).reshape(-1, 3)
+            crs = np.repeat(courses, n)
+            tables = [problem.p_net(pts, crs, roll).reshape(n_bins, n)
+                      for roll in (0.0, -bank, bank)]  # level; left turn: left wing down; right
+            if level is None:
+                level, left, right = tables
+            else:
+                level, left, right = (np.minimum(a, b) for a, b in
+                                      zip((level, left, right), tables, strict=True))
         r_min = lim.min_turn_radius_km
         turn_bins = np.rint(np.asarray(turns, dtype=float) / self.bin).astype(int)
         rows, cols, vals, lens = [], [], [], []

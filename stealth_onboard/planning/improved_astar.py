@@ -48,7 +48,7 @@ _DEFAULTS = {
     "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
                   climbs_km=(0.0,), climb_depth=4, glide_deg=10.0, beam_width=None,
                   peak_weight=0.0, peak_margin=0.0, deep_horizon=None, start_turn="waypoint",
-                  initial_h="admissible",
+                  initial_h="admissible", h_levels=0,
                   h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
                   short_step_within_km=0.0, trials=1, retry="always",
                   retry_length_ratio=1.5, retry_budget=math.inf, loop_cell_km=None),
@@ -57,7 +57,8 @@ _DEFAULTS = {
                      climbs_km=(-0.5, 0.0, 0.5),
                      climb_depth=1, glide_deg=0.0, peak_weight=None, peak_margin=0.1,
                      deep_horizon=None, start_turn="flown",
-                     beam_width=48, initial_h="lattice", h_grid_km=1.0, h_grid_weight=1.0,
+                     beam_width=48, initial_h="lattice", h_levels=2, h_grid_km=1.0,
+                     h_grid_weight=1.0,
                      update_children=True, short_step_km=None, short_step_within_km=0.0,
                      trials=3, retry="poor", retry_length_ratio=1.5,
                      retry_budget=2.0, loop_cell_km=None),
@@ -206,6 +207,9 @@ class ImprovedAStar:
       bound + the threat excess of :class:`LatticeCostToGo`; "grid" is
       max(admissible, h_grid_weight * grid Dijkstra cost-to-go) on a ``h_grid_km`` grid.
     - ``h_grid_km`` 1, ``h_grid_weight`` 1: the lattice/grid spacing and weight.
+    - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
+      this many altitudes across the region's band, each node taking the lowest (0: the
+      goal's altitude only; see :class:`LatticeCostToGo`).
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
     - ``short_step_km`` None: an extra, shorter step length offered within
       ``short_step_within_km`` of the goal (None: off).
@@ -262,6 +266,7 @@ class ImprovedAStar:
         if self.initial_h not in ("admissible", "grid", "lattice"):
             raise ValueError("initial_h must be 'admissible', 'grid' or 'lattice'")
         self.h_grid_km = float(opt["h_grid_km"])
+        self.h_levels = int(opt["h_levels"])
         self.h_grid_weight = float(opt["h_grid_weight"])
         self.update_children = bool(opt["update_children"])
         self.short_step_km = opt["short_step_km"]
@@ -378,7 +383,7 @@ class ImprovedAStar:
         else:
             nb = max(round(360.0 / self.course_bin_deg), 1)
             field = LatticeCostToGo(problem, self.step_km, self.turns, self.table.ref, nb,
-                                    self.h_grid_km)
+                                    self.h_grid_km, levels=self.h_levels)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
         return field
 
@@ -732,12 +737,14 @@ class ImprovedAStar:
 
 
 def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.ndarray:
-    """Eq. 3 and 5 at a waypoint: the planned course change within phi_max, and the turn's lead
-    r_min tan(turn / 2) within half of each leg beside it -- for the planned turn (what
-    ``check_route`` judges) and for the turn flown from the course the vehicle arrives on
-    (what ``sample_route`` flies, which differs after a start turn)."""
+    """Eq. 3 and 5 at a waypoint: the course change within phi_max and the turn's lead
+    r_min tan(turn / 2) within half of each leg beside it -- for the planned turn (between
+    the lattice's chord courses) and for the turn flown from the course the vehicle arrives
+    on (what ``sample_route`` flies and ``check_route`` judges after a start turn: the arc
+    ends short of the chord's course, so a planned 60 deg turn at the next waypoint was a
+    61.6 deg one, flown)."""
     tp = np.abs(wrap_pi(turn_planned))
     tf = np.abs(wrap_pi(turn_flown))
     half = np.minimum(leg_in, leg_out) / 2 + 1e-9
-    return (tp <= phi_max) & (r_min * np.tan(tp / 2) <= half) & (r_min * np.tan(
-        np.minimum(tf, 3.0) / 2) <= half)
+    return ((np.maximum(tp, tf) <= phi_max) & (r_min * np.tan(tp / 2) <= half)
+            & (r_min * np.tan(np.minimum(tf, 3.0) / 2) <= half))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from pathlib import Path
 
@@ -242,3 +243,41 @@ def test_random_scenarios_fly_clean_in_both_situations(scen1):
             row = run_one(sc, situation, "improved-astar")
             assert row.reached_goal, (i, situation)
             assert row.violations == [], (i, situation, [v.message for v in row.violations][:2])
+
+
+def test_a_turn_is_judged_from_the_course_flown_into_it_too():
+    # after a start turn the arc ends short of the chord's course: a turn planned as 60 deg
+    # between chords is flown as 61.6 deg, which check_route refuses (eq. 3)
+    from stealth_onboard.planning.improved_astar import _turn_ok
+
+    r_min, phi = 1.97, math.radians(60.0)
+    legs = np.array([3.0]), np.array([3.0])
+    assert _turn_ok(np.radians([60.0]), np.radians([60.0]), *legs, r_min, phi)[0]
+    assert not _turn_ok(np.radians([60.0]), np.radians([61.6]), *legs, r_min, phi)[0]
+    assert not _turn_ok(np.radians([61.6]), np.radians([60.0]), *legs, r_min, phi)[0]
+
+
+def test_the_lattice_field_takes_each_place_at_its_best_altitude():
+    # goal at 1 km, ceiling at 3 km, a ground radar: flying high is safer. The field tabled
+    # at the goal's altitude alone charges the threat as if flown at 1 km everywhere; with
+    # the band's altitudes each node takes the lowest P_Net, so the threat excess can only
+    # fall, and does near the radar
+    from stealth_onboard.physics.detection import NettedRadar, RadarSite
+    from stealth_onboard.physics.limits import VehicleLimits
+    from stealth_onboard.planning._cost_to_go import LatticeCostToGo
+    from stealth_onboard.scenario import Region
+
+    sc = load_scenario(MISSIONS / "scenario1.yaml")
+    site = RadarSite("R", 12.0, 10.0, 0.0, 1.5, 6.25e-15)
+    net = NettedRadar((site,), sc.net.rcs, sc.net.scans, sc.net.fusion)
+    region = Region((0.0, 25.0), (0.0, 20.0), (0.5, 3.0))
+    pr = PlanningProblem(np.array([2.0, 10.0, 1.0]), 0.0, np.array([22.0, 10.0, 1.0]),
+                         VehicleLimits(), region, net, np.ones(1, bool))
+    turns = np.radians(np.arange(-60.0, 61.0, 15.0))
+    goal_only = LatticeCostToGo(pr, 3.0, turns, 0.0, 12)
+    band = LatticeCostToGo(pr, 3.0, turns, 0.0, 12, levels=2)
+    assert goal_only.altitudes.tolist() == [1.0]
+    assert band.altitudes.tolist() == [0.5, 1.0, 3.0]
+    assert np.all(band.values <= goal_only.values + 1e-9)
+    here = np.array([[8.0, 10.0, 1.0]])
+    assert band(here, [0.0])[0] < goal_only(here, [0.0])[0] - 1.0
