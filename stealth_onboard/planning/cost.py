@@ -68,7 +68,6 @@ class StartEdgeCosts:
     cost: np.ndarray
     p_max: np.ndarray
     course_out: np.ndarray  # the course the vehicle arrives at p1 on (tangent point -> p1)
-    straight_km: np.ndarray  # horizontal length of the straight part (-1: p1 unreachable)
 
 
 def start_arc(p0, course0: float, courses, lengths, r_min: float, geometry: bool = False):
@@ -239,7 +238,7 @@ class CostModel:
             u = np.where(total > 1e-9, lim.speed_m_s**2 * np.abs(sweep) / (total * 1000.0), 0.0)
         cost = st.cost + arc_cost + w.control * u * u
         p_max = np.where(arc, np.maximum(st.p_max, p_arc.max(axis=1)), st.p_max)
-        return StartEdgeCosts(cost, p_max, c_t, s)
+        return StartEdgeCosts(cost, p_max, c_t)
 
     def heuristic(self, xyz_km, max_step_km: float | None = None) -> np.ndarray:
         """An admissible estimate of the cost to the goal: the length term over the straight
