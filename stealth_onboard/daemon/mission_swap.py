@@ -80,6 +80,14 @@ def mission_from_items(items, origin, home_first: bool) -> VehicleMission:
     return VehicleMission(items, np.array(pts, dtype=float).reshape(-1, 3), first)
 
 
+def along_course(point_km, here_km, course_rad: float) -> tuple[float, float]:
+    """``(ahead, off)`` km: how far ``point_km`` lies ahead of ``here_km`` along the course
+    line, and how far off it (horizontally)."""
+    d = (np.asarray(point_km, dtype=float) - np.asarray(here_km, dtype=float))[:2]
+    u = np.array([math.cos(course_rad), math.sin(course_rad)])
+    return float(d @ u), abs(float(d[0] * u[1] - d[1] * u[0]))
+
+
 def start_worth_keeping(start_km, here_km, course_rad: float, min_ahead_km: float,
                         max_off_km: float = 0.2) -> bool:
     """Whether a route's start (the vehicle's predicted position it was planned from) should
@@ -88,10 +96,7 @@ def start_worth_keeping(start_km, here_km, course_rad: float, min_ahead_km: floa
     resumed plan starts several cycles ahead of the vehicle) is otherwise flown from where the
     vehicle is straight to its second point, cutting the corner the planner placed; one
     planned from just ahead is passed before the upload takes effect."""
-    d = (np.asarray(start_km, dtype=float) - np.asarray(here_km, dtype=float))[:2]
-    u = np.array([math.cos(course_rad), math.sin(course_rad)])
-    along = float(d @ u)
-    off = abs(float(d[0] * u[1] - d[1] * u[0]))
+    along, off = along_course(start_km, here_km, course_rad)
     return along > min_ahead_km and off <= max_off_km
 
 

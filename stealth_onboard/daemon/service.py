@@ -51,6 +51,7 @@ from .decision import Accepted, Reason, assess, held, unsafe_unanswered
 from .mission_swap import (
     SwapError,
     VehicleMission,
+    along_course,
     build_mission,
     entry_corner,
     mission_from_items,
@@ -543,9 +544,8 @@ class Daemon:
     def _ahead(self, point_km) -> bool:
         """``point_km`` lies ahead of the vehicle by more than it flies while one more slot of
         planning finishes and is uploaded, plus the swap margin (vehicle seconds)."""
-        here = self.vehicle.local_km(self.origin)
-        c = self.vehicle.course_rad()
-        along = float(np.dot((np.asarray(point_km) - here)[:2], [math.cos(c), math.sin(c)]))
+        along, _ = along_course(point_km, self.vehicle.local_km(self.origin),
+                                self.vehicle.course_rad())
         vehicle_s = self.options.swap_margin_s + self._slot_s() * self.vehicle.time_scale
         return along > self.config.limits.speed_m_s * vehicle_s / 1000.0
 
