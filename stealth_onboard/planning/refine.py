@@ -51,7 +51,7 @@ from .result import PlannerStatus, PlanResult
 from .termination import AnyOf, Deadline, Never, Termination
 
 __all__ = ["RefineParams", "RefineStats", "RefinedPlanner", "reanchor", "refine_route",
-           "remaining_s", "route_figures"]
+           "remaining_s", "route_figures", "search_unfinished"]
 
 # 8 horizontal unit directions in the waypoint's own frame (along, left), then up and down
 _DIRS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0),
@@ -105,6 +105,13 @@ class RefineStats:
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
+
+
+def search_unfinished(result: PlanResult) -> bool:
+    """A :class:`RefinedPlanner` result whose route is complete but whose search did not
+    finish (an earlier or offered route, refined): a caller that resumes unfinished searches
+    from the same start (the daemon does) should resume this one too."""
+    return bool(result.stats.get("refine", {}).get("inner_status"))
 
 
 def remaining_s(termination: Termination | None) -> float:
@@ -379,10 +386,10 @@ class RefinedPlanner:
 
     **An unfinished search** (inner status APPROXIMATE, its best so far not reaching the
     goal): when a previous or offered route is flyable from the start, the best of them is
-    refined in the time left and returned as a complete route (EXACT, ``stats["refine"]
-    ["inner_status"]`` says the search did not finish), so a complete answer exists every
-    call once one ever did; the search's learned h is kept for the next call. Without one,
-    the unfinished result comes back as it is.
+    refined in the time left and returned as a complete route (EXACT; ``stats["refine"]
+    ["inner_status"]`` and :func:`search_unfinished` say the search did not finish, so that
+    the caller can resume it from the same start), so a complete answer exists every call
+    once one ever did. Without one, the unfinished result comes back as it is.
     """
 
     def __init__(self, inner: Planner, params: RefineParams | None = None,

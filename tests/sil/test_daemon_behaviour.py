@@ -179,6 +179,32 @@ def test_unfinished_plan_resumes_from_the_same_start(tmp_path, free_udp_port, sp
         assert len(set(planner.starts)) < len(planner.starts)  # a start planned twice
 
 
+def test_a_search_answered_with_a_refined_route_is_resumed_all_the_same(tmp_path, free_udp_port):
+    # refinement answers an unfinished search with the offered flown mission, refined (a
+    # complete route, judged at once); the daemon still resumes the search from the same
+    # start, or a search needing two budgets would never finish from the moving vehicle
+    from stealth_onboard.planning.refine import RefinedPlanner
+
+    port = free_udp_port()
+    cfg = config(tmp_path, port)
+    inner = TwoCycles()
+    planner = RefinedPlanner(inner)
+    finished = []
+    real = inner.plan
+
+    def plan(problem, termination):
+        r = real(problem, termination)
+        finished.append(r.status is PlannerStatus.EXACT)
+        return r
+
+    inner.plan = inner.replan = plan
+    with vehicle(port, tmp_path, speedup=5.0), daemon_thread(cfg, planner) as d:
+        wait_for(lambda: any(finished), 30, "the search finished over two cycles")
+        assert d.counters.plans_approximate == 0  # every answer was a complete route
+        assert d.counters.plans_usable >= 2
+        assert len(set(inner.starts)) < len(inner.starts)  # resumed from the same start
+
+
 def test_heartbeat_lost_holds_then_resumes(tmp_path, free_udp_port):
     port = free_udp_port()
     cfg = config(tmp_path, port)
