@@ -46,7 +46,6 @@ from ..link.messages import (
     set_message_interval,
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
-from ..planning.refine import search_unfinished
 from ..planning.result import PlannerStatus
 from .decision import Accepted, Reason, assess, held, unsafe_unanswered
 from .mission_swap import (
@@ -589,16 +588,12 @@ class Daemon:
         verdict = judge(outcome, self.store.picture_id, now, self.config.cycle.period_s * 1.5)
         if outcome.over_budget:
             self._say(f"PLAN over budget {outcome.elapsed_s * 1000:.0f} ms", MavSeverity.NOTICE)
-        p = outcome.request.problem
-        # an unfinished search is resumed from the same start (see _problem): the route
-        # answering it, if any, is judged meanwhile
-        unfinished = verdict is Verdict.APPROXIMATE or (
-            verdict is Verdict.USABLE and search_unfinished(outcome.result))
-        self._anchor = ((np.array(p.start_km), float(p.start_course_rad), p.picture_id)
-                        if unfinished else None)
         if verdict is Verdict.APPROXIMATE:
             self.counters.plans_approximate += 1
+            p = outcome.request.problem
+            self._anchor = (np.array(p.start_km), float(p.start_course_rad), p.picture_id)
             return
+        self._anchor = None
         if verdict in (Verdict.STALE_PICTURE, Verdict.TOO_OLD):
             self.counters.plans_stale += 1
             return

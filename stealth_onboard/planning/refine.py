@@ -51,7 +51,7 @@ from .result import PlannerStatus, PlanResult
 from .termination import AnyOf, Deadline, Never, Termination
 
 __all__ = ["RefineParams", "RefineStats", "RefinedPlanner", "reanchor", "refine_route",
-           "remaining_s", "route_figures", "search_unfinished"]
+           "remaining_s", "route_figures"]
 
 # 8 horizontal unit directions in the waypoint's own frame (along, left), then up and down
 _DIRS = np.array([(1, 0, 0), (-1, 0, 0), (0, 1, 0), (0, -1, 0),
@@ -105,13 +105,6 @@ class RefineStats:
 
     def to_dict(self) -> dict:
         return {k: getattr(self, k) for k in self.__slots__}
-
-
-def search_unfinished(result: PlanResult) -> bool:
-    """A :class:`RefinedPlanner` result whose route is complete but whose search did not
-    finish (an earlier or offered route, refined): a caller that resumes unfinished searches
-    from the same start (the daemon does) should resume this one too."""
-    return bool(result.stats.get("refine", {}).get("inner_status"))
 
 
 def remaining_s(termination: Termination | None) -> float:
@@ -385,12 +378,19 @@ class RefinedPlanner:
     lattice route planned from scratch in one budget.
 
     **An unfinished search** (inner status APPROXIMATE, its best so far not reaching the
-    goal): when a previous or offered route is flyable from the start, the best of them is
-    refined in the time left and returned as a complete route (EXACT; ``stats["refine"]
-    ["inner_status"]`` and :func:`search_unfinished` say the search did not finish, so that
-    the caller can resume it from the same start), so a complete answer exists every call
-    once one ever did. Without one, the unfinished result comes back as it is.
+    goal) is resumed from its own start in the next calls of the same picture and goal, up
+    to ``resume_calls`` times (an LRTA* trial continues only from the start it began at),
+    while each call's refinement works from that call's start: the search's route, once
+    complete, is re-anchored there (:func:`reanchor`) and competes like the others. So the
+    search may take several budgets without the caller having to plan from a start far
+    enough ahead to resume from. Meanwhile, when the previous refined route or an offered
+    one is flyable from the start and reaches the goal, the best of them is refined in the
+    time left and returned as a complete route (EXACT; ``stats["refine"]["inner_status"]``
+    says the search did not finish), so a complete answer exists every call once one ever
+    did. Without one, the unfinished result comes back as it is.
     """
+
+    resume_calls = 3  # calls an unfinished search is resumed from its own start, at most
 
     def __init__(self, inner: Planner, params: RefineParams | None = None,
                  plan_share: float = 0.75, name: str | None = None, warm_start: bool = True):
@@ -403,11 +403,14 @@ class RefinedPlanner:
         self.name = name or f"{getattr(inner, 'name', type(inner).__name__)}+refine"
         self._last: tuple[tuple, np.ndarray] | None = None  # (goal, route)
         self._offered: list[np.ndarray] = []
+        self._search: PlanningProblem | None = None  # an unfinished search's problem
+        self._resumed = 0
 
     def reset(self) -> None:
         self.inner.reset()
         self._last = None
         self._offered = []
+        self._search = None
 
     def offer(self, route_km) -> None:
         """A route (N, 3) km to compete in the next call only (see the class docstring).
@@ -435,26 +438,58 @@ class RefinedPlanner:
         self._offered = []
         out = []
         for origin, route in routes:
-            wp = reanchor(route, problem.start_km)
-            if (wp is not None and problem.at_goal(wp[-1])[0]
-                    and not check_route(wp, problem.limits, problem.region,
-                                        start_course_rad=problem.start_course_rad)):
+            wp = self._flyable(problem, reanchor(route, problem.start_km))
+            if wp is not None:
                 out.append((origin, wp))
         return out
+
+    @staticmethod
+    def _flyable(problem: PlanningProblem, wp: np.ndarray | None) -> np.ndarray | None:
+        """``wp`` if it ends at the goal and passes eq. 3-5 and the region from the start."""
+        if (wp is None or not problem.at_goal(wp[-1])[0]
+                or check_route(wp, problem.limits, problem.region,
+                               start_course_rad=problem.start_course_rad)):
+            return None
+        return wp
+
+    def _resumable(self, problem: PlanningProblem) -> bool:
+        old = self._search
+        return (old is not None and self._resumed < self.resume_calls
+                and old.picture_id == problem.picture_id
+                and tuple(old.goal_km) == tuple(problem.goal_km)
+                and np.array_equal(old.active, problem.active))
 
     def _run(self, call, problem, termination) -> PlanResult:
         term = Never() if termination is None else termination
         left = remaining_s(term)
         inner_term = term if math.isinf(left) else term | Deadline(self.plan_share * left)
-        result = call(problem, inner_term)
+        search = problem
+        if self._resumable(problem):
+            search, call = self._search, self.inner.replan
+            self._resumed += 1
+        result = call(search, inner_term)
+        if result.status is PlannerStatus.APPROXIMATE:
+            if search is not self._search:
+                self._search, self._resumed = search, 0
+        else:
+            self._search = None
         complete = result.status is PlannerStatus.EXACT
         if not complete and result.status is not PlannerStatus.APPROXIMATE:
             self._offered = []
             return result
-        options = ([("planner", np.asarray(result.waypoints_km, dtype=float))] if complete
-                   else [])
+        options = []
+        if complete:
+            wp = np.asarray(result.waypoints_km, dtype=float)
+            if search is not problem:  # a resumed search: its route seen from this start
+                wp = self._flyable(problem, reanchor(wp, problem.start_km))
+            if wp is not None:
+                options.append(("planner", wp))
         options += self._alternatives(problem)
         if not options:
+            if complete:  # the resumed search's route is not flyable from here: next time
+                return make_result(problem, self.name, PlannerStatus.APPROXIMATE,
+                                   [problem.start_km], dict(result.stats),
+                                   "the resumed search's route is not flyable from the start")
             return result
         w = self.params.peak_weight
         priced = [(origin, wp, route_figures(problem, wp)) for origin, wp in options]
@@ -462,6 +497,8 @@ class RefinedPlanner:
         wp, stats = refine_route(problem, start, term, self.params, figures)
         self._last = (tuple(problem.goal_km), wp.copy())
         info = dict(stats.to_dict(), start=origin)
+        if search is not problem:
+            info["resumed"] = self._resumed
         message = result.message
         if not complete:
             info["inner_status"] = result.status.value

@@ -280,6 +280,67 @@ def test_warm_start_carries_the_refined_route_to_the_next_call(scen1):
     assert planner.replan(later, None).stats["refine"]["start"] == "planner"
 
 
+class _SlowSearch:
+    """Needs ``calls`` calls from one start to finish (an LRTA* trial continues only from the
+    start it began at); records the starts it was asked to search from."""
+
+    name = "slow"
+
+    def __init__(self, wp_from, calls=2):
+        self.wp_from, self.calls, self.starts = wp_from, calls, []
+
+    def plan(self, problem, termination):
+        start = tuple(np.round(problem.start_km, 9))
+        self.starts.append(start)
+        done = self.starts.count(start) >= self.calls
+        if not done:
+            return make_result(problem, self.name, PlannerStatus.APPROXIMATE,
+                               [problem.start_km])
+        return make_result(problem, self.name, PlannerStatus.EXACT, self.wp_from(problem))
+
+    replan = plan
+
+    def reset(self):
+        self.starts.clear()
+
+
+def test_an_unfinished_search_is_resumed_from_its_own_start(scen1):
+    problem = _problem(scen1, [(12.0, 14.0)])
+    # the search's route: a dog-leg south of the radar, from whatever start it is given
+    via = np.array([[7.0, 8.5, 1.0], [17.0, 8.5, 1.0]])
+    inner = _SlowSearch(lambda p: np.vstack([p.start_km, via, p.goal_km]))
+    planner = RefinedPlanner(inner)
+    starts = [problem.moved_to(problem.start_km + np.array([0.2 * k, 0.0, 0.0]),
+                               problem.start_course_rad) for k in range(4)]
+    first = planner.replan(starts[0], Deadline(1.0))
+    assert first.status is PlannerStatus.APPROXIMATE  # nothing to answer with yet
+    second = planner.replan(starts[1], Deadline(1.0))
+    # the search went on from its own start and finished; its route, seen from the start
+    # of this call, was refined
+    assert inner.starts == [tuple(starts[0].start_km)] * 2
+    assert second.status is PlannerStatus.EXACT
+    np.testing.assert_allclose(second.waypoints_km[0], starts[1].start_km)
+    assert second.stats["refine"]["start"] == "planner"
+    assert second.stats["refine"]["resumed"] == 1
+    # finished: the next search starts from the call's own start
+    planner.replan(starts[2], Deadline(1.0))
+    assert inner.starts[-1] == tuple(starts[2].start_km)
+    # a search that never finishes is resumed resume_calls times, then begun afresh
+    never = _SlowSearch(lambda p: None, calls=99)
+    planner = RefinedPlanner(never)
+    for q in starts:
+        planner.replan(q, Deadline(1.0))
+    assert never.starts == [tuple(starts[0].start_km)] * 4
+    planner.replan(starts[3], Deadline(1.0))
+    assert never.starts[-1] == tuple(starts[3].start_km)
+    # a new picture is a new search
+    planner = RefinedPlanner(_SlowSearch(lambda p: None, calls=99))
+    planner.replan(starts[0], Deadline(1.0))
+    planner.replan(starts[1].moved_to(starts[1].start_km, starts[1].start_course_rad,
+                                      picture_id=7), Deadline(1.0))
+    assert planner.inner.starts[-1] == tuple(starts[1].start_km)
+
+
 @pytest.mark.parametrize("course_deg", [0.0, 40.0, -70.0])
 def test_incremental_edge_prices_match_a_fresh_pricing(scen1, course_deg):
     # The refinement re-prices only the edges a move touches: after every accepted move or
