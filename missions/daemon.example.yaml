@@ -59,6 +59,7 @@ bank_limit:
 
 decision:
   unsafe_p_net: 0.4                  # replace the flown mission when its peak P_net is above
+  unsafe_min_gain: 0.02              # ... by a candidate at least 0.02 lower
   min_peak_gain: 0.1                 # ... or when a candidate's peak is 0.1 lower
   min_improvement: 0.1               # ... or it costs 10 % less at no higher peak
   hold_slack_p_net: 0.15             # same picture: unsafe only if the peak grew by this

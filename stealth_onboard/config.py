@@ -197,6 +197,8 @@ class DecisionConfig:
     #                            route refinement weighs it (planner.refine.peak_weight)
     settle_s: float = 20.0  # vehicle s after a swap: while not yet on one of its legs, the
     #                         mission is judged by the figures it was accepted with
+    unsafe_min_gain: float = 0.02  # an unsafe mission is replaced by a candidate this much
+    #                                lower in peak P_net (a smaller gain is noise, not safety)
 
 
 @dataclass(frozen=True, slots=True)
@@ -441,7 +443,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
                          f.number("on_route_km", 0.3, min=0.0, max=5.0),
                          f.boolean("adopt_new_picture", True),
                          f.number("peak_weight", 20.0, min=0.0),
-                         f.number("settle_s", 20.0, min=0.0, max=600.0))
+                         f.number("settle_s", 20.0, min=0.0, max=600.0),
+                         f.number("unsafe_min_gain", 0.02, min=0.0, max=1.0))
     f.reject_unknown()
     return cfg
 

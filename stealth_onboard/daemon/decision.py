@@ -10,7 +10,10 @@ and there is a reason:
    course) and stays in the region;
 3. and either there is no flown mission, or the flown mission has become **unsafe** under the
    new picture (its peak P_net, eq. 12, above ``unsafe_p_net``) and the candidate's peak is
-   lower, or the candidate is **clearly safer**: its peak P_net lower by at least
+   lower by ``unsafe_min_gain`` at least (a smaller gain is within what judging the same
+   route from a new start moves it by, and a swap for it anchors the hysteresis below at an
+   unsafe peak: in a replay a 0.613 route replaced a 0.614 one, and the hold then kept out a
+   0.555 route), or the candidate is **clearly safer**: its peak P_net lower by at least
    ``min_peak_gain`` (absolute), or it is **clearly better**: its cost (eq. 18) lower by
    ``min_improvement`` of the flown mission's cost, its peak no higher than the flown
    mission's (cost is never bought with risk in flight) and not unsafe itself;
@@ -224,7 +227,7 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
     figures = dict(current_peak_p_net=cur_peak, candidate_peak_p_net=cand_peak,
                    current_cost=cur_cost, candidate_cost=cand_cost)
     if cur_peak > cfg.unsafe_p_net:
-        if cand_peak < cur_peak:
+        if cand_peak < cur_peak - cfg.unsafe_min_gain:
             return Assessment(True, Reason.CURRENT_UNSAFE,
                               f"flown peak P_net {cur_peak:.3f} > {cfg.unsafe_p_net:g}, "
                               f"candidate {cand_peak:.3f}", **figures)

@@ -111,6 +111,13 @@ def test_current_unsafe_under_new_picture_is_replaced():
 def test_unsafe_current_not_replaced_by_no_safer_candidate():
     p = problem()
     assert should_upload(DIRECT, cand(p, DIRECT), p) == (False, Reason.NOT_SAFER)
+    # lower, but by less than unsafe_min_gain: noise, not safety
+    nudged = [START, (12.3, 11.7, 2.0), GOAL]  # 0.42 km off the radar's overhead
+    a = assess(DIRECT, cand(p, nudged), p)
+    assert a.current_peak_p_net - 0.02 < a.candidate_peak_p_net < a.current_peak_p_net
+    assert (a.upload, a.reason) == (False, Reason.NOT_SAFER)
+    a = assess(DIRECT, cand(p, nudged), p, DecisionConfig(unsafe_min_gain=0.0))
+    assert (a.upload, a.reason) == (True, Reason.CURRENT_UNSAFE)
 
 
 def test_unsafe_candidate_does_not_replace_a_safe_mission():
