@@ -76,10 +76,12 @@ def test_replay_paper_scenario_is_safe(paper_replay):
 def test_each_popup_is_answered(paper_replay):
     """Every pop-up gets a replan, and then either an accepted upload before the next one, or
     the daemon's first decision for the new picture kept the flown mission because the route
-    it could offer was riskier, or no safer by min_peak_gain and worse or no different
+    it could offer was riskier (above the unsafe level while the flown mission is not, or
+    cheaper at a higher peak), or no safer by min_peak_gain and worse or no different
     otherwise (daemon/decision.py)."""
     d = paper_replay[0].to_dict()
-    keep = {"candidate_not_better_enough", "candidate_not_safer", "candidate_riskier"}
+    keep = {"candidate_not_better_enough", "candidate_not_safer", "candidate_riskier",
+            "candidate_unsafe"}
     for pop in d["popups"]:
         assert pop["replans_after"] >= 1, pop
         first = pop["first_decision"]
