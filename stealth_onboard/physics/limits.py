@@ -154,6 +154,7 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
         if arc is not None:
             legs = xyz.copy()
             legs[0, :2] = arc.tangent
+            out.extend(_start_turn_outside(arc, xyz[0, 2], region))
         elif off > np.deg2rad(0.5):
             need = float(np.rad2deg(roll_for_turn_radius(
                 limits.speed_m_s, max(np.hypot(*to) / 2.0, 1e-6) * 1000.0, limits.g_m_s2)))
@@ -177,6 +178,27 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
                                       "bank needed for the turn (eq. 5)"))
     out.extend(check_region(xyz, region))
     return out
+
+
+def _start_turn_outside(arc, z_km: float, region, samples: int = 24) -> list[Violation]:
+    """A region violation (index 0) when the start turn's arc leaves ``region``: unlike the
+    turns at waypoints, which cut inside their corners, it bulges out on the side of the
+    start course, beyond the waypoints (a route from near the region's edge to a point behind
+    it flew 0.34 km outside)."""
+    if region is None:
+        return []
+    a = arc.start_angle + np.linspace(0.0, arc.sweep, samples + 1)
+    pts = np.column_stack([arc.center[0] + arc.radius * np.cos(a),
+                           arc.center[1] + arc.radius * np.sin(a), np.full(len(a), z_km)])
+    outside = ~region.contains(pts, 1e-6)
+    if not outside.any():
+        return []
+    dist = [float(region.distance_outside(p)) for p in pts[outside]]
+    k = int(np.argmax(dist))
+    x, y, z = (float(v) for v in pts[outside][k])
+    return [Violation("region", 0, dist[k], 0.0, dist[k], x, y, z,
+                      f"the start turn passes ({x:.3f}, {y:.3f}) km, {dist[k]:.3f} km outside "
+                      f"the region {region.describe()}")]
 
 
 def check_track(points_km, roll_rad, limits: VehicleLimits, region=None,

@@ -157,3 +157,22 @@ def test_start_turn_that_leaves_no_room_for_the_next_turn_is_reported():
     # a second waypoint inside the turn circle cannot be reached by a turn at the limit
     v = check_route(wp, LIM, start_course_rad=math.radians(-120))
     assert any(x.kind == "turn" and x.index == 0 for x in v)
+
+
+def test_a_start_turn_that_leaves_the_region_is_reported():
+    # the replay's case: near the east edge on a course of 44 deg, straight for a goal
+    # 12 km north; the start turn swings 0.4 km past x = 25 before heading north, though
+    # both waypoints are inside
+    from stealth_onboard.scenario import Region
+
+    region = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
+    wp = np.array([[24.81, 13.14, 3.0], [25.0, 25.0, 2.0]])
+    v = check_route(wp, LIM, region, start_course_rad=math.radians(44.0))
+    assert [x.kind for x in v] == ["region"] and v[0].index == 0
+    flown = sample_route(wp, LIM, spacing_km=0.05, start_course_rad=math.radians(44.0))
+    assert v[0].value == pytest.approx(flown.xyz_km[:, 0].max() - 25.0, abs=0.01)
+    assert v[0].value > 0.3
+    # turning away from the edge, or no turn at all: inside
+    assert check_route(wp, LIM, region, start_course_rad=math.radians(100.0)) == []
+    assert check_route([[24.0, 13.0, 3.0], [24.0, 20.0, 3.0]], LIM, region,
+                       start_course_rad=math.pi / 2) == []
