@@ -155,15 +155,20 @@ def _mavsdk_system(autopilot: int):
     encoder = mavlink2.MAVLink(_Sink(), srcSystem=1, srcComponent=1)
     heartbeat = encoder.heartbeat_encode(mavlink2.MAV_TYPE_FIXED_WING, autopilot, 0, 0,
                                          mavlink2.MAV_STATE_STANDBY).pack(encoder)
+    want = (mavsdk.Autopilot.ARDUPILOT if autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
+            else mavsdk.Autopilot.PX4)
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline:
         sdk.pass_received_raw_bytes(heartbeat)
-        systems = [s for s in sdk.get_systems() if s.has_autopilot()]
+        # discovered *and* its autopilot type taken in: MAVSDK's import adds ArduPilot's home
+        # item only once it knows, and on a loaded machine has_autopilot() came first
+        systems = [s for s in sdk.get_systems()
+                   if s.has_autopilot() and s.autopilot_type() == want]
         if systems:
             return sdk, systems[0]
         time.sleep(0.02)
     sdk.destroy()
-    pytest.fail("MAVSDK did not discover the system from its HEARTBEAT")
+    pytest.fail("MAVSDK did not discover the system and its autopilot from its HEARTBEAT")
 
 
 def _import_with_mavsdk(path, autopilot):
