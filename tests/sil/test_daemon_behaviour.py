@@ -200,8 +200,8 @@ def test_a_search_answered_with_a_refined_route_is_resumed_all_the_same(tmp_path
     inner.plan = inner.replan = plan
     with vehicle(port, tmp_path, speedup=5.0), daemon_thread(cfg, planner) as d:
         wait_for(lambda: any(finished), 30, "the search finished over two cycles")
+        wait_for(lambda: d.counters.plans_usable >= 2, 30, "both answers collected")
         assert d.counters.plans_approximate == 0  # every answer was a complete route
-        assert d.counters.plans_usable >= 2
         assert len(set(inner.starts)) < len(inner.starts)  # resumed from the same start
 
 
