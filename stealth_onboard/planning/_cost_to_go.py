@@ -101,10 +101,11 @@ class LatticeCostToGo:
     ``goal_reach_km`` of the goal ends with a straight leg priced by length. Not a lower bound.
 
     P_Net is tabled at the goal's altitude and, with ``levels`` >= 2, at that many altitudes
-    evenly across the region's band too; each node takes the lowest (the field is 2D: it
-    assumes the vehicle flies each place at its best altitude, which the search's climbs can
-    reach). At the goal's altitude alone, a field for a region whose ceiling is safer than
-    the goal's altitude steered the search into the corridor that was best at that altitude:
+    evenly across the region's band too (0 and 1: the goal's only); each node takes the
+    lowest (the field is 2D: it assumes the vehicle flies each place at its best altitude,
+    which the search's climbs can reach). At the goal's altitude alone, a field for a region
+    whose ceiling is safer than the goal's altitude steered the search into the corridor that
+    was best at that altitude:
     from a takeover at 2 km the improved A* chose a route peaking at 0.79 after refinement,
     while the corridor it found from 2.5 or 3 km peaked at 0.36-0.43.
 

@@ -209,7 +209,7 @@ class ImprovedAStar:
     - ``h_grid_km`` 1, ``h_grid_weight`` 1: the lattice/grid spacing and weight.
     - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
       this many altitudes across the region's band, each node taking the lowest (0: the
-      goal's altitude only; see :class:`LatticeCostToGo`).
+      goal's altitude only, as with 1; see :class:`LatticeCostToGo`).
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
     - ``short_step_km`` None: an extra, shorter step length offered within
       ``short_step_within_km`` of the goal (None: off).
