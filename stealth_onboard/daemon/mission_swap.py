@@ -166,17 +166,37 @@ def _same(a: MissionItemInt, b: MissionItemInt) -> bool:
             and abs(a.alt_m - b.alt_m) < 0.05)
 
 
-def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq: int,
+def first_ahead(waypoints_km, here_km, course_rad: float) -> int:
+    """Index of the waypoint the vehicle should fly to first: past the leading waypoints that
+    now lie behind it (along its course), never past the last one.
+
+    An upload on a lossy link can take many seconds (5-13 s with a fifth of the packets
+    lost), and the vehicle flies on meanwhile: a route's first waypoint can be behind it by
+    the time the mission is set current, and flying back to it is a U-turn (a replay flew 93
+    km for a 30 km route). A planned first waypoint is never behind (eq. 3 bounds the start
+    turn at phi_max), so one behind is one that was passed."""
+    wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
+    i = 0
+    while i < len(wp) - 1 and along_course(wp[i], here_km, course_rad)[0] <= 0.0:
+        i += 1
+    return i
+
+
+def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq,
                  timeouts: MissionTimeouts | None = None, verify: bool = True,
                  skip_seq0: bool = False) -> None:
     """Upload ``mission``, set the current item to ``first_new_seq``, confirm, verify.
 
-    ``skip_seq0``: do not compare item 0 in the check (ArduPilot rewrites its home item).
+    ``first_new_seq``: a seq, or a function giving it, called once the upload is accepted
+    (the vehicle has moved on meanwhile: :func:`first_ahead`). ``skip_seq0``: do not compare
+    item 0 in the check (ArduPilot rewrites its home item).
     """
     try:
         client.upload(mission.items, timeouts=timeouts)
     except MissionError as exc:
         raise SwapError("upload", str(exc)) from exc
+    if callable(first_new_seq):
+        first_new_seq = first_new_seq()
     try:
         client.set_current(first_new_seq, timeouts=timeouts)
     except MissionError as exc:

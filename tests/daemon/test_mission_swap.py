@@ -110,3 +110,19 @@ def test_no_corner_without_a_turn_or_room_for_its_lead():
     # 1.73 km left from the corner (more than half of it)
     short = np.array([start, start + np.array([2.0, 1.5, 0.0])])
     np.testing.assert_allclose(entry_corner(short, here, 0.0, limits), start)
+
+
+def test_the_first_waypoint_flown_to_is_the_first_not_yet_passed():
+    import math
+
+    from stealth_onboard.daemon.mission_swap import first_ahead
+
+    route = np.array([[10.0, 10.0, 2.0], [13.0, 12.0, 2.0], [16.0, 16.0, 2.0]])
+    east = 0.0
+    assert first_ahead(route, (8.0, 10.0, 2.0), east) == 0  # short of it: as planned
+    assert first_ahead(route, (11.0, 10.5, 2.0), east) == 1  # the upload took long: passed
+    assert first_ahead(route, (17.0, 16.0, 2.0), east) == 2  # never past the last one
+    # a first waypoint well to the side (a 60 deg start turn) is not "behind"
+    side = np.array([[10.0 + 3 * math.cos(1.0), 10.0 + 3 * math.sin(1.0), 2.0],
+                     [20.0, 20.0, 2.0]])
+    assert first_ahead(side, (10.0, 10.0, 2.0), east) == 0
