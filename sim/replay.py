@@ -188,6 +188,14 @@ def _sigterm_raises():
     return signal.signal(signal.SIGTERM, _exit)
 
 
+def _decision(event: dict | None) -> dict | None:
+    """A daemon decision event as the report gives it."""
+    if event is None:
+        return None
+    return {k: event.get(k) for k in ("t_vehicle_s", "decision", "current_peak",
+                                      "candidate_peak")}
+
+
 def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
            progress: Callable[[str], None] | None = None) -> ReplayReport:
     """Fly ``scenario_path`` in SITL with the daemon replanning; see the module docstring."""
@@ -365,15 +373,16 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
         own = [e for e in after if e["t_vehicle_s"] < nxt]
         window = (t >= trig[j]) & (t < nxt)
         first = replans[0] if replans else None
+        decided = [e for e in events if e["event"] == "decision"
+                   and trig[j] <= e["t_vehicle_s"] < nxt]
+        last = decided[-1] if decided else first
         popups.append({
             "id": th.id, "trigger_s": None if math.isinf(trig[j]) else float(trig[j]),
             "replans_after": len(replans), "uploads_after": len(after),
             "first_upload_s": after[0]["t_vehicle_s"] if after else None,
             "uploads_before_next": len(own),
             "peak_p_net_before_next": float(p_net[window].max()) if window.any() else None,
-            "first_decision": None if first is None else {
-                k: first.get(k) for k in ("t_vehicle_s", "decision", "current_peak",
-                                          "candidate_peak")}})
+            "first_decision": _decision(first), "last_decision": _decision(last)})
     cyc = summary.get("cycle_ms", {"p50": None, "p99": None, "max": None})
     return ReplayReport(
         scenario=sc.name, reached_goal=bool(flown.reached_goal), flown_distance_km=float(dist),

@@ -143,6 +143,7 @@ class Daemon:
         self._hb_thread: threading.Thread | None = None
         self._last_cycle_s = -math.inf
         self._picture_planned = -1  # picture id of the last complete route found
+        self._last_decision: tuple | None = None  # (picture id, Reason) of the last decision
         self._was_alive = False
         self.goal_reached = False
         self._picture_changed = False  # a report changed the picture since the last cycle
@@ -634,13 +635,19 @@ class Daemon:
                  _km(problem.start_km), math.degrees(problem.start_course_rad),
                  self.vehicle.mission_seq, _km(current[:2]) if current is not None else "-",
                  _km(result.waypoints_km[1:3]))
+        figures = dict(decision=a.reason.value, current_peak=_finite(a.current_peak_p_net),
+                       candidate_peak=_finite(a.candidate_peak_p_net))
         if problem.picture_id != self._picture_planned:
             self._picture_planned = problem.picture_id
             self.counters.replans += 1
             self._event("replan", picture_id=problem.picture_id,
-                        planning_ms=round(outcome.elapsed_s * 1000.0, 2),
-                        decision=a.reason.value, current_peak=_finite(a.current_peak_p_net),
-                        candidate_peak=_finite(a.candidate_peak_p_net))
+                        planning_ms=round(outcome.elapsed_s * 1000.0, 2), **figures)
+        # each change of the decision's reason, so a record shows how a picture was answered
+        # in the end (an upload the first decision wanted may be postponed, and the flown
+        # mission found safe again a cycle later)
+        if (problem.picture_id, a.reason) != self._last_decision:
+            self._last_decision = (problem.picture_id, a.reason)
+            self._event("decision", picture_id=problem.picture_id, **figures)
         # the flown mission is unsafe and this candidate did not replace it: plan again at
         # once rather than a cycle later (at x1 a cycle is 140 m of flight towards the threat)
         self._unsafe_unanswered = unsafe_unanswered(a, self.config.decision)

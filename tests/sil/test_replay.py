@@ -75,10 +75,11 @@ def test_replay_paper_scenario_is_safe(paper_replay):
 
 def test_each_popup_is_answered(paper_replay):
     """Every pop-up gets a replan, and then either an accepted upload before the next one, or
-    the daemon's first decision for the new picture kept the flown mission because the route
-    it could offer was riskier (above the unsafe level while the flown mission is not, or
-    cheaper at a higher peak), or no safer by min_peak_gain and worse or no different
-    otherwise (daemon/decision.py)."""
+    the daemon's last decision before it kept the flown mission because the route it could
+    offer was riskier (above the unsafe level while the flown mission is not, or cheaper at
+    a higher peak), or no safer by min_peak_gain and worse or no different otherwise
+    (daemon/decision.py). (The first decision may have wanted an upload that the closed swap
+    window postponed, the flown mission then judged safe again a cycle later.)"""
     d = paper_replay[0].to_dict()
     keep = {"candidate_not_better_enough", "candidate_not_safer", "candidate_riskier",
             "candidate_unsafe"}
@@ -87,7 +88,9 @@ def test_each_popup_is_answered(paper_replay):
         first = pop["first_decision"]
         assert first is not None and first["t_vehicle_s"] >= pop["trigger_s"], pop
         if pop["uploads_before_next"] == 0:
-            assert first["decision"] in keep, pop
+            last = pop["last_decision"]
+            assert last["t_vehicle_s"] >= first["t_vehicle_s"], pop
+            assert last["decision"] in keep, pop
         assert 0.0 <= pop["peak_p_net_before_next"] <= 1.0, pop  # (the target: the next test)
 
 
