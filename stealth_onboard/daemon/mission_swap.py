@@ -184,8 +184,9 @@ def first_ahead(waypoints_km, here_km, course_rad: float) -> int:
 
 def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq,
                  timeouts: MissionTimeouts | None = None, verify: bool = True,
-                 skip_seq0: bool = False) -> None:
-    """Upload ``mission``, set the current item to ``first_new_seq``, confirm, verify.
+                 skip_seq0: bool = False) -> int:
+    """Upload ``mission``, set the current item to ``first_new_seq``, confirm, verify; the
+    seq set current.
 
     ``first_new_seq``: a seq, or a function giving it, called once the upload is accepted
     (the vehicle has moved on meanwhile: :func:`first_ahead`). ``skip_seq0``: do not compare
@@ -202,7 +203,7 @@ def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq,
     except MissionError as exc:
         raise SwapError("set_current", str(exc)) from exc
     if not verify:
-        return
+        return first_new_seq
     try:
         got = client.download(timeouts=timeouts)
     except MissionError as exc:
@@ -213,3 +214,4 @@ def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq,
     for a, b in zip(got[start:], mission.items[start:], strict=True):
         if not _same(a, b):
             raise SwapError("verify", f"item {b.seq} on the vehicle differs from the one sent")
+    return first_new_seq

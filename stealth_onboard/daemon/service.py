@@ -702,18 +702,16 @@ class Daemon:
                             here_km=here)
         t0 = self.clock()
 
-        chosen = [new.first_seq]
-
         def first_seq() -> int:  # once the upload is accepted: the vehicle has flown on
             now_km = self.vehicle.predicted_km(self.origin, self.clock(), 0.0,
                                                self.config.limits.speed_m_s)
-            chosen[0] = new.first_seq + first_ahead(new.waypoints_km, now_km,
-                                                    self.vehicle.course_rad())
-            return chosen[0]
+            return new.first_seq + first_ahead(new.waypoints_km, now_km,
+                                               self.vehicle.course_rad())
 
         try:
-            swap_mission(self._mission_client(), new, first_seq,
-                         self.options.mission_timeouts, skip_seq0=self._home_first)
+            current_seq = swap_mission(self._mission_client(), new, first_seq,
+                                       self.options.mission_timeouts,
+                                       skip_seq0=self._home_first)
         except SwapError as exc:
             self.counters.uploads_failed += 1
             self.mission_dirty = True
@@ -724,7 +722,7 @@ class Daemon:
             return False
         self.mission = new
         self.mission_dirty = False
-        self.vehicle.mission_seq = chosen[0]
+        self.vehicle.mission_seq = current_seq
         self.counters.uploads_ok += 1
         log.info("event=upload_ok reason=%s waypoints=%d seconds=%.3f", reason,
                  len(new.waypoints_km), self.clock() - t0)
