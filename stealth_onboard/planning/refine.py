@@ -140,29 +140,35 @@ class _Route:
         per_km = math.ceil(self.params.samples_per_km)
         return np.maximum(3, per_km * np.ceil(length - 1e-9)).astype(int)
 
+    @staticmethod
+    def _per_count(n, price, fields):
+        """``fields`` of ``price(mask, k)`` for every edge, in one vectorised call per sample
+        count ``k`` of ``n`` (the edges in ``mask``)."""
+        out = [np.empty(len(n)) for _ in fields]
+        for k in np.unique(n):
+            m = n == k
+            e = price(m, int(k))
+            for o, f in zip(out, fields, strict=True):
+                o[m] = getattr(e, f)
+        return out
+
     def _price(self, p0, p1, c_in):
         p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
         p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
         c_in = np.asarray(c_in, dtype=float).reshape(-1)
-        n = self._samples(p0, p1)
-        cost, peak = np.empty(len(n)), np.empty(len(n))
-        for k in np.unique(n):  # one vectorised call per sample count
-            m = n == k
-            e = self.model.edges(p0[m], p1[m], c_in[m], n_samples=int(k))
-            cost[m], peak[m] = e.cost, e.p_max
-        return cost, peak
+        return self._per_count(
+            self._samples(p0, p1),
+            lambda m, k: self.model.edges(p0[m], p1[m], c_in[m], n_samples=k),
+            ("cost", "p_max"))
 
     def _price_start(self, ends):
         """(cost, p_max, arrival course) of start edges from the start state to ``ends``."""
         ends = np.asarray(ends, dtype=float).reshape(-1, 3)
-        n = self._samples(np.broadcast_to(self.wp[0], ends.shape), ends)
-        cost, peak, course = np.empty(len(n)), np.empty(len(n)), np.empty(len(n))
-        for k in np.unique(n):
-            m = n == k
-            e = self.model.start_edges(self.wp[0], self.problem.start_course_rad, ends[m],
-                                       n_samples=int(k))
-            cost[m], peak[m], course[m] = e.cost, e.p_max, e.course_out
-        return cost, peak, course
+        return self._per_count(
+            self._samples(np.broadcast_to(self.wp[0], ends.shape), ends),
+            lambda m, k: self.model.start_edges(self.wp[0], self.problem.start_course_rad,
+                                                ends[m], n_samples=k),
+            ("cost", "p_max", "course_out"))
 
     def _price_all(self):
         wp = self.wp
