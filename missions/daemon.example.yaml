@@ -66,6 +66,7 @@ decision:
   on_route_km: 0.3                   # judge the flown mission from the vehicle's foot point on its leg
   adopt_new_picture: true            # a new threat picture: fly its route if no worse
   peak_weight: 20                    # ... "no worse" by cost + 20 x peak P_net
+  answer_new_threats: true           # a pop-up off the route: upload the route chosen for it once
   settle_s: 20                       # after a swap, judge it by its accepted figures until joined
 
 logs:

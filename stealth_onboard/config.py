@@ -199,6 +199,8 @@ class DecisionConfig:
     #                         mission is judged by the figures it was accepted with
     unsafe_min_gain: float = 0.02  # an unsafe mission is replaced by a candidate this much
     #                                lower in peak P_net (a smaller gain is noise, not safety)
+    answer_new_threats: bool = True  # new radars (a pop-up) while the flown mission is safe
+    #                                  and kept: upload the route chosen for them once
 
 
 @dataclass(frozen=True, slots=True)
@@ -444,7 +446,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
                          f.boolean("adopt_new_picture", True),
                          f.number("peak_weight", 20.0, min=0.0),
                          f.number("settle_s", 20.0, min=0.0, max=600.0),
-                         f.number("unsafe_min_gain", 0.02, min=0.0, max=1.0))
+                         f.number("unsafe_min_gain", 0.02, min=0.0, max=1.0),
+                         f.boolean("answer_new_threats", True))
     f.reject_unknown()
     return cfg
 

@@ -22,7 +22,16 @@ and there is a reason:
    worse**: its peak no higher, and cost + ``peak_weight`` x peak (the trade-off the route
    refinement optimises, planning/refine.py) no higher, and it differs from the flown mission
    by more than ``on_route_km`` somewhere: the vehicle then flies the route planned with
-   everything now known, once per picture.
+   everything now known, once per picture;
+4. or, with ``answer_new_threats``, the picture holds radars the flown mission was not chosen
+   with (a pop-up) and none of the rules above uploads while the flown mission is safe: the
+   vehicle is sent the route chosen for the new radars -- the candidate when it is no worse
+   (as for ``adopt_new_picture``, however close to the flown route), else the flown route
+   itself, from the vehicle on (``Assessment.route_km``; it must pass the checks of 2). Every
+   pop-up is so answered by an upload (the issue's must-show), at most once per new radar
+   set; the vehicle flies no worse for it, and the mission on it, the ground station's view
+   and the records say that the radar was taken into account. An unsafe flown mission is
+   not re-sent: the daemon goes on planning until a candidate beats it (rule 3).
 
 Safety comes first because the peak P_net is what decides detection (P_h), and because the
 margin below the unsafe level is what absorbs the radars nobody has reported yet: a route kept
@@ -54,7 +63,7 @@ along each leg at the attitude flown there (the cost model's turn-then-level leg
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from enum import Enum
 from typing import NamedTuple
 
@@ -80,6 +89,8 @@ class Reason(Enum):
     CLEARLY_SAFER = "clearly_safer"
     CLEARLY_BETTER = "clearly_better"
     NEW_PICTURE = "new_picture"
+    NEW_THREATS = "new_threats"  # the candidate, as the answer to new radars
+    NEW_THREATS_FLOWN = "new_threats_flown"  # the flown route again, as that answer
     # keep the flown mission
     NOT_COMPLETE = "candidate_not_complete"
     BAD_ROUTE = "candidate_bad_route"  # too short, not finite, not from the vehicle
@@ -102,6 +113,17 @@ class Assessment:
     candidate_peak_p_net: float = math.nan
     current_cost: float = math.nan
     candidate_cost: float = math.nan
+    # what to upload when it is not the candidate: the flown route from the vehicle on
+    route_km: np.ndarray | None = field(default=None, compare=False)
+
+    @property
+    def uploaded_peak_p_net(self) -> float:
+        """The peak P_net of what is uploaded (the candidate's, or the flown route's)."""
+        return self.candidate_peak_p_net if self.route_km is None else self.current_peak_p_net
+
+    @property
+    def uploaded_cost(self) -> float:
+        return self.candidate_cost if self.route_km is None else self.current_cost
 
 
 _ON_LEG_DEG = 10.0  # the vehicle's course within this of the leg's: it is flying that leg
@@ -184,12 +206,13 @@ def _from_vehicle(problem: PlanningProblem, waypoints_km, leg_start_km=None,
 
 def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
            config: DecisionConfig | None = None, samples_per_km: float = 10.0,
-           leg_start_km=None, new_picture: bool = False,
+           leg_start_km=None, new_picture: bool = False, new_threats: bool = False,
            settling: Accepted | None = None) -> Assessment:
     """The full decision (see the module docstring). ``current_mission_km``: the flown
     mission's remaining waypoints (N, 3) km, None or empty when nothing is flown;
     ``leg_start_km``: where the leg to its first one begins (None: unknown);
     ``new_picture``: the flown mission was not chosen for this threat picture;
+    ``new_threats``: nor with all of its radars (rule 4);
     ``problem``: the problem of the current picture the candidate was planned for;
     ``settling``: the flown mission was uploaded moments ago for this picture, with these
     figures, and the vehicle may still be turning onto it: when it is not yet on one of its
@@ -239,6 +262,45 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
         return Assessment(False, Reason.NOT_BETTER_ENOUGH,
                           "settling: the vehicle is still turning onto the mission uploaded "
                           "for this picture", **figures)
+    a = _compare(wp, cur, figures, new_picture, cfg)
+    if a.upload or not (new_threats and cfg.answer_new_threats) or a.reason not in _ANSWERABLE:
+        return a
+    return _answer_new_threats(a, current, problem, cfg)
+
+
+_ANSWERABLE = (Reason.CANDIDATE_UNSAFE, Reason.NOT_BETTER_ENOUGH, Reason.RISKIER)
+
+
+def _no_worse(a: Assessment, peak_weight: float) -> bool:
+    """No higher peak, and no higher cost + ``peak_weight`` x peak, than the flown mission."""
+    return (a.candidate_peak_p_net <= a.current_peak_p_net
+            and a.candidate_cost + peak_weight * a.candidate_peak_p_net
+            <= a.current_cost + peak_weight * a.current_peak_p_net)
+
+
+def _answer_new_threats(a: Assessment, current, problem: PlanningProblem,
+                        cfg: DecisionConfig) -> Assessment:
+    """Rule 4: the answer to radars the flown mission was not chosen with, when rules 1-3
+    kept it (``a``) while it is safe: the candidate when no worse, else the flown route from
+    the vehicle on, if it passes the checks from here (else ``a``: kept)."""
+    if a.reason is not Reason.CANDIDATE_UNSAFE and _no_worse(a, cfg.peak_weight):
+        return replace(a, upload=True, reason=Reason.NEW_THREATS,
+                       detail=f"planned with new radars, no worse (peak "
+                              f"{a.candidate_peak_p_net:.3f} vs {a.current_peak_p_net:.3f})")
+    route = _from_vehicle(problem, current).route
+    if len(route) < 2 or check_route(route, problem.limits, problem.region,
+                                     start_course_rad=problem.start_course_rad):
+        return a
+    return replace(a, upload=True, reason=Reason.NEW_THREATS_FLOWN, route_km=route,
+                   detail=f"flown route kept for new radars ({a.reason.value}: peak "
+                          f"{a.candidate_peak_p_net:.3f} vs flown {a.current_peak_p_net:.3f})")
+
+
+def _compare(wp, cur, figures: dict, new_picture: bool, cfg: DecisionConfig) -> Assessment:
+    """Rules 3 below the unsafe level: the candidate ``wp`` against the flown route ``cur``
+    (both valid, the flown mission safe), by their ``figures``."""
+    cand_peak, cur_peak = figures["candidate_peak_p_net"], figures["current_peak_p_net"]
+    cand_cost, cur_cost = figures["candidate_cost"], figures["current_cost"]
     if cand_peak > cfg.unsafe_p_net:
         return Assessment(False, Reason.CANDIDATE_UNSAFE,
                           f"candidate peak P_net {cand_peak:.3f} > {cfg.unsafe_p_net:g}",
@@ -248,16 +310,15 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
                           f"peak P_net {cand_peak:.3f} < flown {cur_peak:.3f} by at least "
                           f"{cfg.min_peak_gain:g}", **figures)
     if cand_cost >= cur_cost * (1.0 - cfg.min_improvement):
-        w = cfg.peak_weight
-        if (new_picture and cfg.adopt_new_picture and cand_peak <= cur_peak
-                and cand_cost + w * cand_peak <= cur_cost + w * cur_peak
-                and route_deviation_km(wp, cur) > cfg.on_route_km):
-            return Assessment(True, Reason.NEW_PICTURE,
-                              f"planned with the new picture, no worse (peak {cand_peak:.3f} "
-                              f"vs {cur_peak:.3f}, cost {cand_cost:.3f} vs {cur_cost:.3f})",
-                              **figures)
-        return Assessment(False, Reason.NOT_BETTER_ENOUGH,
+        keep = Assessment(False, Reason.NOT_BETTER_ENOUGH,
                           f"cost {cand_cost:.3f} vs flown {cur_cost:.3f}", **figures)
+        if (new_picture and cfg.adopt_new_picture and _no_worse(keep, cfg.peak_weight)
+                and route_deviation_km(wp, cur) > cfg.on_route_km):
+            return replace(keep, upload=True, reason=Reason.NEW_PICTURE,
+                           detail=f"planned with the new picture, no worse (peak "
+                                  f"{cand_peak:.3f} vs {cur_peak:.3f}, cost {cand_cost:.3f} "
+                                  f"vs {cur_cost:.3f})")
+        return keep
     if cand_peak > cur_peak:
         return Assessment(False, Reason.RISKIER,
                           f"cheaper but peak P_net {cand_peak:.3f} > flown {cur_peak:.3f}",
@@ -284,11 +345,13 @@ def should_upload(current_mission_km, candidate: PlanResult, problem: PlanningPr
 
 @dataclass(frozen=True)
 class Accepted:
-    """The flown mission as it was accepted: for which picture, with what peak and cost."""
+    """The flown mission as it was accepted: for which picture, with what peak and cost, and
+    with which radars (rule 4 answers radars not among them)."""
 
     picture_id: int
     peak_p_net: float
     cost: float
+    radar_ids: frozenset[str] = frozenset()
 
 
 def held(a: Assessment, accepted: Accepted | None, picture_id: int,

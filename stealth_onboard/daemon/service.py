@@ -155,6 +155,9 @@ class Daemon:
         self._anchor: tuple[np.ndarray, float, int] | None = None
         # the picture the flown mission was chosen for, and its peak P_Net and cost then
         self._accepted: Accepted | None = None
+        # the radars known at the start (the threats file): the mission found on the vehicle
+        # is taken to be chosen with them, so only later ones count as new (decision rule 4)
+        self._start_radar_ids: frozenset[str] = frozenset()
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -192,6 +195,7 @@ class Daemon:
             self.origin = self._home_origin()
         self.store = ThreatStore(self.origin, cfg.reports,
                                  tuple(cfg.known_threats) + tuple(self.options.threats))
+        self._start_radar_ids = frozenset(self.store.snapshot().ids)
         self._request_streams()
         self._check_bank_limit()
         self._load_vehicle_mission()
@@ -622,13 +626,17 @@ class Daemon:
                       _km(current) if current is not None else "-", _km(result.waypoints_km))
         leg_start = None if current is None else self._leg_start()
         new_picture = self._accepted is None or self._accepted.picture_id != problem.picture_id
+        radar_ids = frozenset(site.id for site in problem.net.sites)
+        known = (self._start_radar_ids if self._accepted is None
+                 else self._accepted.radar_ids)
         settling = None
         if (not new_picture and self._swapped_s is not None
                 and (now - self._swapped_s) * self.vehicle.time_scale
                 < self.config.decision.settle_s):
             settling = self._accepted
         a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start,
-                   new_picture=new_picture, settling=settling)
+                   new_picture=new_picture, new_threats=bool(radar_ids - known),
+                   settling=settling)
         log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f "
                  "start_km=%s course_deg=%.1f seq=%s current_next=%s candidate_next=%s",
                  a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net,
@@ -667,10 +675,11 @@ class Daemon:
         if not self._swap_window_open():
             self.counters.uploads_postponed += 1
             return
-        if self._swap(result.waypoints_km, a.reason.value):
+        route = result.waypoints_km if a.route_km is None else a.route_km
+        if self._swap(route, a.reason.value):
             self._unsafe_unanswered = False
-            self._accepted = Accepted(problem.picture_id, float(a.candidate_peak_p_net),
-                                      float(a.candidate_cost))
+            self._accepted = Accepted(problem.picture_id, float(a.uploaded_peak_p_net),
+                                      float(a.uploaded_cost), radar_ids)
             self._swapped_s = self.clock()
 
     def _swap_window_open(self) -> bool:

@@ -153,6 +153,7 @@ BAD = [
     ("decision.peak_weight", -1, "decision.peak_weight"),
     ("decision.settle_s", -1, "decision.settle_s"),
     ("decision.unsafe_min_gain", 1.5, "decision.unsafe_min_gain"),
+    ("decision.answer_new_threats", "sometimes", "decision.answer_new_threats"),
     ("statustext.min_interval_s", 0, "statustext.min_interval_s"),
     ("statustext.repeat_interval_s", 0.5, "statustext.repeat_interval_s"),
     ("logs.tlog", "no/such/folder/x.tlog", "logs.tlog"),

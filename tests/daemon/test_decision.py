@@ -294,6 +294,41 @@ def test_new_picture_adopts_a_no_worse_different_route_once():
         assert (a.upload, a.reason is Reason.NEW_PICTURE) == (upload, upload)
 
 
+def test_new_radars_are_answered_once_by_the_candidate_or_the_flown_route():
+    """Rule 4: new radars while the flown mission is safe and rules 1-3 keep it."""
+    p = problem(radars=())
+    cfg = DecisionConfig(min_improvement=0.99)
+    # the same route, planned with the new radars: kept by rule 3, uploaded by rule 4
+    assert assess(DETOUR, cand(p, DETOUR), p, cfg, new_picture=True).upload is False
+    a = assess(DETOUR, cand(p, DETOUR), p, cfg, new_picture=True, new_threats=True)
+    assert (a.upload, a.reason, a.route_km) == (True, Reason.NEW_THREATS, None)
+    assert a.uploaded_peak_p_net == a.candidate_peak_p_net
+    # a riskier candidate: the flown route is re-sent from the vehicle on, with its figures
+    risky = problem((RadarSite("R", 10.0, 13.0, 0.0, 1.5, 1.0 / 1500.0**4),))
+    for flown in (DETOUR, DETOUR[1:]):
+        a = assess(flown, cand(risky, DIRECT), risky, cfg, new_picture=True,
+                   new_threats=True)
+        assert (a.upload, a.reason) == (True, Reason.NEW_THREATS_FLOWN), a
+        np.testing.assert_allclose(a.route_km, DETOUR)
+        assert a.candidate_peak_p_net > a.current_peak_p_net
+        assert (a.uploaded_peak_p_net, a.uploaded_cost) == (a.current_peak_p_net,
+                                                            a.current_cost)
+    # switched off: kept
+    off = dataclasses.replace(cfg, answer_new_threats=False)
+    assert assess(DETOUR, cand(risky, DIRECT), risky, off, new_picture=True,
+                  new_threats=True).upload is False
+    # an unsafe flown mission is never re-sent (rule 3 goes on looking for a safer route)
+    a = assess(DIRECT, cand(problem(), DIRECT), problem(), cfg, new_picture=True,
+               new_threats=True)
+    assert (a.upload, a.reason) == (False, Reason.NOT_SAFER)
+    # nor a flown route the vehicle cannot join from where it is: its next waypoint lies
+    # 90 deg off the vehicle's course (eq. 3: 60 deg)
+    aside = [(5.3, 4.7, 2.0), *DETOUR[1:]]
+    a = assess(aside, cand(risky, DIRECT), risky, cfg, new_picture=True, new_threats=True)
+    assert a.upload is False and a.route_km is None, a
+    assert a.candidate_peak_p_net > a.current_peak_p_net  # (so the flown route was tried)
+
+
 def test_prediction_past_the_current_waypoint_is_judged_on_the_next_leg():
     p = problem()
     # DETOUR's first leg ends at (15, 5); predicted 1 km past it on the next leg (45 deg)

@@ -205,6 +205,48 @@ def test_a_search_answered_with_a_refined_route_is_resumed_all_the_same(tmp_path
         assert len(set(inner.starts)) < len(inner.starts)  # resumed from the same start
 
 
+@pytest.mark.parametrize("answer", [True, False])
+def test_a_new_radar_off_the_route_is_answered_by_an_upload(tmp_path, free_udp_port, answer):
+    """Decision rule 4: a radar reported far from the (safe) flown route changes nothing worth
+    a swap by rules 1-3, yet with ``decision.answer_new_threats`` the vehicle is sent the route
+    chosen for it, once; switched off, the flown mission stays."""
+    from stealth_onboard.geo import enu_km_to_geodetic
+
+    port = free_udp_port()
+    cfg = config(tmp_path, port)
+    cfg = replace(cfg, decision=replace(cfg.decision, answer_new_threats=answer))
+    lat, lon, alt = enu_km_to_geodetic(24.0, 1.0, 0.0, load_scenario(SCENARIO).origin)
+    far = ThreatReport(threat_id=7, seq=1, time_observed_usec=int(time.time() * 1e6),
+                       lat_deg=lat, lon_deg=lon, alt_m=alt, c1=2.0,
+                       c2_per_m2=1.0 / 3000.0**4, kind=ThreatKind.POPUP, name="far")
+    with vehicle(port, tmp_path, speedup=2.0), daemon_thread(cfg) as d, \
+            Connection(f"udpout:127.0.0.1:{port}", source_system=201,
+                       source_component=158) as emitter:
+        wait_for(lambda: d.counters.plans_usable >= 2, 30, "the first plans")
+        assert d.store.snapshot().ids == ()  # nothing known: the straight line is the route
+        before = d.counters.uploads_ok
+        emitter.send(far)
+        wait_for(lambda: d.store.picture_id == 1, 20, "the report applied")
+
+        def answers():
+            return [e for e in d.events if e["event"] == "upload_ok" and e["picture_id"] == 1]
+
+        def decided():
+            return [e for e in d.events if e["event"] == "decision" and e["picture_id"] == 1]
+        if answer:
+            up = wait_for(answers, 30, "an upload for the new radar")
+            assert up[0]["reason"] in ("new_threats", "new_threats_flown"), up
+            wait_for(lambda: d.counters.plans_usable >= 3 + len(decided()) + 3, 30,
+                     "more cycles")
+            assert len(answers()) == 1  # once per new radar set
+        else:
+            wait_for(decided, 30, "a decision for the new picture")
+            n = d.counters.plans_usable
+            wait_for(lambda: d.counters.plans_usable >= n + 3, 30, "three more decisions")
+            assert answers() == [] and d.counters.uploads_ok == before
+            assert decided()[-1]["decision"] == "candidate_not_better_enough"
+
+
 def test_heartbeat_lost_holds_then_resumes(tmp_path, free_udp_port):
     port = free_udp_port()
     cfg = config(tmp_path, port)
