@@ -381,6 +381,7 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
             "replans_after": len(replans), "uploads_after": len(after),
             "first_upload_s": after[0]["t_vehicle_s"] if after else None,
             "uploads_before_next": len(own),
+            "upload_reasons": [e.get("reason") for e in own],
             "peak_p_net_before_next": float(p_net[window].max()) if window.any() else None,
             "first_decision": _decision(first), "last_decision": _decision(last)})
     cyc = summary.get("cycle_ms", {"p50": None, "p99": None, "max": None})

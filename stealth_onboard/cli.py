@@ -213,8 +213,9 @@ def cmd_replay(args) -> int:
               f"{fmt(c['p99'])} max {fmt(c['max'])} (budget {d['budget_ms']:.0f}), "
               f"{d['over_budget_cycles']} over budget")
         for pop in d["popups"]:
+            why = ", ".join(pop["upload_reasons"]) or "none"
             print(f"  pop-up {pop['id']}: on at {pop['trigger_s']} s, "
-                  f"{pop['uploads_after']} upload(s) after it")
+                  f"{pop['uploads_after']} upload(s) after it ({why} before the next)")
         print(f"  violations: {len(d['violations'])}")
         for v in d["violations"][:10]:
             print(f"    - {v['message']}")

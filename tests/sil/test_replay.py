@@ -74,23 +74,17 @@ def test_replay_paper_scenario_is_safe(paper_replay):
 
 
 def test_each_popup_is_answered(paper_replay):
-    """Every pop-up gets a replan, and then either an accepted upload before the next one, or
-    the daemon's last decision before it kept the flown mission because the route it could
-    offer was riskier (above the unsafe level while the flown mission is not, or cheaper at
-    a higher peak), or no safer by min_peak_gain and worse or no different otherwise
-    (daemon/decision.py). (The first decision may have wanted an upload that the closed swap
-    window postponed, the flown mission then judged safe again a cycle later.)"""
+    """Every pop-up gets a replan and an accepted upload before the next one (the issue's
+    must-show; decision rule 4 answers a pop-up that does not threaten the flown route with
+    the route chosen for it), each upload with its reason recorded."""
     d = paper_replay[0].to_dict()
-    keep = {"candidate_not_better_enough", "candidate_not_safer", "candidate_riskier",
-            "candidate_unsafe"}
     for pop in d["popups"]:
         assert pop["replans_after"] >= 1, pop
         first = pop["first_decision"]
         assert first is not None and first["t_vehicle_s"] >= pop["trigger_s"], pop
-        if pop["uploads_before_next"] == 0:
-            last = pop["last_decision"]
-            assert last["t_vehicle_s"] >= first["t_vehicle_s"], pop
-            assert last["decision"] in keep, pop
+        assert pop["uploads_before_next"] >= 1, pop
+        assert len(pop["upload_reasons"]) == pop["uploads_before_next"], pop
+        assert all(isinstance(r, str) and r for r in pop["upload_reasons"]), pop
         assert 0.0 <= pop["peak_p_net_before_next"] <= 1.0, pop  # (the target: the next test)
 
 
