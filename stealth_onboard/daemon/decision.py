@@ -297,7 +297,7 @@ def _answer_new_threats(a: Assessment, current, problem: PlanningProblem,
 
 
 def _compare(wp, cur, figures: dict, new_picture: bool, cfg: DecisionConfig) -> Assessment:
-    """Rules 3 below the unsafe level: the candidate ``wp`` against the flown route ``cur``
+    """Rule 3 below the unsafe level: the candidate ``wp`` against the flown route ``cur``
     (both valid, the flown mission safe), by their ``figures``."""
     cand_peak, cur_peak = figures["candidate_peak_p_net"], figures["current_peak_p_net"]
     cand_cost, cur_cost = figures["candidate_cost"], figures["current_cost"]
