@@ -345,16 +345,24 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
 
 def reanchor(route_km, start_km, max_offset_km: float = 0.5) -> np.ndarray | None:
     """What is left of ``route_km`` seen from ``start_km``: the start, then the waypoints
-    after the foot point of ``start_km`` on the route's nearest leg. None when the start is
-    more than ``max_offset_km`` from the route (horizontally) or nothing is left."""
+    after the foot point of ``start_km`` on the leg it is on. None when the start is more
+    than ``max_offset_km`` from the route (horizontally) or nothing is left.
+
+    The leg it is on is the first within ``max_offset_km`` whose foot point is short of the
+    leg's end, else the nearest: the routes re-anchored here began a cycle or so behind the
+    start, so the start is on one of their first legs. The nearest leg alone is wrong on a
+    route that comes back past its start (a later leg 0.2 km away beat the first one at
+    0.25 km, and what was left skipped the loop); the first one alone is wrong just past a
+    corner (it ends within reach, and what was left went back to the corner)."""
     wp = np.asarray(route_km, dtype=float).reshape(-1, 3)
     here = np.asarray(start_km, dtype=float).reshape(3)
     if len(wp) < 2:
         return None
-    off = feet_on_segments(here[None, :], wp)[2][0]
-    i = int(np.argmin(off))
-    if off[i] > max_offset_km:
+    u, _, off = (v[0] for v in feet_on_segments(here[None, :], wp))
+    if off.min() > max_offset_km:
         return None
+    on = np.flatnonzero((off <= max_offset_km) & (u < 1.0))
+    i = int(on[0]) if len(on) else int(np.argmin(off))
     rest = wp[i + 1:]
     if len(rest) and np.linalg.norm(rest[0] - here) < 1e-6:
         rest = rest[1:]

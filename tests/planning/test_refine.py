@@ -248,6 +248,18 @@ def test_reanchor_keeps_what_is_ahead_of_the_start():
     assert reanchor(route[:1], (0.0, 0.0, 1.0)) is None
 
 
+def test_reanchor_on_a_route_that_comes_back_past_its_start():
+    # out east and back west 0.25 km north of the start: at (1, 0.15) the way back is
+    # nearer (0.10 km) than the first leg (0.15 km), but the first leg is the one being flown
+    loop = np.array([[0, 0, 1], [5, 0, 1], [5, 0.25, 1], [0.5, 0.25, 1], [0.5, 5, 1]], float)
+    out = reanchor(loop, (1.0, 0.15, 1.0))
+    np.testing.assert_allclose(out, [[1.0, 0.15, 1.0], *loop[1:]])
+    # just past a corner: the leg it is on, not the first one whose end is within reach
+    route = np.array([[0, 0, 1], [4, 0, 1], [8, 3, 1], [12, 3, 1]], float)
+    np.testing.assert_allclose(reanchor(route, (4.3, 0.2, 1.0)),
+                               [[4.3, 0.2, 1.0], [8, 3, 1], [12, 3, 1]])
+
+
 def test_warm_start_carries_the_refined_route_to_the_next_call(scen1):
     from dataclasses import replace as dc_replace
 
