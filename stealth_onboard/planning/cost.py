@@ -257,7 +257,10 @@ class CostModel:
 def route_cost(problem, waypoints_km) -> float:
     """eq. 18 summed over a waypoint route as it is flown from the problem's start state: the
     first step with the start turn (:meth:`CostModel.start_edges`), each later one with the
-    turn at its first waypoint from the course the vehicle arrives there on."""
+    turn at its first waypoint from the course the vehicle arrives there on, each sampled
+    ``samples_per_km`` over its own length. The edges' default, over l_ref, gave every leg 9
+    samples: on a 22.6 km leg across scenario 2 they found a peak of 0.53 where the leg
+    reaches 0.83, and priced it at 439 instead of 1345."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     if len(wp) < 2:
         return 0.0
@@ -266,8 +269,10 @@ def route_cost(problem, waypoints_km) -> float:
     total = float(first.cost[0])
     course_in = float(first.course_out[0])
     for i in range(1, len(wp) - 1):  # one edge at a time: each with its own sample count
-        total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], [course_in]).cost[0])
         d = wp[i + 1] - wp[i]
+        n = model.samples_for(math.hypot(d[0], d[1]))
+        total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], [course_in],
+                                   n_samples=n).cost[0])
         course_in = math.atan2(d[1], d[0])
     return total
 
