@@ -67,6 +67,7 @@ decision:
   adopt_new_picture: true            # a new threat picture: fly its route if no worse
   peak_weight: 20                    # ... "no worse" by cost + 20 x peak P_net
   answer_new_threats: true           # a pop-up off the route: upload the route chosen for it once
+  wait_for_search: true              # an unsafe answer to an unfinished search waits one call
   settle_s: 20                       # after a swap, judge it by its accepted figures until joined
 
 logs:

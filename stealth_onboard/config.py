@@ -201,6 +201,8 @@ class DecisionConfig:
     #                                lower in peak P_net (a smaller gain is noise, not safety)
     answer_new_threats: bool = True  # new radars (a pop-up) while the flown mission is safe
     #                                  and kept: upload the route chosen for them once
+    wait_for_search: bool = True  # an unsafe candidate answering a search still under way
+    #                               waits for the next answer, once per picture
 
 
 @dataclass(frozen=True, slots=True)
@@ -447,7 +449,8 @@ def _read_decision(f: Fields) -> DecisionConfig:
                          f.number("peak_weight", 20.0, min=0.0),
                          f.number("settle_s", 20.0, min=0.0, max=600.0),
                          f.number("unsafe_min_gain", 0.02, min=0.0, max=1.0),
-                         f.boolean("answer_new_threats", True))
+                         f.boolean("answer_new_threats", True),
+                         f.boolean("wait_for_search", True))
     f.reject_unknown()
     return cfg
 

@@ -40,6 +40,13 @@ at 0.35 because it is "safe enough" is one pop-up away from detection, one at 0.
 Hysteresis (:func:`held`): a swap for the picture the flown mission was itself chosen for must
 also beat the figures it was accepted with.
 
+Waiting for the search (:func:`waits_for_search`): a candidate that is itself unsafe and
+answers a search still under way (``PlanResult.interim``) is not uploaded the first time in a
+picture; the daemon plans again at once and takes the next answer. In a replay of scenario 2
+the interim answer to T7, 0.88 (the flown route refined, the search unfinished in its 140 ms),
+turned the vehicle east; the search, resumed, found 0.345 a call later from the same state,
+by then behind the vehicle's turn, and the flight met 0.60.
+
 Settling: for ``settle_s`` vehicle seconds after a swap, while the vehicle has not yet
 joined one of the new mission's legs (it is turning onto the route from where the upload
 found it), the mission is judged by the figures it was accepted with, and only for safety
@@ -77,7 +84,7 @@ from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 
 __all__ = ["Accepted", "Assessment", "Reason", "assess", "held", "route_deviation_km",
-           "route_peak_p_net", "should_upload", "unsafe_unanswered"]
+           "route_peak_p_net", "should_upload", "unsafe_unanswered", "waits_for_search"]
 
 _SAME_POINT_KM = 1e-3  # 1 m: the flown mission already starts at the vehicle
 
@@ -334,6 +341,16 @@ def unsafe_unanswered(a: Assessment, config: DecisionConfig | None = None) -> bo
     since every cycle flies the vehicle on along the unsafe route."""
     cfg = config or DecisionConfig()
     return (not a.upload) and a.current_peak_p_net > cfg.unsafe_p_net
+
+
+def waits_for_search(a: Assessment, candidate: PlanResult,
+                     config: DecisionConfig | None = None) -> bool:
+    """Whether an upload :func:`assess` allowed waits for the planner's next answer: the
+    candidate answers a search still under way and is unsafe itself (the caller waits once
+    per picture, see the module docstring)."""
+    cfg = config or DecisionConfig()
+    return (cfg.wait_for_search and a.upload and candidate.interim
+            and a.candidate_peak_p_net > cfg.unsafe_p_net)
 
 
 def should_upload(current_mission_km, candidate: PlanResult, problem: PlanningProblem,

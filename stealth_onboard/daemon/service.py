@@ -47,7 +47,7 @@ from ..link.messages import (
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
 from ..planning.result import PlannerStatus
-from .decision import Accepted, Reason, assess, held, unsafe_unanswered
+from .decision import Accepted, Reason, assess, held, unsafe_unanswered, waits_for_search
 from .mission_swap import (
     SwapError,
     VehicleMission,
@@ -97,6 +97,7 @@ class Counters:
     uploads_failed: int = 0
     uploads_postponed: int = 0  # the vehicle was too close to its target to swap safely
     uploads_held: int = 0  # "unsafe" but no worse than when chosen for the same picture
+    uploads_waited: int = 0  # an unsafe interim answer: the next one is waited for
     candidates_rejected: int = 0  # complete routes the decision kept out (limits, unsafe...)
     reports_accepted: int = 0
     reports_rejected: int = 0
@@ -158,6 +159,7 @@ class Daemon:
         # the radars known at the start (the threats file): the mission found on the vehicle
         # is taken to be chosen with them, so only later ones count as new (decision rule 4)
         self._start_radar_ids: frozenset[str] = frozenset()
+        self._waited_picture: int | None = None  # picture of the last interim answer waited
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -668,6 +670,13 @@ class Daemon:
             return
         if held(a, self._accepted, problem.picture_id, self.config.decision):
             self.counters.uploads_held += 1
+            return
+        if (waits_for_search(a, result, self.config.decision)
+                and self._waited_picture != problem.picture_id):
+            self._waited_picture = problem.picture_id
+            self.counters.uploads_waited += 1
+            self._unsafe_unanswered = True  # plan again at once: the search goes on
+            self._event("waited", picture_id=problem.picture_id, **figures)
             return
         # a swap not made now (window closed, or the upload failed) leaves an unsafe flown
         # mission unanswered: try again at once

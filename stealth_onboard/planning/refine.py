@@ -517,5 +517,7 @@ class RefinedPlanner:
         if not complete:
             info["inner_status"] = result.status.value
             message = f"search unfinished, the {origin} route refined"
-        return make_result(problem, self.name, PlannerStatus.EXACT, wp,
-                           dict(result.stats, refine=info), message, cost=stats.cost_after)
+        out = make_result(problem, self.name, PlannerStatus.EXACT, wp,
+                          dict(result.stats, refine=info), message, cost=stats.cost_after)
+        out.interim = not complete  # the search goes on in the next calls
+        return out

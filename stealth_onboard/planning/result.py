@@ -28,6 +28,8 @@ class PlanResult:
     phi, from east CCW) and ``pitch_rad`` are those of the leg leaving each waypoint (the last
     repeats the final leg's); ``roll_rad`` is the bank of the turn at each waypoint.
     ``stats`` holds search statistics (expansions, edges evaluated, elapsed_s, ...).
+    ``interim``: a complete route that answers for a search still under way (a planner that
+    resumes it in its next calls, planning/refine.py): a better route may follow shortly.
     """
 
     status: PlannerStatus
@@ -39,6 +41,7 @@ class PlanResult:
     cost: float
     stats: dict = field(default_factory=dict)
     message: str = ""
+    interim: bool = False
 
     @property
     def complete(self) -> bool:

@@ -154,6 +154,7 @@ BAD = [
     ("decision.settle_s", -1, "decision.settle_s"),
     ("decision.unsafe_min_gain", 1.5, "decision.unsafe_min_gain"),
     ("decision.answer_new_threats", "sometimes", "decision.answer_new_threats"),
+    ("decision.wait_for_search", 2, "decision.wait_for_search"),
     ("statustext.min_interval_s", 0, "statustext.min_interval_s"),
     ("statustext.repeat_interval_s", 0.5, "statustext.repeat_interval_s"),
     ("logs.tlog", "no/such/folder/x.tlog", "logs.tlog"),

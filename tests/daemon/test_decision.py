@@ -22,6 +22,7 @@ from stealth_onboard.daemon.decision import (
     route_peak_p_net,
     should_upload,
     unsafe_unanswered,
+    waits_for_search,
 )
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits
@@ -327,6 +328,24 @@ def test_new_radars_are_answered_once_by_the_candidate_or_the_flown_route():
     a = assess(aside, cand(risky, DIRECT), risky, cfg, new_picture=True, new_threats=True)
     assert a.upload is False and a.route_km is None, a
     assert a.candidate_peak_p_net > a.current_peak_p_net  # (so the flown route was tried)
+
+
+def test_an_unsafe_interim_answer_waits_for_the_search():
+    p = problem()
+    risky = [START, (8.0, 15.0, 2.0), GOAL]  # near the radar: unsafe (0.6), lower than DIRECT
+    c = cand(p, risky)
+    a = assess(DIRECT, c, p)
+    assert (a.upload, a.reason) == (True, Reason.CURRENT_UNSAFE)
+    assert a.candidate_peak_p_net > DecisionConfig().unsafe_p_net
+    assert not waits_for_search(a, c)  # a finished search's answer: uploaded
+    c.interim = True
+    assert waits_for_search(a, c)
+    assert not waits_for_search(a, c, DecisionConfig(wait_for_search=False))
+    safe = cand(p, DETOUR)
+    safe.interim = True  # a safe interim answer is taken at once
+    assert not waits_for_search(assess(DIRECT, safe, p), safe)
+    kept = dataclasses.replace(a, upload=False)
+    assert not waits_for_search(kept, c)  # nothing to wait with
 
 
 def test_prediction_past_the_current_waypoint_is_judged_on_the_next_leg():

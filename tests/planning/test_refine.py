@@ -208,6 +208,8 @@ def test_an_offered_route_competes_once_and_answers_an_unfinished_search(scen1):
     assert res.stats["refine"]["inner_status"] == PlannerStatus.APPROXIMATE.value
     assert res.stats["refine"]["start"] == "offered"
     assert "unfinished" in res.message
+    assert res.interim  # the search goes on: a better route may follow
+    assert not planner.replan(later, Deadline(0.0)).interim  # a finished search's answer
     # an offer that does not reach the goal, or is not flyable from the start, is ignored
     stuck = RefinedPlanner(_Inner(PlannerStatus.APPROXIMATE, flown[:2]))
     stuck.offer(flown[:-1])
