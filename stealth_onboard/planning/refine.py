@@ -351,9 +351,9 @@ def reanchor(route_km, start_km, max_offset_km: float = 0.5) -> np.ndarray | Non
     The leg it is on is the first within ``max_offset_km`` whose foot point is short of the
     leg's end, else the nearest: the routes re-anchored here began a cycle or so behind the
     start, so the start is on one of their first legs. The nearest leg alone is wrong on a
-    route that comes back past its start (a later leg 0.2 km away beat the first one at
-    0.25 km, and what was left skipped the loop); the first one alone is wrong just past a
-    corner (it ends within reach, and what was left went back to the corner)."""
+    route that comes back past its start (a later leg 0.10 km away beats the first one at
+    0.15 km, and what is left skips the loop); the first one alone is wrong just past a
+    corner (it ends within reach, and what is left goes back to the corner)."""
     wp = np.asarray(route_km, dtype=float).reshape(-1, 3)
     here = np.asarray(start_km, dtype=float).reshape(3)
     if len(wp) < 2:
