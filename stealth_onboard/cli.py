@@ -213,9 +213,9 @@ def cmd_replay(args) -> int:
               f"{fmt(c['p99'])} max {fmt(c['max'])} (budget {d['budget_ms']:.0f}), "
               f"{d['over_budget_cycles']} over budget")
         for pop in d["popups"]:
-            why = ", ".join(pop["upload_reasons"]) or "none"
+            why = ", ".join(pop["upload_reasons"]) or "no upload"
             print(f"  pop-up {pop['id']}: on at {pop['trigger_s']} s, "
-                  f"{pop['uploads_after']} upload(s) after it ({why} before the next)")
+                  f"{pop['uploads_after']} upload(s) after it; until the next pop-up: {why}")
         print(f"  violations: {len(d['violations'])}")
         for v in d["violations"][:10]:
             print(f"    - {v['message']}")
