@@ -16,7 +16,7 @@ Every breach is a :class:`Violation` naming the kind, where (index, position) an
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -190,15 +190,12 @@ def _start_turn_outside(arc, z_km: float, region, samples: int = 24) -> list[Vio
     a = arc.start_angle + np.linspace(0.0, arc.sweep, samples + 1)
     pts = np.column_stack([arc.center[0] + arc.radius * np.cos(a),
                            arc.center[1] + arc.radius * np.sin(a), np.full(len(a), z_km)])
-    outside = ~region.contains(pts, 1e-6)
-    if not outside.any():
+    worst = max(check_region(pts, region), key=lambda v: v.value, default=None)
+    if worst is None:
         return []
-    dist = [float(region.distance_outside(p)) for p in pts[outside]]
-    k = int(np.argmax(dist))
-    x, y, z = (float(v) for v in pts[outside][k])
-    return [Violation("region", 0, dist[k], 0.0, dist[k], x, y, z,
-                      f"the start turn passes ({x:.3f}, {y:.3f}) km, {dist[k]:.3f} km outside "
-                      f"the region {region.describe()}")]
+    return [replace(worst, index=0, message=(
+        f"the start turn passes ({worst.x_km:.3f}, {worst.y_km:.3f}) km, {worst.value:.3f} km "
+        f"outside the region {region.describe()}"))]
 
 
 def check_track(points_km, roll_rad, limits: VehicleLimits, region=None,
