@@ -32,16 +32,21 @@ def test_fast_and_detailed_chains_agree():
 
 
 def test_inactive_radars_neither_detect_nor_count():
-    net = _net(4, ConstantRcs(1.0))
+    # five radars, the inactive one on top of the point: counted, it would raise K0 from
+    # ceil(1.5 sqrt 4) = 3 to ceil(1.5 sqrt 5) = 4; detecting, it would add a sure detection
+    sites = (*_net(4, ConstantRcs(1.0)).sites,
+             RadarSite("NEAR", 12.0, 12.0, 0.0, 1.5, c2_for_r50(1.0, 15e3)))
+    net = NettedRadar(sites, ConstantRcs(1.0), scans=3)
     pt = np.array([[12.0, 12.0, 2.0]])
+    active = np.array([True, True, True, True, False])
     d = net.detail(pt, 0.0, 0.0)
-    active = np.array([True, True, True, False])
+    assert d.p_d[0, 4] > 0.99  # it would detect
+    assert d.k0[0] == 4 and net.detail(pt, 0.0, 0.0, active).k0[0] == 3
     p = net.p_net(pt, 0.0, 0.0, active)
-    # M = 3 active: K0 = ceil(1.5 sqrt 3) = 3 over the three active P_D
-    assert p[0] == pytest.approx(rank_k_bruteforce(d.p_d[0, :3], 3))
-    d4 = net.detail(pt, 0.0, 0.0, np.ones(4, bool))
-    assert d4.k0[0] == 3 and net.detail(pt, 0.0, 0.0, active).k0[0] == 3
-    assert net.p_net(pt, 0.0, 0.0, np.zeros(4, bool))[0] == 0.0
+    assert p[0] == pytest.approx(rank_k_bruteforce(d.p_d[0, :4], 3), rel=1e-12)
+    assert p[0] != pytest.approx(rank_k_bruteforce(d.p_d[0, :4], 4), rel=1e-3)
+    assert p[0] != pytest.approx(rank_k_bruteforce(d.p_d[0], 3), rel=1e-3)
+    assert net.p_net(pt, 0.0, 0.0, np.zeros(5, bool))[0] == 0.0
 
 
 def test_heading_change_and_pitch_violations_are_located():
