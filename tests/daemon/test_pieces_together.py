@@ -91,26 +91,27 @@ def test_no_goal_is_a_state(tmp_path):
 
 
 def test_with_the_registry_planner_on_scenario1():
-    """Smoke test with the real planner (another engineer's; skipped if it is not there)."""
+    """The real planner through the worker: a flyable route to the goal, judged uploadable."""
+    from stealth_onboard.physics.limits import check_route
     from stealth_onboard.planning.registry import make_planner
     from stealth_onboard.scenario import load_scenario
 
-    try:
-        planner = make_planner("improved-astar")
-    except ImportError as exc:  # still in progress
-        pytest.skip(f"improved-astar not importable: {exc}")
+    planner = make_planner("improved-astar")
     cfg = load_config(EXAMPLE)
     scenario = load_scenario(EXAMPLE.parent / "scenario1.yaml")
     store = ThreatStore(cfg.origin, cfg.reports, [t for t in scenario.threats if not t.popup])
     pic = store.snapshot()
     p = problem_for(cfg, pic, START, math.pi / 4)
-    with PlannerWorker(planner, cfg.cycle.budget_s) as worker:
-        for cycle in range(3):
-            worker.submit(PlanRequest.of(p, cycle=cycle))
-            out = worker.wait(10.0)
-            assert out is not None and not out.error, out.error
-            verdict = judge(out, store.picture_id, time.monotonic(), 10.0)
-            assert verdict in (Verdict.USABLE, Verdict.APPROXIMATE)
-            if verdict is Verdict.USABLE:
-                a = assess(None, out.result, p, cfg.decision)
-                assert a.reason in (Reason.NO_CURRENT_MISSION, Reason.LIMITS), a.detail
+    # a budget no machine misses, so the verdict does not hang on the machine's load
+    with PlannerWorker(planner, 30.0) as worker:
+        worker.submit(PlanRequest.of(p, cycle=0))
+        out = worker.wait(120.0)
+    assert out is not None and not out.error, out.error
+    assert judge(out, store.picture_id, out.request_s, 10.0) is Verdict.USABLE
+    wp = out.result.waypoints_km
+    np.testing.assert_allclose(wp[0], p.start_km)
+    np.testing.assert_allclose(wp[-1], p.goal_km, atol=1e-9)
+    assert check_route(wp, p.limits, start_course_rad=p.start_course_rad,
+                       region=p.region) == []
+    a = assess(None, out.result, p, cfg.decision)
+    assert a.reason is Reason.NO_CURRENT_MISSION, a.detail
