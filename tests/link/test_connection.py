@@ -202,27 +202,53 @@ def test_heartbeat_sender_period(pair):
     assert [b.system_status for b in beats] == [4, 4, 4, 5]
 
 
-def test_heartbeat_sender_is_safe_from_two_threads(pair):
+def _tlog_seqs(path) -> list[int]:
+    """The MAVLink sequence byte of every frame of a tlog (8-byte time, then the frame)."""
+    data, seqs, i = path.read_bytes(), [], 0
+    while i < len(data):
+        frame = data[i + 8:]
+        assert frame[0] == 0xFD, "a MAVLink 2 frame after each time stamp"
+        seqs.append(frame[4])
+        i += 8 + 12 + frame[1] + (13 if frame[2] & 1 else 0)
+    return seqs
+
+
+def test_send_is_safe_from_two_threads(tmp_path, free_udp_port):
+    """Two threads sending at once (the link thread's HEARTBEAT and the cycle's uploads):
+    every frame goes out whole, with its own sequence number, logged in the order sent."""
+    import sys
     import threading
 
-    vehicle, companion, _ = pair
-
-    def spam():
-        for _ in range(200):
-            companion.send(Heartbeat())
-    threads = [threading.Thread(target=spam) for _ in range(2)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
-    got = 0
-    with pytest.raises(LinkTimeout):  # drain until quiet (UDP may drop some of a burst)
-        while True:
-            vehicle.recv(0.5)
-            got += 1
-    assert got > 0
-    assert companion.stats.sent == 400
-    assert vehicle.stats.bad_crc == vehicle.stats.bad_data == 0
+    port = free_udp_port()
+    tlog = tmp_path / "two.tlog"
+    n = 300
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as the interpreter can
+    try:
+        with Connection(f"udpin:127.0.0.1:{port}", source_system=1,
+                        source_component=1) as vehicle, \
+                Connection(f"udpout:127.0.0.1:{port}", source_system=1, source_component=191,
+                           tlog_path=tlog) as companion:
+            beat = HeartbeatSender(companion, Heartbeat(), period_s=1e-9)
+            threads = [threading.Thread(target=lambda: [beat.tick(float(k)) for k in range(n)]),
+                       threading.Thread(target=lambda: [companion.send(SAMPLES[-1])
+                                                        for _ in range(n)])]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+            got = 0
+            with pytest.raises(LinkTimeout):  # drain until quiet (UDP may drop some of a burst)
+                while True:
+                    vehicle.recv(0.5)
+                    got += 1
+            assert companion.stats.sent == 2 * n
+            assert got > 0 and vehicle.stats.bad_crc == vehicle.stats.bad_data == 0
+    finally:
+        sys.setswitchinterval(old)
+    seqs = _tlog_seqs(tlog)
+    assert len(seqs) == 2 * n
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:])), "frames out of order"
 
 
 def test_tlog_is_readable_by_pymavlink(tmp_path, free_udp_port):
