@@ -250,7 +250,41 @@ def _register_compare(sub) -> None:
     register_compare(sub)
 
 
-_EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay]
+def cmd_layouts(args) -> int:
+    from .layouts import LayoutError, generate, write_layouts
+
+    try:
+        scenarios = generate(args.family, args.count, args.seed)
+    except LayoutError as exc:
+        print(f"stealth-onboard: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        paths = write_layouts(args.out, scenarios,
+                              header=f"stealth-onboard layouts --family {args.family} "
+                              f"--count {args.count} --seed {args.seed}")
+    except OSError as exc:
+        print(f"stealth-onboard: error: --out {args.out}: {exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
+    print(f"{len(paths)} {args.family} layouts (seed {args.seed}) written to {args.out}")
+    return 0
+
+
+def _register_layouts(sub) -> None:
+    from .layouts import FAMILIES
+
+    r = sub.add_parser("layouts", help="write random threat layouts as scenario files",
+                       description="Generate scenario files of one layout family "
+                       "(docs/scenarios.md, 'Generated layouts'); the same seed gives the "
+                       "same files.")
+    r.add_argument("--family", required=True, choices=FAMILIES)
+    r.add_argument("--count", type=int, default=10, help="number of layouts (default 10)")
+    r.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
+    r.add_argument("--out", required=True, metavar="DIR", help="directory for the YAML files")
+    r.set_defaults(func=cmd_layouts)
+
+
+_EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay, _register_layouts]
 
 
 def main(argv: list[str] | None = None) -> int:
