@@ -125,12 +125,25 @@ def test_from_items_checks_home(scenario, route_km):
 
 
 def test_only_circles_go_in_the_fence(scenario, route_km, tmp_path):
+    """A circle goes in the geofence; a polygon vertex is refused, naming the item, and the
+    plan already in the file is left as it was (no partial or temporary file either)."""
     items = waypoints_to_items(route_km, scenario.origin)
-    polygon_vertex = MissionItem(seq=0, command=5001, frame=0, param1=3.0,
-                                 mission_type=MISSION_TYPE_FENCE)
-    with pytest.raises(ValueError, match="circle"):
-        format_plan(QgcPlan.from_items(items, fence=(polygon_vertex,)))
-    assert not list(tmp_path.iterdir())
+    lat, lon = scenario.origin.lat_deg, scenario.origin.lon_deg
+    circle = MissionItem(seq=0, command=MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+                         frame=MAV_FRAME_GLOBAL_INT, param1=1500.0, lat_deg=lat, lon_deg=lon,
+                         mission_type=MISSION_TYPE_FENCE)
+    path = tmp_path / "route.plan"
+    write_plan(path, QgcPlan.from_items(items, fence=(circle,)))
+    before = path.read_bytes()
+    (written,) = json.loads(before)["geoFence"]["circles"]
+    assert written == {"version": 1, "inclusion": False,
+                       "circle": {"center": [lat, lon], "radius": 1500.0}}
+    polygon_vertex = MissionItem(seq=1, command=5001, frame=MAV_FRAME_GLOBAL_INT, param1=3.0,
+                                 lat_deg=lat, lon_deg=lon, mission_type=MISSION_TYPE_FENCE)
+    with pytest.raises(ValueError, match=r"fence item 1: only circle"):
+        write_plan(path, QgcPlan.from_items(items, fence=(circle, polygon_vertex)))
+    assert path.read_bytes() == before
+    assert [p.name for p in tmp_path.iterdir()] == ["route.plan"]
 
 
 # --------------------------------------------------------------------------------------------
