@@ -1,27 +1,36 @@
 """Planning off the MAVLink loop (ArduPilot's AP_OAPathPlanner pattern).
 
-The loop never waits for the planner. Each cycle it :meth:`PlannerWorker.submit`s a
-:class:`PlanRequest` (a copied, frozen problem with its ``picture_id`` and the request time);
-a worker thread runs ``planner.replan(problem, Deadline(budget) | Cancelled())`` on the
-monotonic clock and leaves a :class:`PlanOutcome` stamped with the request it answers. The loop
-picks it up with :meth:`PlannerWorker.poll` and asks :func:`judge` whether it may use it:
+The loop never waits for the planner. Each cycle it :meth:`~_Worker.submit`s a
+:class:`PlanRequest` (a copied, frozen problem with its ``picture_id``, the request time and
+the flown route as a seed); the planner runs ``plan`` or ``replan(problem, Deadline(budget) |
+Cancelled())`` on the monotonic clock and leaves a :class:`PlanOutcome` stamped with the
+request it answers. The loop picks it up with :meth:`~_Worker.poll` and asks :func:`judge`
+whether it may use it:
 
 - an outcome for an older picture than the current one is ``STALE_PICTURE`` (thrown away);
 - one whose request is older than ``max_age_s`` (one cycle) is ``TOO_OLD``;
 - an APPROXIMATE (best-so-far) result is never uploaded: ``APPROXIMATE``; planning simply
   continues next cycle (an incremental planner keeps what it learned);
-- a planner that raised, or returned INFEASIBLE / INVALID_*, is ``FAILED`` (a state to report,
-  never an exception in the loop);
+- a planner that raised, returned INFEASIBLE / INVALID_*, or whose process was lost, is
+  ``FAILED`` (a state to report, never an exception in the loop);
 - otherwise ``USABLE``: an EXACT route, still to be checked by :mod:`.decision`.
 
-One request runs at a time and at most one waits: a newer submit replaces a waiting one
-(counted in ``superseded``). Results not collected before the next one are replaced too.
-Cycle times (planning wall time per request, monotonic) are kept for p50 / p99 / max, and
-requests whose planning took longer than the budget (the planner's own deadline is a fraction of
-the budget, leaving room for its last expansion; a tolerance can be added for the last
-expansion of an anytime planner) are counted (``over_budget``).
+Two workers share this interface. :class:`PlannerWorker` (here) runs the planner in a thread
+of the caller's interpreter: tests and ``compare`` use it, and the daemon with
+``planner.isolation: thread``. :class:`~.planner_process.ProcessPlannerWorker` runs it in a
+child process, so the planner never holds the GIL the link thread needs (the daemon's
+default). Both plan one request at a time through a :class:`PlanningSession` (plan after a
+reset or a new goal or region, else replan; the seed offered first), so the same requests give
+the same routes in either.
 
-Times are ``time.monotonic()`` seconds: the caller stamps requests with the same clock.
+At most one request waits: a newer submit replaces a waiting one (``superseded``). Results not
+collected before the next one are replaced too (``uncollected``). Planning wall times per
+request are kept for p50 / p99 / max; requests whose planning took longer than the budget are
+counted (``over_budget``: the planner's own deadline is ``deadline_fraction`` of the budget,
+leaving room for its last expansion).
+
+Times are ``time.monotonic()`` seconds (one clock for every process of the machine): the
+caller stamps requests with the same clock.
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ import logging
 import math
 import threading
 import time
+import traceback
 from collections import deque
 from dataclasses import dataclass, replace
 from enum import Enum
@@ -46,6 +56,7 @@ __all__ = [
     "PlanOutcome",
     "PlanRequest",
     "PlannerWorker",
+    "PlanningSession",
     "Verdict",
     "WorkerStats",
     "copy_problem",
@@ -102,8 +113,9 @@ class PlanOutcome:
     started_s: float
     finished_s: float
     over_budget: bool
-    error: str = ""  # "TypeError: ..." when the planner raised
+    error: str = ""  # "TypeError: ..." when the planner raised, or why its process was lost
     cancelled: bool = False
+    lost: bool = False  # the planner process died or stopped answering on this request
 
     @property
     def picture_id(self) -> int:
@@ -171,25 +183,56 @@ class WorkerStats:
     uncollected: int  # finished outcomes replaced before poll() took them
     errors: int  # planner calls that raised
     times: CycleTimes
+    restarts: int = 0  # planner processes started to replace one that died or hung
 
 
-class PlannerWorker:
-    """A thread that plans one :class:`PlanRequest` at a time with ``planner``.
+class PlanningSession:
+    """One planner and what a worker remembers of it between requests.
 
-    ``budget_s`` is the planning time per request. The first request (and the first after
-    :meth:`reset` or a change of goal or region) calls ``planner.plan``, later ones
-    ``planner.replan``, so incremental planners keep what they learned. Use as a context
-    manager, or :meth:`start` / :meth:`stop`.
+    The first request, and the first after ``fresh`` or a change of goal or region, calls
+    ``planner.reset()`` (when something was planned before) and ``planner.plan``; later ones
+    ``planner.replan``, so incremental planners keep what they learned. A request's seed is
+    offered first to a planner that takes offers. A planner that raises is reported, and the
+    next request starts from scratch.
     """
 
-    def __init__(self, planner: Planner, budget_s: float, *, window: int = 1000,
-                 tolerance_s: float = 0.0, deadline_fraction: float = 0.85,
-                 name: str = "planner-worker"):
+    def __init__(self, planner: Planner):
+        self.planner = planner
+        self._last_frame: tuple | None = None  # (goal, goal radius, region) of the last plan
+
+    def run(self, problem: PlanningProblem, seed_km, termination, fresh: bool = False
+            ) -> tuple[PlanResult | None, str, str]:
+        """``(result, error, traceback)``: the planner's result, or None and
+        ``"TypeError: ..."`` with the traceback's text when it raised."""
+        frame = (tuple(problem.goal_km), problem.goal_radius_km, problem.region)
+        try:
+            anew = fresh or frame != self._last_frame
+            if anew and (self._last_frame is not None or fresh):
+                self.planner.reset()
+            offer = getattr(self.planner, "offer", None)
+            if seed_km is not None and offer is not None:
+                offer(seed_km)
+            call = self.planner.plan if anew else self.planner.replan
+            result = call(problem, termination)
+            self._last_frame = frame
+            return result, "", ""
+        except Exception as exc:  # the worker must outlive a failing planner: report it
+            self._last_frame = None  # start from scratch next time
+            return None, f"{type(exc).__name__}: {exc}", traceback.format_exc()
+
+
+class _Worker:
+    """What both workers share: the request slot, the outcome slot and the counters.
+
+    Subclasses take requests with :meth:`_take` and leave outcomes with :meth:`_finish`.
+    """
+
+    def __init__(self, budget_s: float, *, window: int, tolerance_s: float,
+                 deadline_fraction: float):
         if not budget_s > 0:
             raise ValueError(f"budget_s must be > 0, got {budget_s}")
         if not 0 < deadline_fraction <= 1:
             raise ValueError(f"deadline_fraction must be in (0, 1], got {deadline_fraction}")
-        self.planner = planner
         self.budget_s = float(budget_s)
         # The planner's deadline is a fraction of the budget: an anytime planner notices the
         # deadline only after its current expansion (and the route check follows), so the
@@ -200,39 +243,25 @@ class PlannerWorker:
         self._cond = threading.Condition()
         self._pending: PlanRequest | None = None
         self._outcome: PlanOutcome | None = None
-        self._running: Cancelled | None = None
         self._stop = False
         self._reset_wanted = False
-        self._last_frame: tuple | None = None  # (goal, region) of the last plan
-        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
         self._times: deque[float] = deque(maxlen=window)
         self._max_s = 0.0
         self._n = {"submitted": 0, "finished": 0, "over_budget": 0, "superseded": 0,
-                   "uncollected": 0, "errors": 0}
+                   "uncollected": 0, "errors": 0, "restarts": 0}
+        self.last_restart = ""  # why the last planner process was replaced ("" if never)
 
-    # -- lifetime ---------------------------------------------------------------------------
-
-    def start(self) -> PlannerWorker:
-        self._thread.start()
-        return self
-
-    def stop(self, timeout_s: float = 2.0) -> bool:
-        """Cancel the running request, stop the thread; True if it ended within the time."""
-        with self._cond:
-            self._stop = True
-            self._pending = None
-            if self._running is not None:
-                self._running.cancel()
-            self._cond.notify_all()
-        if self._thread.is_alive():
-            self._thread.join(timeout_s)
-        return not self._thread.is_alive()
-
-    def __enter__(self) -> PlannerWorker:
+    def __enter__(self):
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
         self.stop()
+
+    def start(self):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def stop(self, timeout_s: float = 2.0) -> bool:  # pragma: no cover - overridden
+        raise NotImplementedError
 
     # -- the loop's side (never blocks for long) --------------------------------------------
 
@@ -265,12 +294,6 @@ class PlannerWorker:
             out, self._outcome = self._outcome, None
             return out
 
-    def cancel(self) -> None:
-        """Stop the running request early (its outcome still arrives, marked cancelled)."""
-        with self._cond:
-            if self._running is not None:
-                self._running.cancel()
-
     def reset(self) -> None:
         """Make the next request start from scratch (``planner.reset()``, then ``plan``)."""
         with self._cond:
@@ -281,16 +304,96 @@ class PlannerWorker:
         with self._cond:
             return self._outcome is not None
 
+    def wait_ready(self, timeout_s: float | None = None) -> None:
+        """Block until the worker can plan (a process worker's child is up). Nothing to wait
+        for in a thread."""
+
     @property
     def busy(self) -> bool:
         with self._cond:
-            return self._running is not None or self._pending is not None
+            return self._running_now() or self._pending is not None
 
     @property
     def stats(self) -> WorkerStats:
         with self._cond:
-            return WorkerStats(**self._n, times=CycleTimes.of(list(self._times),
-                                                               self._n["finished"], self._max_s))
+            n = dict(self._n)
+            restarts = n.pop("restarts")
+            return WorkerStats(**n, times=CycleTimes.of(list(self._times), n["finished"],
+                                                        self._max_s), restarts=restarts)
+
+    # -- the planning side ------------------------------------------------------------------
+
+    def _running_now(self) -> bool:  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _take(self) -> tuple[PlanRequest, bool] | None:
+        """Under the lock: the waiting request and whether to plan afresh, or None."""
+        if self._pending is None:
+            return None
+        request, self._pending = self._pending, None
+        fresh, self._reset_wanted = self._reset_wanted, False
+        return request, fresh
+
+    def _finish(self, outcome: PlanOutcome) -> None:
+        """Under the lock: leave ``outcome`` for :meth:`poll` and count it."""
+        if self._outcome is not None:
+            self._n["uncollected"] += 1
+        self._outcome = outcome
+        self._n["finished"] += 1
+        self._n["over_budget"] += outcome.over_budget
+        self._n["errors"] += bool(outcome.error) and not outcome.lost
+        self._times.append(outcome.elapsed_s)
+        self._max_s = max(self._max_s, outcome.elapsed_s)
+        self._cond.notify_all()
+
+    def _over(self, started_s: float, finished_s: float) -> bool:
+        return finished_s - started_s > self.budget_s + self.tolerance_s
+
+
+class PlannerWorker(_Worker):
+    """A thread that plans one :class:`PlanRequest` at a time with ``planner``.
+
+    ``budget_s`` is the planning time per request; see :class:`PlanningSession` for when
+    ``plan`` or ``replan`` is called. Use as a context manager, or :meth:`start` /
+    :meth:`stop`.
+    """
+
+    def __init__(self, planner: Planner, budget_s: float, *, window: int = 1000,
+                 tolerance_s: float = 0.0, deadline_fraction: float = 0.85,
+                 name: str = "planner-worker"):
+        super().__init__(budget_s, window=window, tolerance_s=tolerance_s,
+                         deadline_fraction=deadline_fraction)
+        self.planner = planner
+        self._session = PlanningSession(planner)
+        self._running: Cancelled | None = None
+        self._thread = threading.Thread(target=self._run, name=name, daemon=True)
+
+    # -- lifetime ---------------------------------------------------------------------------
+
+    def start(self) -> PlannerWorker:
+        self._thread.start()
+        return self
+
+    def stop(self, timeout_s: float = 2.0) -> bool:
+        """Cancel the running request, stop the thread; True if it ended within the time."""
+        with self._cond:
+            self._stop = True
+            self._pending = None
+            if self._running is not None:
+                self._running.cancel()
+            self._cond.notify_all()
+        if self._thread.is_alive():
+            self._thread.join(timeout_s)
+        return not self._thread.is_alive()
+
+    def cancel(self) -> None:
+        """Stop the running request early (its outcome still arrives, marked cancelled)."""
+        with self._cond:
+            if self._running is not None:
+                self._running.cancel()
+
+    def _running_now(self) -> bool:
+        return self._running is not None
 
     # -- the worker thread ------------------------------------------------------------------
 
@@ -301,47 +404,20 @@ class PlannerWorker:
                     self._cond.wait()
                 if self._stop:
                     return
-                request, self._pending = self._pending, None
+                request, fresh = self._take()
                 cancel = Cancelled()
                 self._running = cancel
-                fresh = self._reset_wanted
-                self._reset_wanted = False
-            outcome = self._plan(request, cancel, fresh)
+            started = time.monotonic()
+            termination = Deadline(self.deadline_s, start=started) | cancel
+            result, error, trace = self._session.run(request.problem, request.seed_km,
+                                                     termination, fresh)
+            finished = time.monotonic()
+            if error:
+                log.error("planner %s raised on picture %d\n%s",
+                          getattr(self.planner, "name", "?"), request.picture_id, trace)
+            outcome = PlanOutcome(request, result, started, finished,
+                                  over_budget=self._over(started, finished), error=error,
+                                  cancelled=cancel.should_stop())
             with self._cond:
                 self._running = None
-                if self._outcome is not None:
-                    self._n["uncollected"] += 1
-                self._outcome = outcome
-                self._n["finished"] += 1
-                self._n["over_budget"] += outcome.over_budget
-                self._n["errors"] += bool(outcome.error)
-                self._times.append(outcome.elapsed_s)
-                self._max_s = max(self._max_s, outcome.elapsed_s)
-                self._cond.notify_all()
-
-    def _plan(self, request: PlanRequest, cancel: Cancelled, fresh: bool) -> PlanOutcome:
-        problem = request.problem
-        frame = (tuple(problem.goal_km), problem.goal_radius_km, problem.region)
-        started = time.monotonic()
-        termination = Deadline(self.deadline_s, start=started) | cancel
-        result, error = None, ""
-        try:
-            anew = fresh or frame != self._last_frame
-            if anew and (self._last_frame is not None or fresh):
-                self.planner.reset()
-            offer = getattr(self.planner, "offer", None)
-            if request.seed_km is not None and offer is not None:
-                offer(request.seed_km)
-            call = self.planner.plan if anew else self.planner.replan
-            result = call(problem, termination)
-            self._last_frame = frame
-        except Exception as exc:  # the worker must outlive a failing planner: report it
-            log.exception("planner %s raised on picture %d", getattr(self.planner, "name", "?"),
-                          request.picture_id)
-            error = f"{type(exc).__name__}: {exc}"
-            self._last_frame = None  # start from scratch next time
-        finished = time.monotonic()
-        return PlanOutcome(request, result, started, finished,
-                           over_budget=finished - started > self.budget_s + self.tolerance_s,
-                           error=error,
-                           cancelled=cancel.should_stop())
+                self._finish(outcome)
