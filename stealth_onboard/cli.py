@@ -7,8 +7,11 @@ Exit codes: 0 success, 2 bad input (a file, field or option at fault: the messag
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import math
+import os
 import sys
 
 from .validation import FieldError
@@ -77,7 +80,9 @@ def cmd_plan(args) -> int:
         except UnknownMissionFormat as exc:
             print(f"stealth-onboard: error: --export: {exc}", file=sys.stderr)
             return 2
-    planned = plan_scenario(scenario, args.algorithm, all_threats=args.all_threats)
+    planner, termination = _plan_planner(args)
+    planned = plan_scenario(scenario, args.algorithm, all_threats=args.all_threats,
+                            planner=planner, termination=termination)
     result, ev = planned.result, planned.evaluation
     if args.out:
         write_route_csv(args.out, ev.xyz_km, ev.course_rad, ev.roll_rad)
@@ -90,8 +95,9 @@ def cmd_plan(args) -> int:
     if args.json:
         _print_json(planned.to_dict())
     else:
-        print(f"{result.algorithm}: {result.status.value} in {planned.runtime_s * 1000:.1f} ms, "
-              f"{len(result.waypoints_km)} waypoints, cost {result.cost:.2f}")
+        print(f"{planned.algorithm}: {result.status.value} in {planned.runtime_s * 1000:.1f} "
+              f"ms, {len(result.waypoints_km)} waypoints, cost {result.cost:.2f}")
+        print(_refined_line(planned, args))
         for i, p in enumerate(result.waypoints_km):
             print(f"  wp {i:>2}: ({p[0]:7.3f}, {p[1]:7.3f}, {p[2]:6.3f}) km")
         print_evaluation_table(ev, max_rows=0)
@@ -100,6 +106,49 @@ def cmd_plan(args) -> int:
         if exported is not None:
             print(f"mission written to {args.export}")
     return 0 if result.complete else 1
+
+
+def _plan_planner(args):
+    """The planner and termination of ``plan``: the named search wrapped in route refinement
+    as the daemon builds it (config.refined_planner, the default ``planner.refine``) unless
+    --no-refine; with --budget-ms the daemon worker's deadline, ``cycle.deadline_fraction``
+    of the budget (the search gets ``plan_share`` of it, the refinement the rest)."""
+    from .config import CycleConfig, refined_planner
+    from .planning.registry import make_planner
+    from .planning.termination import Deadline
+
+    planner = make_planner(args.algorithm)
+    if not args.no_refine:
+        planner = refined_planner(planner)
+    termination = None
+    if args.budget_ms is not None:
+        termination = Deadline(CycleConfig().deadline_fraction * args.budget_ms / 1000.0)
+    return planner, termination
+
+
+def _refined_line(planned, args) -> str:
+    """``refined: yes (search X ms, refinement Y ms ...)`` or why not."""
+    info = planned.refinement
+    if args.no_refine:
+        return "refined: no (--no-refine: the search's route)"
+    if info is None:
+        return (f"refined: no (the search ended {planned.result.status.value}: no complete "
+                "route to refine)")
+    what = ("the search's route kept: refinement found none better" if info["kept_input"]
+            else f"peak P_net {info['peak_before']:.3f} -> {info['peak_after']:.3f}, cost "
+            f"{info['cost_before']:.2f} -> {info['cost_after']:.2f}")
+    return (f"refined: yes (search {info['search_s'] * 1000:.0f} ms, refinement "
+            f"{info['elapsed_s'] * 1000:.0f} ms; {what})")
+
+
+def _budget_ms(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected milliseconds > 0, got {text!r}") from None
+    if not (value > 0 and math.isfinite(value)):
+        raise argparse.ArgumentTypeError(f"expected milliseconds > 0, got {text!r}")
+    return value
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -134,11 +183,22 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--export", metavar="FILE",
                     help="write the mission for a ground station: .plan (QGroundControl) or "
                     ".waypoints (QGC WPL 110)")
+    pl.add_argument("--no-refine", action="store_true",
+                    help="the bare search's route (default: refined as the daemon refines "
+                    "every route, docs/planners.md 'Route refinement')")
+    pl.add_argument("--budget-ms", type=_budget_ms, metavar="MS",
+                    help="plan within one daemon cycle's budget (the search and refinement "
+                    "stop at cycle.deadline_fraction of MS, as in the daemon); default: no "
+                    "limit, the search to its end, then refinement until it converges")
     pl.add_argument("--json", action="store_true", help="one JSON object on stdout")
     pl.set_defaults(func=cmd_plan)
 
     for register in _EXTRA_COMMANDS:
         register(sub)
+    # the global options after the command too (``run ... -v``); counted apart, summed in main
+    for command in sub.choices.values():
+        command.add_argument("-v", "--verbose", action="count", default=0,
+                             dest="verbose_after", help="more log output")
     return p
 
 
@@ -290,8 +350,9 @@ _EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay, _re
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    verbose = args.verbose + getattr(args, "verbose_after", 0)
     logging.basicConfig(
-        level=logging.WARNING - 10 * min(args.verbose, 2),
+        level=logging.WARNING - 10 * min(verbose, 2),
         format="%(asctime)s %(levelname)s %(name)s %(message)s", stream=sys.stderr)
     try:
         return int(args.func(args) or 0)
@@ -300,6 +361,10 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

@@ -58,6 +58,7 @@ __all__ = [
     "build_planner",
     "load_config",
     "load_threats_file",
+    "refined_planner",
 ]
 
 ConfigError = FieldError
@@ -564,7 +565,14 @@ def build_planner(config: DaemonConfig, factory: Callable[..., Any] | None = Non
         raise FieldError(config.source, "planner.options",
                          f"options that planner {config.planner.name!r} accepts",
                          dict(config.planner.options), detail=str(exc)) from exc
-    refine = config.planner.refine
+    return refined_planner(planner, config.planner.refine)
+
+
+def refined_planner(planner: Any, refine: RefineConfig | None = None) -> Any:
+    """``planner`` wrapped in route refinement as ``refine`` says (default: the daemon's
+    default ``planner.refine``), or ``planner`` itself when refinement is off. The daemon and
+    ``stealth-onboard plan`` build their planners through here, so both refine alike."""
+    refine = RefineConfig() if refine is None else refine
     if not refine.enabled:
         return planner
     from .planning.refine import RefinedPlanner

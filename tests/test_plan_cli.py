@@ -1,6 +1,7 @@
 """`stealth-onboard plan`: the route, its evaluation, the track CSV and the ground-station files."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -59,3 +60,69 @@ def test_plan_rejects_bad_export_name_before_planning(tmp_path, capsys):
     assert main(["plan", str(MISSIONS / "scenario1.yaml"), "--export",
                  str(tmp_path / "x.kml")]) == 2
     assert "unknown mission file extension" in capsys.readouterr().err
+
+
+def _route(d) -> np.ndarray:
+    return np.array([[w["x_km"], w["y_km"], w["z_km"]] for w in d["plan"]["waypoints"]])
+
+
+def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
+    """Default `plan` gives the route the daemon's planner gives (the search wrapped in route
+    refinement exactly as config.build_planner wraps it), --no-refine the bare search's; both
+    flyable, the refined one no higher in peak, and the exported mission is the refined route."""
+    from stealth_onboard.config import refined_planner
+    from stealth_onboard.geo import geodetic_to_enu_km
+    from stealth_onboard.physics.limits import check_route
+    from stealth_onboard.planning.problem import PlanningProblem
+    from stealth_onboard.planning.registry import make_planner
+
+    scen = MISSIONS / "scenario2.yaml"  # every threat known: the bare search peaks at ~0.29
+    plan_file = tmp_path / "refined.plan"
+    assert main(["plan", str(scen), "--all-threats", "--json", "--export", str(plan_file)]) == 0
+    refined = json.loads(capsys.readouterr().out)
+    assert main(["plan", str(scen), "--all-threats", "--json", "--no-refine"]) == 0
+    bare = json.loads(capsys.readouterr().out)
+
+    assert refined["plan"]["refined"] is True and bare["plan"]["refined"] is False
+    assert bare["plan"]["refine"] is None
+    info = refined["plan"]["refine"]
+    assert info["search_s"] > 0 and info["elapsed_s"] > 0
+    assert refined["plan"]["algorithm"] == bare["plan"]["algorithm"] == "improved-astar"
+
+    sc = load_scenario(scen)
+    problem = PlanningProblem.from_scenario(sc, all_threats=True)
+    daemon_like = refined_planner(make_planner("improved-astar")).plan(problem)
+    bare_search = make_planner("improved-astar").plan(problem)
+    np.testing.assert_allclose(_route(refined), daemon_like.waypoints_km, atol=1e-9)
+    np.testing.assert_allclose(_route(bare), bare_search.waypoints_km, atol=1e-9)
+    assert not np.array_equal(_route(refined), _route(bare))
+    for d in (refined, bare):
+        assert check_route(_route(d), problem.limits, problem.region,
+                           start_course_rad=problem.start_course_rad) == []
+    assert refined["summary"]["p_h"] <= bare["summary"]["p_h"] + 1e-9
+
+    # the exported mission carries the refined route, start included
+    plan = read_plan(plan_file)
+    assert all(it.frame == 0 for it in plan.mission)  # MAV_FRAME_GLOBAL: altitude AMSL
+    xyz = geodetic_to_enu_km(np.array([it.lat_deg for it in plan.mission]),
+                             np.array([it.lon_deg for it in plan.mission]),
+                             np.array([it.alt_m for it in plan.mission]), sc.origin)
+    np.testing.assert_allclose(np.column_stack(xyz), _route(refined), atol=1e-3)
+
+
+def test_plan_text_says_whether_it_refined(capsys):
+    scen = str(MISSIONS / "scenario1.yaml")
+    assert main(["plan", scen]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^refined: yes \(search \d+ ms, refinement \d+ ms; ", out, re.M), out
+    assert main(["plan", scen, "--no-refine"]) == 0
+    assert "refined: no (--no-refine" in capsys.readouterr().out
+
+
+def test_plan_within_a_budget_that_the_search_misses_says_so(capsys):
+    """--budget-ms: the daemon worker's deadline rule; a search that does not finish in one
+    budget is reported as not refined (the daemon would resume it next cycle)."""
+    scen = str(MISSIONS / "scenario3.yaml")
+    rc = main(["plan", scen, "--budget-ms", "1"])
+    out = capsys.readouterr().out
+    assert rc == 1 and "refined: no (the search ended best_so_far" in out, out

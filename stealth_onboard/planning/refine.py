@@ -481,7 +481,9 @@ class RefinedPlanner:
         if self._resumable(problem):
             search, call = self._search, self.inner.replan
             self._resumed += 1
+        t0 = time.perf_counter()
         result = call(search, inner_term)
+        search_s = time.perf_counter() - t0
         if result.status is PlannerStatus.APPROXIMATE:
             if search is not self._search:
                 self._search, self._resumed = search, 0
@@ -510,7 +512,7 @@ class RefinedPlanner:
         origin, start, figures = min(priced, key=lambda o: o[2][0] + w * o[2][1])
         wp, stats = refine_route(problem, start, term, self.params, figures)
         self._last = (tuple(problem.goal_km), wp.copy())
-        info = dict(stats.to_dict(), start=origin)
+        info = dict(stats.to_dict(), start=origin, search_s=search_s)
         if search is not problem:
             info["resumed"] = self._resumed
         message = result.message
