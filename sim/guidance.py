@@ -50,6 +50,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 
 from sim.vehicle import AirframeLimits, AirState, wrap_pi
+from stealth_onboard.physics.turns import lead_km
 
 
 class Mode(Enum):
@@ -229,7 +230,7 @@ class Guidance:
         th = turn_angle_rad(a, b.xyz_km, c.xyz_km)
         leg_in = math.hypot(b.x_km - a[0], b.y_km - a[1])
         leg_out = math.hypot(c.x_km - b.x_km, c.y_km - b.y_km)
-        lead = self.limits.min_turn_radius_km * math.tan(th / 2.0)
+        lead = float(lead_km(self.limits.min_turn_radius_km, th))
         return min(lead, 0.5 * min(leg_in, leg_out))
 
     def _advance(self, state: AirState, reached: list[int]) -> None:

@@ -28,6 +28,7 @@ import math
 from dataclasses import dataclass, replace
 
 from stealth_onboard.physics.kinematics import G_M_S2
+from stealth_onboard.physics.turns import turn_radius_km
 from stealth_onboard.physics.limits import VehicleLimits
 
 
@@ -69,7 +70,7 @@ class AirframeLimits:
     @property
     def min_turn_radius_km(self) -> float:
         """r_min = v^2 / (g tan(max roll)) (eq. 5), km."""
-        return self.speed_m_s**2 / (self.g_m_s2 * math.tan(self.max_roll_rad)) / 1000.0
+        return float(turn_radius_km(self.speed_m_s, self.max_roll_rad, self.g_m_s2))
 
     @property
     def roll_in_time_s(self) -> float:

@@ -20,8 +20,8 @@ from ..geo import geodetic_to_enu_km
 from ..link.messages import MavCmd, MissionItemInt
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts, normalized
 from ..mission.items import to_mission_item_int, waypoints_to_items
-from ..physics.kinematics import STRAIGHT_ON_RAD, wrap_pi
-from ..planning.cost import start_arc
+from ..physics.kinematics import wrap_pi
+from ..physics.turns import STRAIGHT_ON_RAD, lead_km, start_arc
 
 
 class SwapError(Exception):
@@ -126,7 +126,7 @@ def entry_corner(route_km, here_km, course_rad: float, limits) -> np.ndarray:
     theta = abs(float(wrap_pi(out[0] - course_rad)))
     if remaining[0] < 0 or theta < STRAIGHT_ON_RAD:
         return p.copy()
-    lead = r * math.tan(theta / 2.0)
+    lead = float(lead_km(r, theta))
     u = np.array([math.cos(course_rad), math.sin(course_rad)])
     c = p[:2] + lead * u
     leg_in = float(np.hypot(*(c - np.asarray(here_km, dtype=float)[:2])))

@@ -15,16 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .turns import STRAIGHT_ON_RAD, bank_for_radius_rad, turn_radius_km  # noqa: F401
+
 G_M_S2 = 9.80665
 """Standard gravity, m/s^2 (g of eq. 2 and 5)."""
-
-STRAIGHT_ON_RAD = float(np.deg2rad(0.5))
-"""A course change at a waypoint smaller than this (0.5 deg) is flown straight on, without a
-banked turn. Such kinks come from rounding (a route through lat/lon on the 1e-7 deg grid gets
-turns of ~1e-6 rad at collinear waypoints) and from the lattice; a guidance loop corrects them
-with a few degrees of bank for a moment. Priced as turns at the bank limit, each one was a
-full-bank instant in P_net's peak: the same route read back from the vehicle looked up to 0.25
-of P_net worse than as planned."""
 
 
 def compass_deg_to_course(heading_deg):
@@ -139,12 +133,12 @@ def normal_accel_for_turn(speed_m_s, turn_rate_rad_s):
 
 def roll_for_turn_radius(speed_m_s, radius_m, g: float = G_M_S2):
     """Roll a level coordinated turn of radius r needs: atan(v^2 / (g r)), rad."""
-    return np.arctan(np.asarray(speed_m_s, dtype=float) ** 2 / (g * np.asarray(radius_m, float)))
+    return bank_for_radius_rad(speed_m_s, np.asarray(radius_m, dtype=float) / 1000.0, g)
 
 
 def min_turn_radius_m(speed_m_s, max_roll_rad, g: float = G_M_S2):
     """Minimum turn radius from the roll limit (eq. 5): r_min = v^2 / (g tan(theta_max)), m."""
-    return np.asarray(speed_m_s, dtype=float) ** 2 / (g * np.tan(np.asarray(max_roll_rad, float)))
+    return turn_radius_km(speed_m_s, max_roll_rad, g) * 1000.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -20,14 +20,8 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from .kinematics import (
-    G_M_S2,
-    STRAIGHT_ON_RAD,
-    min_turn_radius_m,
-    roll_for_turn_radius,
-    turn_to_point,
-    wrap_pi,
-)
+from .kinematics import G_M_S2, roll_for_turn_radius, turn_to_point, wrap_pi
+from .turns import STRAIGHT_ON_RAD, lead_km, radius_for_lead_km, turn_fits, turn_radius_km
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,11 +46,11 @@ class VehicleLimits:
     @property
     def min_turn_radius_km(self) -> float:
         """r_min = v^2 / (g tan theta_max), km."""
-        return float(min_turn_radius_m(self.speed_m_s, self.max_roll_rad, self.g_m_s2)) / 1000.0
+        return float(turn_radius_km(self.speed_m_s, self.max_roll_rad, self.g_m_s2))
 
     def lead_distance_km(self, turn_rad) -> np.ndarray:
         """Distance before a waypoint where a turn of ``turn_rad`` at the roll limit starts, km."""
-        return self.min_turn_radius_km * np.tan(np.abs(np.asarray(turn_rad, dtype=float)) / 2.0)
+        return lead_km(self.min_turn_radius_km, turn_rad)
 
 
 @dataclass(frozen=True, slots=True)
@@ -110,12 +104,12 @@ def turn_required_roll_rad(xyz, limits: VehicleLimits) -> np.ndarray:
     turn = heading_changes_rad(xyz)
     legs = np.hypot(*np.diff(xyz[:, :2], axis=0).T)
     room = np.minimum(legs[:-1], legs[1:]) / 2.0  # km available for the lead on either side
+    radius_km = radius_for_lead_km(room, turn)
     with np.errstate(divide="ignore", invalid="ignore"):
-        radius_km = room / np.tan(turn / 2.0)
         need = roll_for_turn_radius(limits.speed_m_s, radius_km * 1000.0, limits.g_m_s2)
     need = np.where(turn < STRAIGHT_ON_RAD, 0.0, np.where(radius_km > 0, need, np.pi / 2))
-    lead = limits.lead_distance_km(turn)
-    return np.where(lead <= room + 1e-9, np.minimum(need, limits.max_roll_rad), need)
+    fits = turn_fits(limits.min_turn_radius_km, turn, legs[:-1], legs[1:])
+    return np.where(fits, np.minimum(need, limits.max_roll_rad), need)
 
 
 def _violation(kind, idx, value, limit, xyz, unit, what) -> Violation:
@@ -145,7 +139,7 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
     if start_course_rad is not None and len(xyz) >= 2:
         r_min = limits.min_turn_radius_km
         arc = turn_to_point(xyz[0], start_course_rad, xyz[1], r_min,
-                            min_turn_rad=np.deg2rad(0.5))
+                            min_turn_rad=STRAIGHT_ON_RAD)
         to = xyz[1, :2] - xyz[0, :2]
         off = abs(float(wrap_pi(np.arctan2(to[1], to[0]) - start_course_rad)))
         if np.rad2deg(off) > phi_max + 1e-9:  # eq. 3 on the waypoint geometry, as elsewhere
@@ -155,7 +149,7 @@ def check_route(waypoints_km, limits: VehicleLimits, region=None,
             legs = xyz.copy()
             legs[0, :2] = arc.tangent
             out.extend(_start_turn_outside(arc, xyz[0, 2], region))
-        elif off > np.deg2rad(0.5):
+        elif off > STRAIGHT_ON_RAD:
             need = float(np.rad2deg(roll_for_turn_radius(
                 limits.speed_m_s, max(np.hypot(*to) / 2.0, 1e-6) * 1000.0, limits.g_m_s2)))
             out.append(_violation("turn", 0, max(need, limits.max_roll_deg + 1e-3),

@@ -19,7 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import STRAIGHT_ON_RAD, roll_for_turn_radius, turn_to_point
+from .kinematics import roll_for_turn_radius, turn_to_point
+from .turns import STRAIGHT_ON_RAD, lead_km, radius_for_lead_km, turn_radius_km
 from .limits import VehicleLimits, heading_changes_rad
 
 
@@ -86,7 +87,7 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
         z = np.zeros(1)
         return Track(wp.copy(), z, z + t0_s, z, z, z, z.astype(int))
     bank = np.deg2rad(limits.max_roll_deg if turn_roll_deg is None else turn_roll_deg)
-    r_nominal = limits.speed_m_s**2 / (limits.g_m_s2 * np.tan(bank)) / 1000.0  # km
+    r_nominal = float(turn_radius_km(limits.speed_m_s, bank, limits.g_m_s2))
     legs_xy = np.diff(wp[:, :2], axis=0)
     leg_len = np.hypot(legs_xy[:, 0], legs_xy[:, 1])
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -100,9 +101,9 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
         if turns[i] < STRAIGHT_ON_RAD:
             continue
         room = min(leg_len[i - 1], leg_len[i]) / 2.0
-        r = min(r_nominal, room / np.tan(turns[i] / 2.0))
+        r = min(r_nominal, float(radius_for_lead_km(room, turns[i])))
         radius[i] = r
-        lead[i] = r * np.tan(turns[i] / 2.0)
+        lead[i] = lead_km(r, turns[i])
 
     xs, legs, roll, course = [], [], [], []
     zs, pitches = [], []  # altitude and pitch of each sample
@@ -187,7 +188,7 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
 def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):
     """Points, course and roll of the arc from wp[0] on ``course0`` to the tangent to wp[1]."""
     bank = np.deg2rad(limits.max_roll_deg if turn_roll_deg is None else turn_roll_deg)
-    r = limits.speed_m_s**2 / (limits.g_m_s2 * np.tan(bank)) / 1000.0
+    r = float(turn_radius_km(limits.speed_m_s, bank, limits.g_m_s2))
     arc = turn_to_point(wp[0, :2], course0, wp[1, :2], r, min_turn_rad=STRAIGHT_ON_RAD)
     if arc is None:
         return None  # on the line already, or the second waypoint inside the turn circle

@@ -14,6 +14,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..physics.turns import lead_km
+
 # 16-connected moves: the 8 king moves and the 8 knight moves (finer course resolution)
 _MOVES = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1),
                    (2, 1), (1, 2), (-1, 2), (-2, 1), (-2, -1), (-1, -2), (1, -2), (2, -1)])
@@ -169,7 +171,7 @@ class LatticeCostToGo:
                       & (ey <= hi[1] + 1e-9))
                 u = np.flatnonzero(ok)
                 v = (jx[ok] * ny + jy[ok]) * n_bins + k2
-                lead = r_min * np.tan(abs(turn) / 2)
+                lead = lead_km(r_min, turn)
                 # samples along the move: nearest node of each sample point
                 sx = nodes[u, 0][:, None] + f * step_km * np.cos(c)
                 sy = nodes[u, 1][:, None] + f * step_km * np.sin(c)

@@ -28,7 +28,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..physics.kinematics import STRAIGHT_ON_RAD, wrap_pi
+from ..physics.kinematics import wrap_pi
+from ..physics.turns import (  # noqa: F401 (start_arc: re-exported for the planners)
+    STRAIGHT_ON_RAD,
+    arc_length_km,
+    lead_km,
+    radius_for_lead_km,
+    start_arc,
+)
 from ..physics.trajectory import sample_route
 
 if TYPE_CHECKING:
@@ -70,39 +77,6 @@ class StartEdgeCosts:
     course_out: np.ndarray  # the course the vehicle arrives at p1 on (tangent point -> p1)
 
 
-def start_arc(p0, course0: float, courses, lengths, r_min: float, geometry: bool = False):
-    """The start turn ``sample_route`` flies from ``p0`` on ``course0`` onto legs of the given
-    courses and horizontal lengths: an arc of radius r_min from p0 to the tangent point T, then
-    straight to the leg's end W. Returns (|W - T| horizontally, course of T -> W), both (E,);
-    the length is -1 where W lies inside the turn circle (no arc reaches it). With
-    ``geometry`` also (centre x, y, start angle, signed sweep), relative to p0, (E,) each."""
-    courses = np.asarray(courses, dtype=float)
-    L = np.asarray(lengths, dtype=float)
-    u0 = np.array([math.cos(course0), math.sin(course0)])
-    wx, wy = L * np.cos(courses), L * np.sin(courses)  # W relative to p0
-    cross = u0[0] * wy - u0[1] * wx
-    ang = np.arctan2(cross, u0[0] * wx + u0[1] * wy)
-    left = cross > 0
-    sgn = np.where(left, 1.0, -1.0)
-    cx, cy = -u0[1] * r_min * sgn, u0[0] * r_min * sgn  # centre relative to p0
-    rx, ry = wx - cx, wy - cy
-    d = np.hypot(rx, ry)
-    inside = d <= r_min * (1 + 1e-9)
-    with np.errstate(invalid="ignore"):
-        a_t = np.arctan2(ry, rx) - sgn * np.arccos(np.clip(r_min / d, -1.0, 1.0))
-        tx, ty = cx + r_min * np.cos(a_t), cy + r_min * np.sin(a_t)
-        s = np.where(inside, -1.0, np.hypot(wx - tx, wy - ty))
-        c_t = np.arctan2(wy - ty, wx - tx)
-    straight = np.abs(ang) < STRAIGHT_ON_RAD  # already on the line: no arc is flown
-    s = np.where(straight, L, s)
-    c_t = np.where(straight, courses, c_t)
-    if not geometry:
-        return s, c_t
-    a0 = np.arctan2(-cy, -cx)
-    sweep = np.where(straight | inside, 0.0, sgn * np.mod(sgn * (a_t - a0), 2 * math.pi))
-    return s, c_t, cx, cy, a0, sweep
-
-
 class CostModel:
     """Vectorised eq. 18 over many edges of one :class:`PlanningProblem`."""
 
@@ -137,7 +111,7 @@ class CostModel:
         c_in = np.broadcast_to(np.asarray(course_in, dtype=float).reshape(-1), (e,))
         turn = np.where(horiz > 1e-9, wrap_pi(leg_course - c_in), 0.0)
         turn = np.where(np.abs(turn) < STRAIGHT_ON_RAD, 0.0, turn)  # flown straight on
-        lead = np.minimum(self.r_min_km * np.tan(np.abs(turn) / 2.0), horiz)
+        lead = np.minimum(lead_km(self.r_min_km, turn), horiz)
         with np.errstate(invalid="ignore", divide="ignore"):
             unit = np.where(horiz[:, None] > 1e-9, d / horiz[:, None], 0.0)  # per horizontal km
         # the straight part, after the turn
@@ -150,8 +124,7 @@ class CostModel:
         # before p0 and to the step ``lead`` after it (as trajectory.sample_route flies it)
         g = np.linspace(0.0, 1.0, TURN_SAMPLES + 1)[1:]  # to the arc end, banked there
         half = np.abs(turn) / 2.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            radius = np.where(half > 0, lead / np.tan(half), 0.0)
+        radius = np.where(half > 0, radius_for_lead_km(lead, turn), 0.0)
         u_in = np.column_stack([np.cos(c_in), np.sin(c_in)])
         left_of_in = np.column_stack([-u_in[:, 1], u_in[:, 0]])
         centre = (p0[:, :2] - u_in * lead[:, None]
@@ -173,7 +146,7 @@ class CostModel:
         roll = np.concatenate([roll_t, np.zeros((e, k))], axis=1).reshape(-1)
         p = self.problem.p_net(pts, course, roll).reshape(e, TURN_SAMPLES + k)
         p_turn, p_straight = p[:, :TURN_SAMPLES], p[:, TURN_SAMPLES:]
-        arc_len = self.r_min_km * np.abs(turn)
+        arc_len = arc_length_km(self.r_min_km, turn)
         straight_len = horiz - lead
         total = arc_len + straight_len
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -229,7 +202,7 @@ class CostModel:
                                  np.full(e, p0[2])])
         n = self.samples_for(float(L.max(initial=0.0))) if n_samples is None else n_samples
         st = self.edges(t_pos, p1, c_t, n_samples=n)
-        arc_len = r * np.abs(sweep)
+        arc_len = arc_length_km(r, sweep)
         arc_cost = (w.length * arc_len + (arc_len / w.l_ref_km)
                     * (w.threat * p_arc.mean(axis=1)
                        + w.peak * np.maximum(p_arc.max(axis=1) - w.p_limit, 0.0)))
