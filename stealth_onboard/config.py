@@ -41,6 +41,7 @@ from .validation import FieldError, Fields, load_yaml_mapping
 __all__ = [
     "BANK_LIMIT_PARAMS",
     "BANK_LIMIT_POLICIES",
+    "PLANNER_ISOLATIONS",
     "SEQ_SCOPES",
     "BankLimitConfig",
     "ConfigError",
@@ -69,6 +70,7 @@ BANK_LIMIT_POLICIES = ("report", "set")
 BANK_LIMIT_PARAMS: Mapping[str, tuple[str, float]] = MappingProxyType(
     {"ROLL_LIMIT_DEG": ("deg", 1.0), "LIM_ROLL_CD": ("cdeg", 0.01), "FW_R_LIM": ("deg", 1.0)})
 SEQ_SCOPES = ("threat", "sender")
+PLANNER_ISOLATIONS = ("process", "thread")  # planner.isolation: where the planner runs
 
 _URL_PREFIXES = ("udpin:", "udpout:", "udp:", "udpbcast:", "tcp:", "tcpin:")
 
@@ -128,6 +130,9 @@ class PlannerConfig:
     options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
     weights: CostWeights = field(default_factory=CostWeights)  # eq. 18 (planning/cost.py)
     refine: RefineConfig = field(default_factory=RefineConfig)
+    isolation: str = "process"  # process: the planner in a child process; thread: in ours
+    process_timeout_s: float = 5.0  # no answer within max(3 x budget, this): process replaced
+    start_timeout_s: float = 120.0  # the planner process's start (kernel compilation), s
 
 
 @dataclass(frozen=True, slots=True)
@@ -341,8 +346,11 @@ def _read_planner(f: Fields) -> PlannerConfig:
     frozen = _freeze(options, f, "options")
     weights = _read_weights(f.sub("weights", {}))
     refine = _read_refine(f.sub("refine", {}))
+    isolation = f.string("isolation", "process", choices=PLANNER_ISOLATIONS)
+    timeout = f.number("process_timeout_s", 5.0, positive=True, max=3600.0)
+    start = f.number("start_timeout_s", 120.0, positive=True, max=3600.0)
     f.reject_unknown()
-    return PlannerConfig(name, frozen, weights, refine)
+    return PlannerConfig(name, frozen, weights, refine, isolation, float(timeout), float(start))
 
 
 def _read_refine(f: Fields) -> RefineConfig:
