@@ -7,6 +7,10 @@ from collections.abc import Callable
 from .base import Planner
 
 ALGORITHMS = ("improved-astar", "improved-astar-paper", "sas", "dstar")
+REFERENCE = "reference"
+"""The slow reference search (planning/reference.py): made by :func:`make_planner` for
+benchmarks, but not one of ALGORITHMS (the onboard planners the CLI, compare and the daemon
+offer): it takes seconds to minutes per plan."""
 DEFAULT_ALGORITHM = "improved-astar"
 
 
@@ -34,15 +38,23 @@ def _dstar(**kw) -> Planner:
     return DStar(**kw)
 
 
+def _reference(**kw) -> Planner:
+    from .reference import ReferencePlanner
+
+    return ReferencePlanner(**kw)
+
+
 _FACTORIES: dict[str, Callable[..., Planner]] = {
-    "improved-astar": _improved, "improved-astar-paper": _paper, "sas": _sas, "dstar": _dstar}
+    "improved-astar": _improved, "improved-astar-paper": _paper, "sas": _sas, "dstar": _dstar,
+    REFERENCE: _reference}
 
 
 def make_planner(name: str, **options) -> Planner:
-    """A new planner by its name (one of :data:`ALGORITHMS`); unknown names raise ValueError."""
+    """A new planner by its name (one of :data:`ALGORITHMS`, or :data:`REFERENCE`); unknown names
+    raise ValueError."""
     try:
         factory = _FACTORIES[name]
     except KeyError:
-        raise ValueError(f"unknown algorithm {name!r}: expected one of {', '.join(ALGORITHMS)}"
-                         ) from None
+        raise ValueError(f"unknown algorithm {name!r}: expected one of "
+                         f"{', '.join(ALGORITHMS + (REFERENCE,))}") from None
     return factory(**options)

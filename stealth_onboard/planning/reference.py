@@ -1,0 +1,399 @@
+"""A slow, careful reference search: the lowest peak P_Net a flyable route can have, then the
+shortest such route, on a fine lattice of legs sized to the airframe's turn radius.
+
+The search space: routes of legs of one horizontal length ``step_km`` on absolute courses that
+are multiples of ``heading_step_deg``, each leg on one of the altitude levels (or changing to
+a neighbouring level within beta_max). At a waypoint the course may change by any multiple
+that :func:`~..physics.turns.turn_fits` at r_min (the lead r_min tan(turn / 2) within half of
+each leg beside it, the predicate ``check_route`` judges by) and eq. 3 allows. The first leg
+starts with the turn the autopilot flies from the vehicle's course (an arc at the roll limit
+onto the chosen course, then ``step_km`` straight, as ``sample_route`` flies it); the last
+leg runs from a lattice waypoint to exactly the goal, when its turn fits.
+
+Every leg is priced by P_Net at points of the track flown on it, at the attitude flown there:
+the whole turn arc at its first waypoint (radius r_min, banked at the limit, the course
+turning) and the straight line from the arc's end to the next waypoint (level flight). The
+flown track is contained in these pieces (the next turn cuts inside the leg's end, priced
+already), so the largest edge peak of a route bounds its flown peak from above, and the
+result is then judged on the flown track itself (``route_peak_p_net``, ``check_route``).
+
+Order: a best-first search on (peak so far, in steps of ``peak_quantum``; length so far +
+straight distance to the goal). The first route to reach the goal has the lowest quantised
+peak in the lattice; among routes with that peak the search is A* on length. Two states are
+"the same" when they share a cell of ``cell_km``, a course bin and a level (the first one
+expanded wins). It runs until the goal is reached or ``termination`` says stop, then answers
+the best partial route (APPROXIMATE). It may take seconds to minutes: a measuring stick for
+benchmarks, not an onboard planner. Stateless: ``replan`` is a new search.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+
+import numpy as np
+
+from ..physics.limits import check_route
+from ..physics.turns import is_straight_on, lead_km, start_arc, turn_fits
+from .base import invalid_result, make_result
+from .cost import route_peak_p_net
+from .problem import PlanningProblem
+from .result import PlannerStatus, PlanResult
+from .termination import Never, Termination
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a):
+    return np.mod(np.asarray(a, dtype=float) + math.pi, _TWO_PI) - math.pi
+
+
+class ReferencePlanner:
+    """Minimax-P_Net lattice search (module docstring).
+
+    Options:
+
+    - ``step_km`` (None: 0.6 r_min clipped to [1.5, 4] km and to a sixth of the region's
+      smaller side): horizontal length of every leg but the last;
+    - ``heading_step_deg`` (5): the course lattice;
+    - ``cell_km`` (None: step_km / 2): duplicate detection cell;
+    - ``altitudes_km`` (None: the start's altitude only): the altitude levels legs fly at;
+    - ``peak_quantum`` (0.01): peaks closer than this count as equal, so length decides;
+    - ``sample_km`` (0.25): P_Net sample spacing on straight pieces and arcs;
+    - ``start_sweep_deg`` (150): the largest start turn tried;
+    - ``goal_leg_steps`` (4): the last leg is tried from waypoints within this many steps of
+      the goal.
+    """
+
+    name = "reference"
+
+    def __init__(self, step_km: float | None = None, heading_step_deg: float = 5.0,
+                 cell_km: float | None = None, altitudes_km=None, peak_quantum: float = 0.01,
+                 sample_km: float = 0.25, start_sweep_deg: float = 150.0,
+                 goal_leg_steps: float = 4.0):
+        if step_km is not None and step_km <= 0:
+            raise ValueError("step_km must be positive")
+        if not 0 < heading_step_deg <= 90 or peak_quantum <= 0 or sample_km <= 0:
+            raise ValueError("heading_step_deg in (0, 90], peak_quantum and sample_km > 0")
+        self.step_km = step_km
+        self.heading_step = math.radians(heading_step_deg)
+        self.n_headings = int(round(_TWO_PI / self.heading_step))
+        self.cell_km = cell_km
+        self.altitudes_km = None if altitudes_km is None else tuple(float(z) for z in
+                                                                    altitudes_km)
+        self.quantum = float(peak_quantum)
+        self.sample_km = float(sample_km)
+        self.start_sweep = math.radians(start_sweep_deg)
+        self.goal_leg_steps = float(goal_leg_steps)
+
+    def reset(self) -> None:
+        """Nothing is kept between searches."""
+
+    def replan(self, problem: PlanningProblem, termination: Termination | None = None
+               ) -> PlanResult:
+        return self.plan(problem, termination)
+
+    # --- geometry and pricing --------------------------------------------------------------
+
+    def _step_for(self, problem: PlanningProblem) -> float:
+        if self.step_km is not None:
+            return float(self.step_km)
+        r = problem.limits.min_turn_radius_km
+        side = min(problem.region.x_km[1] - problem.region.x_km[0],
+                   problem.region.y_km[1] - problem.region.y_km[0])
+        return float(min(max(0.6 * r, 1.5), 4.0, side / 6.0))
+
+    def _qpeak(self, p: float) -> int:
+        return int(math.floor(p / self.quantum))
+
+    def _straight(self, a, b, course, n):
+        """(E, n, 3) points on segments a -> b (exclusive of a), with their courses."""
+        f = (np.arange(1, n + 1) / n)[None, :, None]
+        pts = a[:, None, :] + (b - a)[:, None, :] * f
+        return pts, np.broadcast_to(np.asarray(course, float)[:, None], pts.shape[:2])
+
+    def _corner_arcs(self, p, z, course_in, turn, r, bank, n):
+        """(E, n + 1, 3) points of the turn arcs at waypoint ``p`` from ``course_in`` by
+        ``turn`` (E,), their courses and rolls; a straight-on turn gives the point itself."""
+        lead = lead_km(r, turn)
+        u_in = np.array([math.cos(course_in), math.sin(course_in)])
+        sgn = np.where(turn > 0, 1.0, -1.0)
+        a = p[None, :2] - lead[:, None] * u_in[None, :]
+        normal = np.column_stack([-u_in[1] * sgn, u_in[0] * sgn])
+        centre = a + r * normal
+        a0 = np.arctan2(a[:, 1] - centre[:, 1], a[:, 0] - centre[:, 0])
+        f = np.arange(n + 1) / n
+        ang = a0[:, None] + turn[:, None] * f[None, :]
+        xy = centre[:, None, :] + r * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+        straight = is_straight_on(turn)
+        xy = np.where(straight[:, None, None], p[None, None, :2], xy)
+        pts = np.concatenate([xy, np.full(xy.shape[:2] + (1,), z)], axis=-1)
+        course = course_in + turn[:, None] * f[None, :]
+        roll = np.where(straight, 0.0, -sgn * bank)[:, None] * np.ones_like(f)[None, :]
+        return pts, course, roll, lead
+
+    def _price(self, problem, pieces) -> np.ndarray:
+        """Peak P_Net per edge: ``pieces`` is a list of (points (E, k, 3), course, roll)."""
+        pts = np.concatenate([p[0] for p in pieces], axis=1)
+        course = np.concatenate([np.broadcast_to(p[1], p[0].shape[:2]) for p in pieces], axis=1)
+        roll = np.concatenate([np.broadcast_to(p[2], p[0].shape[:2]) for p in pieces], axis=1)
+        e, k = pts.shape[:2]
+        pn = problem.p_net(pts.reshape(-1, 3), course.reshape(-1), roll.reshape(-1))
+        return pn.reshape(e, k).max(axis=1)
+
+    # --- the search ------------------------------------------------------------------------
+
+    def plan(self, problem: PlanningProblem, termination: Termination | None = None
+             ) -> PlanResult:
+        termination = Never() if termination is None else termination
+        t_start = time.perf_counter()
+        bad = problem.validate()
+        if bad is not None:
+            return invalid_result(problem, self.name, bad)
+        lim, region = problem.limits, problem.region
+        r, bank = lim.min_turn_radius_km, lim.max_roll_rad
+        phi_max = math.radians(lim.max_heading_change_deg)
+        beta_max = math.radians(lim.max_pitch_deg)
+        step = self._step_for(problem)
+        cell = self.cell_km or step / 2.0
+        start, goal = problem.start_km, problem.goal_km
+        levels = np.unique(self.altitudes_km if self.altitudes_km is not None else (start[2],))
+        levels = levels[(levels >= region.z_km[0]) & (levels <= region.z_km[1])]
+        if levels.size == 0:
+            levels = np.array([start[2]])
+        n_straight = max(1, int(math.ceil(step / self.sample_km)))
+        max_turn = min(phi_max, math.pi - 1e-6)
+        n_arc = max(2, int(math.ceil(r * max_turn / self.sample_km)))
+        headings = np.arange(self.n_headings) * self.heading_step
+        goal_reach = self.goal_leg_steps * step
+
+        # node arrays: position (3,), course, incoming leg length, parent, length so far, peak
+        pos: list[np.ndarray] = [start.copy()]
+        crs: list[float] = [float(problem.start_course_rad)]
+        leg_in: list[float] = [0.0]
+        parent: list[int] = [-1]
+        length: list[float] = [0.0]
+        peak: list[float] = [0.0]
+        heap: list[tuple] = []
+        counter = 0
+        seen: set = set()
+
+        def h(p) -> float:
+            return float(np.linalg.norm(goal - p))
+
+        def push(node: int) -> None:
+            nonlocal counter
+            heapq.heappush(heap, (self._qpeak(peak[node]), length[node] + h(pos[node]),
+                                  counter, node, None))
+            counter += 1
+
+        def add(p, c, lin, par, g, pk) -> int:
+            pos.append(p)
+            crs.append(float(c))
+            leg_in.append(float(lin))
+            parent.append(par)
+            length.append(float(g))
+            peak.append(float(pk))
+            return len(pos) - 1
+
+        def key(p, c) -> tuple:
+            k = int(round(float(_wrap(c)) / self.heading_step)) % self.n_headings
+            zi = int(np.argmin(np.abs(levels - p[2])))
+            return (int(math.floor(p[0] / cell)), int(math.floor(p[1] / cell)), k, zi)
+
+        def inside(pts) -> np.ndarray:
+            return region.contains(pts.reshape(-1, 3)).reshape(pts.shape[:-1]).all(axis=-1)
+
+        def try_goal(node: int) -> None:
+            nonlocal counter
+            p, c = pos[node], crs[node]
+            d_xy = float(np.hypot(*(goal[:2] - p[:2])))
+            if d_xy > goal_reach or d_xy < 1e-9:
+                return
+            if abs(math.atan2(goal[2] - p[2], d_xy)) > beta_max:
+                return
+            bearing = math.atan2(goal[1] - p[1], goal[0] - p[0])
+            if node == 0:
+                pk = self._start_pieces_peak(problem, p, c, np.array([bearing]),
+                                             np.array([d_xy]), r, bank, phi_max, goal[2])
+                if pk is None:
+                    return
+                pk = float(pk[0])
+            else:
+                turn = float(_wrap(bearing - c))
+                if abs(turn) > phi_max or not bool(turn_fits(r, turn, leg_in[node], d_xy)):
+                    return
+                arcs = self._corner_arcs(p, p[2], c, np.array([turn]), r, bank, n_arc)
+                lead = float(arcs[3][0])
+                a = (p + lead / d_xy * (goal - p))[None, :]
+                n = max(1, int(math.ceil((d_xy - lead) / self.sample_km)))
+                spts, scrs = self._straight(a, goal[None, :], [bearing], n)
+                pk = float(self._price(problem, [arcs[:3], (spts, scrs, 0.0)])[0])
+            total_peak = max(peak[node], pk)
+            g = length[node] + float(np.linalg.norm(goal - p))
+            heapq.heappush(heap, (self._qpeak(total_peak), g, counter, node, total_peak))
+            counter += 1
+
+        # the start's children: a start turn onto each lattice course, then one step
+        sweep = _wrap(headings - crs[0])
+        ok = np.abs(sweep) <= self.start_sweep
+        cand = headings[ok]
+        cand = np.concatenate([[crs[0]], cand[~is_straight_on(sweep[ok])]])
+        self._expand_start(problem, cand, step, levels, r, bank, phi_max, beta_max, pos, crs,
+                           add, push, inside, seen, key)
+        try_goal(0)
+        expanded = 1
+        best_partial = 0
+        status = PlannerStatus.INFEASIBLE
+        final, final_peak, goal_leg = None, None, False
+        while heap and not termination:
+            _, _, _, node, goal_peak = heapq.heappop(heap)
+            termination.count()
+            if goal_peak is not None:  # the last lattice waypoint of a route to the goal
+                final, final_peak, goal_leg = node, goal_peak, True
+                status = PlannerStatus.EXACT
+                break
+            k = key(pos[node], crs[node])
+            if k in seen:
+                continue
+            seen.add(k)
+            expanded += 1
+            if (self._qpeak(peak[node]), h(pos[node])) < (self._qpeak(peak[best_partial]),
+                                                          h(pos[best_partial])):
+                best_partial = node
+            if problem.at_goal(pos[node])[0]:
+                final, final_peak = node, peak[node]
+                status = PlannerStatus.EXACT
+                break
+            try_goal(node)
+            self._expand(problem, node, step, levels, headings, r, bank, phi_max, beta_max,
+                         n_arc, n_straight, pos, crs, leg_in, length, peak, add, push, inside,
+                         seen, key)
+        else:
+            if heap:  # stopped by the termination
+                status = PlannerStatus.APPROXIMATE
+        if status is PlannerStatus.EXACT:
+            chain = self._chain(parent, final)
+            wp = np.array([pos[i] for i in chain] + ([goal] if goal_leg else []))
+        elif status is PlannerStatus.APPROXIMATE:
+            wp = np.array([pos[i] for i in self._chain(parent, best_partial)])
+        else:
+            wp = start[None, :]
+        lattice_peak = final_peak if final is not None else peak[best_partial]
+        stats = {"expansions": expanded, "nodes": len(pos), "step_km": step, "cell_km": cell,
+                 "heading_step_deg": math.degrees(self.heading_step),
+                 "levels_km": [float(z) for z in levels], "lattice_peak": float(lattice_peak),
+                 "elapsed_s": time.perf_counter() - t_start}
+        message = termination.reason if status is PlannerStatus.APPROXIMATE else ""
+        if len(wp) >= 2:
+            stats["flown_peak"] = route_peak_p_net(problem, wp)
+            viol = check_route(wp, lim, region, start_course_rad=problem.start_course_rad)
+            stats["violations"] = len(viol)
+            if viol:
+                message = "; ".join([message] + [v.message for v in viol[:3]]).strip("; ")
+        return make_result(problem, self.name, status, wp, stats, message)
+
+    @staticmethod
+    def _chain(parent, node) -> list[int]:
+        out = []
+        while node != -1:
+            out.append(node)
+            node = parent[node]
+        return out[::-1]
+
+    def _start_pieces_peak(self, problem, p0, course0, courses, lengths, r, bank, phi_max,
+                           z_end):
+        """Peak P_Net of start legs p0 -> p0 + lengths u(courses) as flown from ``course0``
+        (the start arc, then straight), or None where a leg is not flyable (inside the turn
+        circle, eq. 3 at waypoint 0, or the arc leaving the region); (E,) or None for E == 1."""
+        s, c_t, cx, cy, a0, sweep = start_arc(p0, course0, courses, lengths, r, geometry=True)
+        off = np.abs(_wrap(courses - course0))
+        ok = (s > 0) & (off <= phi_max + 1e-9)
+        n = max(2, int(math.ceil(r * math.pi / self.sample_km)))
+        f = np.arange(n + 1) / n
+        ang = a0[:, None] + sweep[:, None] * f[None, :]
+        xy = p0[None, None, :2] + np.stack([cx[:, None] + r * np.cos(ang),
+                                             cy[:, None] + r * np.sin(ang)], axis=-1)
+        arc = np.concatenate([xy, np.full(xy.shape[:2] + (1,), p0[2])], axis=-1)
+        region = problem.region
+        ok &= region.contains(arc.reshape(-1, 3)).reshape(arc.shape[:2]).all(axis=1)
+        roll = np.where(np.abs(sweep) > 0, -np.sign(sweep) * bank, 0.0)[:, None] * np.ones(n + 1)
+        arc_course = course0 + sweep[:, None] * f[None, :]
+        end = p0[None, :] + np.column_stack([lengths * np.cos(courses),
+                                             lengths * np.sin(courses),
+                                             np.full(len(courses), z_end - p0[2])])
+        m = max(1, int(math.ceil(float(np.max(lengths)) / self.sample_km)))
+        spts, scrs = self._straight(arc[:, -1, :], end, c_t, m)
+        pk = self._price(problem, [(arc, arc_course, roll), (spts, scrs, 0.0)])
+        if len(courses) == 1:
+            return pk if ok[0] else None
+        return np.where(ok, pk, np.inf)
+
+    def _expand_start(self, problem, courses, step, levels, r, bank, phi_max, beta_max, pos,
+                      crs, add, push, inside, seen, key):
+        """Children of the start: arc from the start course onto each course in ``courses``
+        (the first is straight on), then ``step`` km straight, at each reachable level."""
+        p0, c0 = pos[0], crs[0]
+        sweep = _wrap(courses - c0)
+        sgn = np.where(sweep > 0, 1.0, -1.0)
+        u0 = np.array([math.cos(c0), math.sin(c0)])
+        centre = p0[None, :2] + r * np.column_stack([-u0[1] * sgn, u0[0] * sgn])
+        a0 = np.arctan2(p0[1] - centre[:, 1], p0[0] - centre[:, 0])
+        tangent = centre + r * np.column_stack([np.cos(a0 + sweep), np.sin(a0 + sweep)])
+        tangent[0] = p0[:2]  # straight on: no arc
+        for z in levels:
+            if abs(math.atan2(z - p0[2], step)) > beta_max:
+                continue
+            wp1 = np.column_stack([tangent + step * np.column_stack([np.cos(courses),
+                                                                      np.sin(courses)]),
+                                   np.full(len(courses), z)])
+            d = wp1[:, :2] - p0[None, :2]
+            direct = np.arctan2(d[:, 1], d[:, 0])
+            lengths = np.hypot(d[:, 0], d[:, 1])
+            # sample_route flies the start arc only where wp1 is off the start course
+            fine = np.ones(len(courses), dtype=bool)
+            fine[1:] = ~is_straight_on(_wrap(direct[1:] - c0))
+            if not fine.any():
+                continue
+            pk = self._start_pieces_peak(problem, p0, c0, direct, lengths, r, bank, phi_max, z)
+            pk = np.atleast_1d(pk if pk is not None else np.inf)
+            for i in np.flatnonzero(fine & np.isfinite(pk) & inside(wp1[:, None, :])):
+                node = add(wp1[i], courses[i], step, 0, float(np.linalg.norm(wp1[i] - p0)),
+                           float(pk[i]))
+                push(node)
+
+    def _expand(self, problem, node, step, levels, headings, r, bank, phi_max, beta_max, n_arc,
+                n_straight, pos, crs, leg_in, length, peak, add, push, inside, seen, key):
+        p, c = pos[node], crs[node]
+        turn = _wrap(headings - c)
+        ok = (np.abs(turn) <= phi_max + 1e-9) & turn_fits(r, turn, leg_in[node], step)
+        if not ok.any():
+            return
+        turn, course = turn[ok], headings[ok]
+        arcs = self._corner_arcs(p, p[2], c, turn, r, bank, n_arc)
+        lead = arcs[3]
+        u = np.column_stack([np.cos(course), np.sin(course)])
+        for z in levels:
+            dz = z - p[2]
+            if abs(math.atan2(dz, step)) > beta_max:
+                continue
+            if len(levels) > 1 and abs(np.searchsorted(levels, z) -
+                                       np.searchsorted(levels, p[2])) > 1:
+                continue  # one level per leg
+            end = np.column_stack([p[None, :2] + step * u, np.full(len(course), z)])
+            room = inside(end[:, None, :])
+            if not room.any():
+                continue
+            fresh = np.array([room[i] and key(end[i], course[i]) not in seen
+                              for i in range(len(course))])
+            if not fresh.any():
+                continue
+            a = np.column_stack([p[None, :2] + lead[:, None] * u,
+                                 p[2] + dz * lead / step])
+            spts, scrs = self._straight(a[fresh], end[fresh], course[fresh], n_straight)
+            pk = self._price(problem, [tuple(x[fresh] for x in arcs[:3]), (spts, scrs, 0.0)])
+            g0 = length[node] + math.hypot(step, dz)
+            for j, i in enumerate(np.flatnonzero(fresh)):
+                child = add(end[i], course[i], step, node, g0, max(peak[node], float(pk[j])))
+                push(child)

@@ -1,0 +1,100 @@
+"""The reference search (planning/reference.py) on a small wall-with-a-gap layout."""
+
+import numpy as np
+import pytest
+
+from stealth_onboard.layouts import FUSION, ORIGIN, SCANS, generate
+from stealth_onboard.physics.limits import VehicleLimits, check_route
+from stealth_onboard.physics.radar import c2_for_r50
+from stealth_onboard.physics.rcs import ConstantRcs
+from stealth_onboard.planning.cost import route_peak_p_net
+from stealth_onboard.planning.problem import PlanningProblem
+from stealth_onboard.planning.reference import ReferencePlanner
+from stealth_onboard.planning.registry import make_planner
+from stealth_onboard.planning.result import PlannerStatus
+from stealth_onboard.planning.termination import ExpansionCap
+from stealth_onboard.scenario import Region, Scenario, Threat
+
+WALL_X_KM = 15.0
+GAP_BELOW_KM = 7.0  # the wall runs from y = 7 to 24 km; below it the way is clear
+
+
+def wall_problem(speed_km_h: float, roll_deg: float) -> PlanningProblem:
+    """Radars every km along x = 15 from y = 7 to 24 (P_Net ~1 on the wall), start and goal
+    on either side at y = 14: the straight line crosses the wall, a detour south avoids it.
+    A constant RCS, so that no course makes the wall transparent (with the ellipsoid, flying
+    nose-on to the wall's radars crosses it at P_Net 0.01)."""
+    c2 = c2_for_r50(1.0, 6000.0)
+    threats = tuple(Threat(f"W{i}", WALL_X_KM, float(y), 0.0, 2.0, c2)
+                    for i, y in enumerate(np.arange(GAP_BELOW_KM, 24.1, 1.0)))
+    limits = VehicleLimits(speed_m_s=speed_km_h / 3.6, max_roll_deg=roll_deg)
+    sc = Scenario("wall", "", ORIGIN, Region((0.0, 30.0), (0.0, 24.0), (0.0, 3.0)),
+                  (2.0, 14.0, 2.0), 0.0, (28.0, 14.0, 2.0), limits, ConstantRcs(1.0), SCANS, FUSION,
+                  threats)
+    return PlanningProblem.from_scenario(sc)
+
+
+def _crossing_y(wp) -> float:
+    """Where the waypoint polyline crosses the wall's line x = 15."""
+    for a, b in zip(wp[:-1], wp[1:]):
+        if (a[0] - WALL_X_KM) * (b[0] - WALL_X_KM) <= 0 and a[0] != b[0]:
+            return float(a[1] + (b[1] - a[1]) * (WALL_X_KM - a[0]) / (b[0] - a[0]))
+    raise AssertionError("the route never crosses the wall's line")
+
+
+@pytest.mark.parametrize("speed_km_h, roll_deg", [(500.0, 45.0), (700.0, 30.0)])
+def test_flyable_detour_through_the_gap(speed_km_h, roll_deg):
+    pr = wall_problem(speed_km_h, roll_deg)
+    straight = np.array([pr.start_km, pr.goal_km])
+    assert route_peak_p_net(pr, straight) > 0.9  # the straight line flies through the wall
+    res = ReferencePlanner().plan(pr)
+    assert res.status is PlannerStatus.EXACT
+    wp = res.waypoints_km
+    assert np.allclose(wp[0], pr.start_km) and np.allclose(wp[-1], pr.goal_km)
+    assert check_route(wp, pr.limits, pr.region, start_course_rad=pr.start_course_rad) == []
+    peak = route_peak_p_net(pr, wp)
+    assert peak < 0.05
+    assert res.stats["flown_peak"] == pytest.approx(peak)
+    assert _crossing_y(wp) < GAP_BELOW_KM - 1.0  # through the gap, around the wall's end
+    if speed_km_h == 700.0:
+        assert pr.limits.min_turn_radius_km > 6.5
+        assert res.stats["step_km"] >= 3.0  # steps sized to r_min, not the paper's 3 km rule
+
+
+@pytest.mark.parametrize("speed_km_h, roll_deg", [(500.0, 45.0), (700.0, 30.0)])
+def test_peak_no_worse_than_improved_astar(speed_km_h, roll_deg):
+    pr = wall_problem(speed_km_h, roll_deg)
+    planner = ReferencePlanner()
+    ref = planner.plan(pr)
+    ia = make_planner("improved-astar").plan(pr)
+    # peaks within one peak_quantum count as equal (then the shorter route wins)
+    assert (route_peak_p_net(pr, ref.waypoints_km)
+            <= route_peak_p_net(pr, ia.waypoints_km) + planner.quantum)
+
+
+def test_deterministic():
+    pr = wall_problem(700.0, 30.0)
+    a, b = ReferencePlanner().plan(pr), ReferencePlanner().plan(pr)
+    assert np.array_equal(a.waypoints_km, b.waypoints_km)
+
+
+def test_stops_on_its_termination_with_a_partial_route():
+    pr = wall_problem(500.0, 45.0)
+    res = ReferencePlanner().plan(pr, ExpansionCap(40))
+    assert res.status is PlannerStatus.APPROXIMATE
+    assert res.stats["expansions"] <= 41
+    assert "expansion cap" in res.message
+    wp = res.waypoints_km
+    assert len(wp) >= 2 and np.allclose(wp[0], pr.start_km)
+    # the best partial route: closer to the goal than the start is
+    assert np.linalg.norm(wp[-1] - pr.goal_km) < np.linalg.norm(pr.start_km - pr.goal_km)
+
+
+def test_replan_from_a_turning_state_on_a_generated_layout():
+    sc = generate("fast", 1, seed=2)[0]
+    pr = PlanningProblem.from_scenario(sc).moved_to(
+        np.array(sc.start_km) + [1.0, 1.0, 0.0], sc.start_course_rad + 2.0)
+    res = make_planner("reference").replan(pr, ExpansionCap(200_000))
+    assert res.status is PlannerStatus.EXACT
+    assert check_route(res.waypoints_km, pr.limits, pr.region,
+                       start_course_rad=pr.start_course_rad) == []
