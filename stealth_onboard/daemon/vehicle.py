@@ -20,6 +20,8 @@ from ..link.messages import (
     MissionItemReached,
 )
 
+CLOCK_WINDOW_S = 3.0
+"""Daemon seconds of (daemon time, time_boot_ms) pairs :attr:`VehicleView.time_scale` uses."""
 FLAVOURS = {int(MavAutopilot.ARDUPILOTMEGA): "ardupilot", int(MavAutopilot.PX4): "px4"}
 
 
@@ -68,7 +70,11 @@ class VehicleView:
             self.vx_m_s, self.vy_m_s, self.vz_m_s = msg.vx_m_s, msg.vy_m_s, msg.vz_m_s
             self.position_s, self.time_boot_ms = now_s, int(msg.time_boot_ms)
             self._clock_pairs.append((now_s, int(msg.time_boot_ms)))
-            del self._clock_pairs[:-50]
+            # the last CLOCK_WINDOW_S of pairs: a count (50) spanned under 0.5 s at x20 and
+            # 5 Hz, and time_scale then fell back to 1
+            pairs = self._clock_pairs
+            while len(pairs) > 2 and pairs[1][0] < now_s - CLOCK_WINDOW_S:
+                del pairs[0]
         elif isinstance(msg, Attitude):
             self.roll_rad, self.pitch_rad, self.yaw_rad = msg.roll_rad, msg.pitch_rad, msg.yaw_rad
         elif isinstance(msg, MissionCurrent):
