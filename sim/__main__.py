@@ -56,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--sysid", type=int, default=200)
     t.add_argument("--compid", type=int, default=158)
     t.add_argument("--vehicle-sysid", type=int, default=1)
+    t.add_argument("--t0-boot-s", type=float, default=0.0,
+                   help="following the vehicle's clock: its time_boot (s) of sim t = 0; "
+                        "known threats are sent every wall second before it")
     t.add_argument("--known-period", type=float, default=10.0,
                    help="restate every threat every this many sim seconds (default 10)")
     t.add_argument("--known-repeats", type=int, default=None,
@@ -119,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
                            speedup=args.speedup, t0_unix=args.t0_unix, system_id=args.sysid,
                            component_id=args.compid, vehicle_system_id=args.vehicle_sysid,
                            known_period_s=args.known_period, known_repeats=args.known_repeats,
-                           duration_s=args.duration, signing=signing)
+                           duration_s=args.duration, signing=signing,
+                           t0_boot_s=args.t0_boot_s)
     return run_emitter(config)
 
 

@@ -16,6 +16,7 @@ of these, never from ``time.time()`` directly.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from typing import Protocol
@@ -133,7 +134,7 @@ class FollowClock:
         self.t0_unix = time.time() if t0_unix is None else float(t0_unix)
         self._ref_sim: float | None = None
         self._ref_mono = 0.0
-        self._last = 0.0
+        self._last = -math.inf  # remote times may be negative (before an offset epoch)
 
     @property
     def speedup(self) -> float:

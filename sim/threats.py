@@ -26,8 +26,9 @@ range trigger never fires (time triggers still do).
 Clock: with ``--t0-unix`` the emitter runs its own :class:`~sim.clock.SimClock` with that epoch
 and ``--speedup`` (start the vehicle with the same two options: both agree on sim time).
 Without ``--t0-unix`` but with ``--vehicle``, it follows the vehicle's ``time_boot_ms`` (a
-:class:`~sim.clock.FollowClock`, which waits for the first telemetry). With neither, sim t = 0
-is the emitter's start.
+:class:`~sim.clock.FollowClock`, which waits for the first telemetry), minus ``--t0-boot-s``
+(an autopilot that boots on the ground long before the scenario starts: ArduPlane SITL).
+With neither, sim t = 0 is the emitter's start.
 """
 
 from __future__ import annotations
@@ -161,6 +162,7 @@ class EmitterConfig:
     known_repeats: int | None = None
     duration_s: float | None = None
     signing: object | None = None  # link.signing.SigningConfig: sign every report
+    t0_boot_s: float = 0.0  # following the vehicle: its time_boot of sim t = 0 (s)
 
 
 def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> int:
@@ -199,7 +201,7 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                             m.src_system == config.vehicle_system_id:
                         emitter.observe_vehicle_geodetic(m.lat_deg, m.lon_deg, m.alt_m)
                         if follow:
-                            clock.observe(m.time_boot_ms / 1000.0)
+                            clock.observe(m.time_boot_ms / 1000.0 - config.t0_boot_s)
             if follow and not clock.synced:
                 time.sleep(0.01)
                 continue
@@ -207,7 +209,7 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
             # Known threats are known before the mission starts: before sim t = 0 they are
             # sent every wall second (a receiver may come up late); pop-ups only from their
             # triggers on.
-            if now < 0 and not follow:
+            if now < 0:
                 if time.monotonic() >= next_known:
                     next_known = time.monotonic() + 1.0
                     for r in emitter.known_now():

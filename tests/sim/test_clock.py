@@ -57,6 +57,16 @@ def test_follow_clock_tracks_observations_and_never_runs_back():
     assert clock.now() >= before
 
 
+def test_follow_clock_runs_before_an_offset_epoch():
+    """The emitter follows ArduPlane's time_boot minus the boot time of scenario t = 0:
+    before it the clock reads negative (known threats are then sent every wall second)."""
+    clock = FollowClock(speedup=1.0)
+    clock.observe(-30.0)
+    assert clock.now() == pytest.approx(-30.0, abs=0.2)
+    clock.observe(-29.0)
+    assert clock.now() == pytest.approx(-29.0, abs=0.2)
+
+
 def test_bad_speedup_is_refused():
     with pytest.raises(ValueError):
         SimClock(0.0)
