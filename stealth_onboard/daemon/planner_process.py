@@ -271,8 +271,8 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
                      daemon=True).start()
     t0 = time.monotonic()
     try:
+        session = PlanningSession(factory())  # first: bad options fail at once
         warm_s = warm_up_kernel()
-        session = PlanningSession(factory())
     except Exception as exc:
         import traceback
 
@@ -474,7 +474,7 @@ class ProcessPlannerWorker(_Worker):
             while self._pending is None and not self._stop:
                 self._cond.wait(_PARENT_CHECK_S)
                 if self._pending is None and not self._stop and not self._proc.is_alive():
-                    raise _Lost(self._death("while idle"))
+                    raise _Lost(self._death())
             if self._stop:
                 raise _Stopping
             request, fresh = self._take()
@@ -487,7 +487,7 @@ class ProcessPlannerWorker(_Worker):
                 self._conn.send(("plan", rid, self._packer.pack(request), self.deadline_s,
                                  fresh))
             except (OSError, EOFError) as exc:
-                raise _Lost(self._death(f"on send ({exc})")) from exc
+                raise _Lost(self._death()) from exc
             message = self._receive(sent + self.answer_timeout_s, "answer")
         except _Lost as exc:
             now = time.monotonic()
@@ -525,23 +525,22 @@ class ProcessPlannerWorker(_Worker):
             if left <= 0:
                 if what == "start":
                     raise _Lost(f"was not ready within {self.start_timeout_s:g} s")
-                raise _Lost(f"gave no answer within {self.answer_timeout_s:g} s")
+                raise _Lost(f"no answer in {self.answer_timeout_s:g} s")
             ready = mpc.wait([conn, proc.sentinel], timeout=min(left, 0.1))
             if conn in ready or (ready and conn.poll(0)):
                 try:
                     return pickle.loads(conn.recv_bytes())
                 except (EOFError, OSError) as exc:
-                    raise _Lost(self._death(f"during {what}")) from exc
+                    raise _Lost(self._death()) from exc
             if ready:  # the sentinel only: dead, nothing left in the pipe
-                raise _Lost(self._death(f"during {what}"))
+                raise _Lost(self._death())
 
-    def _death(self, when: str) -> str:
+    def _death(self) -> str:
+        """Why the child is gone, short enough for a STATUSTEXT."""
         proc = self._proc
         proc.join(1.0)
         code = proc.exitcode
-        if code is None:
-            return f"stopped answering {when}"
-        return f"died {when} (exit code {code})"
+        return "pipe closed" if code is None else f"died (exit code {code})"
 
     def _replace(self, why: str) -> None:
         """Kill the lost child and count its replacement (started by the supervisor loop)."""

@@ -257,7 +257,7 @@ class _Worker:
     def __exit__(self, *exc: object) -> None:
         self.stop()
 
-    def start(self):  # pragma: no cover - overridden
+    def start(self, wait: bool = True):  # pragma: no cover - overridden
         raise NotImplementedError
 
     def stop(self, timeout_s: float = 2.0) -> bool:  # pragma: no cover - overridden
@@ -370,7 +370,8 @@ class PlannerWorker(_Worker):
 
     # -- lifetime ---------------------------------------------------------------------------
 
-    def start(self) -> PlannerWorker:
+    def start(self, wait: bool = True) -> PlannerWorker:
+        """Start the thread (``wait``: nothing to wait for, see :meth:`wait_ready`)."""
         self._thread.start()
         return self
 

@@ -6,8 +6,9 @@ Three threads, none waiting for another:
   runs the cycle (default 1 Hz), and performs mission swaps (bounded by the mission timeouts);
 - the **heartbeat** thread sends our HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER, component
   MAV_COMP_ID_PATHPLANNER) at 1 Hz whatever the main loop is doing;
-- the **planner worker** plans each cycle's copied request under the cycle's budget
-  (:mod:`.planner_worker`); its results are stamped and judged before use.
+- the **planner worker** plans each cycle's copied request under the cycle's budget, in a
+  child process by default (:mod:`.planner_process`, ``planner.isolation``); its results are
+  stamped and judged before use. A planner process that dies or hangs is replaced.
 
 Each cycle: snapshot the vehicle state and the threat picture; collect the worker's last
 result (dropped if stale, approximate or failed); if it is usable and :mod:`.decision` says
@@ -59,6 +60,7 @@ from .mission_swap import (
     start_worth_keeping,
     swap_mission,
 )
+from .planner_process import PlannerProcessError, make_worker
 from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from .problem import problem_for
 from .status import StatusReporter
@@ -160,6 +162,7 @@ class Daemon:
         # is taken to be chosen with them, so only later ones count as new (decision rule 4)
         self._start_radar_ids: frozenset[str] = frozenset()
         self._waited_picture: int | None = None  # picture of the last interim answer waited
+        self._restarts_told = 0  # planner process restarts already reported
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
     # -- life cycle ---------------------------------------------------------------------------
@@ -192,6 +195,9 @@ class Daemon:
         self._hb_thread.start()
         log.info("event=started url=%s sysid=%d compid=%d", cfg.link.url, cfg.link.sysid,
                  cfg.link.compid)
+        # the planner (its process) starts and warms up while the vehicle is looked for; an
+        # injected planner object plans in a thread
+        self.worker = make_worker(cfg, self._planner).start(wait=False)
         self._wait_for_vehicle()
         if self.origin is None:
             self.origin = self._home_origin()
@@ -202,13 +208,10 @@ class Daemon:
         self._check_bank_limit()
         self._load_vehicle_mission()
         self._resolve_goal()
-        planner = self._planner
-        if planner is None:
-            from ..config import build_planner
-
-            planner = build_planner(cfg)
-        self.worker = PlannerWorker(planner, cfg.cycle.budget_s,
-                                    deadline_fraction=cfg.cycle.deadline_fraction).start()
+        try:
+            self.worker.wait_ready()  # before the first cycle: no compilation inside one
+        except PlannerProcessError as exc:
+            raise StartupError(f"planner process: {exc}") from exc
 
     def main_loop(self) -> None:
         period = self.config.cycle.period_s
@@ -263,6 +266,8 @@ class Daemon:
                          else {"p50": None, "p99": None, "max": None, "count": 0}),
             "over_budget_cycles": stats.over_budget if stats else 0,
             "planner_errors": stats.errors if stats else 0,
+            "planner_restarts": stats.restarts if stats else 0,
+            "planner_peak_rss_mb": getattr(self.worker, "child_peak_rss_mb", None),
             "bank_limit_deg": self.bank_limit_deg,
             "link": asdict(self.conn.stats) if self.conn is not None else None,
             "threat_store": self._store_stats(),
@@ -588,7 +593,18 @@ class Daemon:
             leg_from = self.vehicle.local_km(self.origin)
         return np.asarray(leg_from, dtype=float)
 
+    def _tell_restarts(self) -> None:
+        """A planner process replaced since the last look: log, record, STATUSTEXT."""
+        n = self.worker.stats.restarts
+        if n > self._restarts_told:
+            self._restarts_told = n
+            why = self.worker.last_restart
+            log.warning("event=planner_restarted count=%d reason=%r", n, why)
+            self._event("planner_restarted", count=n, reason=why)
+            self._say(f"PLANNER restarted: {why}", MavSeverity.WARNING)
+
     def _collect(self, now: float) -> None:
+        self._tell_restarts()
         outcome = self.worker.poll()
         if outcome is None:
             return
@@ -607,6 +623,9 @@ class Daemon:
             return
         if verdict is Verdict.FAILED:
             self.counters.plans_failed += 1
+            if outcome.lost:  # its process was lost: told as the restart (_tell_restarts)
+                log.warning("event=plan_failed detail=%r", outcome.error)
+                return
             status = outcome.result.status if outcome.result is not None else None
             detail = outcome.error or (status.value if status else "")
             log.warning("event=plan_failed detail=%r", detail)

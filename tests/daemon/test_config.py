@@ -84,6 +84,8 @@ def test_defaults(tmp_path):
     assert cfg.cycle.rate_hz == 1.0 and cfg.cycle.budget_ms == 200.0
     assert cfg.cycle.budget_s == pytest.approx(0.2) and cfg.cycle.period_s == 1.0
     assert cfg.planner.name == "improved-astar" and dict(cfg.planner.options) == {}
+    assert cfg.planner.isolation == "process"  # the planner in its own process
+    assert (cfg.planner.process_timeout_s, cfg.planner.start_timeout_s) == (5.0, 120.0)
     assert cfg.origin is None and cfg.goal is None and cfg.known_threats == ()
     assert cfg.limits.max_roll_deg == 45.0
     assert cfg.limits.speed_m_s == pytest.approx(500 / 3.6)
@@ -128,6 +130,11 @@ BAD = [
     ("planner.refine.climb_fraction", 2, "planner.refine.climb_fraction"),
     ("planner.refine.max_sweeps", 2.5, "planner.refine.max_sweeps"),
     ("planner.refine.bogus", 1, "planner.refine.bogus"),
+    ("planner.isolation", "fork", "planner.isolation"),
+    ("planner.isolation", "", "planner.isolation"),
+    ("planner.process_timeout_s", 0, "planner.process_timeout_s"),
+    ("planner.process_timeout_s", "5", "planner.process_timeout_s"),
+    ("planner.start_timeout_s", -1, "planner.start_timeout_s"),
     ("vehicle.speed_km_h", -1, "vehicle.speed_km_h"),
     ("vehicle.max_roll_deg", 90, "vehicle.max_roll_deg"),
     ("vehicle.max_pitch_deg", "60", "vehicle.max_pitch_deg"),
