@@ -13,6 +13,7 @@ import logging
 import math
 import os
 import sys
+from pathlib import Path
 
 from .validation import FieldError
 
@@ -72,6 +73,8 @@ def cmd_plan(args) -> int:
     from .scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    _out_path(args.out, "--out")
+    _out_path(args.export, "--export")
     if args.export:
         from .mission.export import UnknownMissionFormat, mission_format
 
@@ -141,14 +144,34 @@ def _refined_line(planned, args) -> str:
             f"{info['elapsed_s'] * 1000:.0f} ms; {what})")
 
 
-def _budget_ms(text: str) -> float:
+def _number(text: str, what: str, ok) -> float:
+    """``text`` as a finite number that ``ok`` accepts, else an argparse error saying
+    ``what`` was expected (argparse names the option and exits with code 2)."""
     try:
         value = float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected milliseconds > 0, got {text!r}") from None
-    if not (value > 0 and math.isfinite(value)):
-        raise argparse.ArgumentTypeError(f"expected milliseconds > 0, got {text!r}")
+        value = math.nan
+    if not (math.isfinite(value) and ok(value)):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
     return value
+
+
+def _budget_ms(text: str) -> float:
+    return _number(text, "milliseconds > 0", lambda v: v > 0)
+
+
+def _speedup(text: str) -> float:
+    return _number(text, "a speed-up > 0 (simulated seconds per wall second)", lambda v: v > 0)
+
+
+def _loss(text: str) -> float:
+    return _number(text, "a share of packets in [0, 1)", lambda v: 0 <= v < 1)
+
+
+def _out_path(path: str | None, option: str) -> None:
+    """A file to write: its folder must exist (checked before any work is done)."""
+    if path is not None and not Path(path).resolve().parent.is_dir():
+        raise FieldError("(command line)", option, "a file in an existing folder", path)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,6 +234,7 @@ def cmd_run(args) -> int:
     from .daemon.service import Daemon, DaemonOptions
 
     cfg = config_for_run(args.config, args.connect, args.tlog)
+    _out_path(args.summary, "--summary")
     goal = parse_goal(args.goal) if args.goal else None
     threats = load_threats_file(args.threats, cfg.region) if args.threats else ()
     daemon = Daemon(cfg, DaemonOptions(goal_lla=goal, threats=threats,
@@ -246,6 +270,17 @@ def cmd_replay(args) -> int:
 
     from sim.replay import ReplayOptions, replay
 
+    _out_path(args.tlog, "--tlog")
+    if args.signing_key:
+        from .link.errors import KeyFileError
+        from .link.signing import load_key_file
+
+        try:
+            load_key_file(args.signing_key)
+        except KeyFileError as exc:
+            raise FieldError("(command line)", "--signing-key", "a signing key file (32 raw "
+                             "bytes or 64 hex characters)", args.signing_key,
+                             detail=str(exc)) from exc
     opts = ReplayOptions(speedup=args.speedup, flavour=args.flavour,
                          tlog=Path(args.tlog).resolve() if args.tlog else None,
                          signing_key=Path(args.signing_key).resolve() if args.signing_key
@@ -288,7 +323,7 @@ def _register_replay(sub) -> None:
                        "start to goal), the threat emitter and the daemon as separate "
                        "processes on 127.0.0.1, fly the scenario to its end and report.")
     r.add_argument("scenario", help="scenario YAML file")
-    r.add_argument("--speedup", type=float, default=4.0,
+    r.add_argument("--speedup", type=_speedup, default=4.0,
                    help="simulated seconds per wall second (default 4; the daemon runs its "
                    "1 Hz cycles in wall time, so a higher speed-up makes it react later in "
                    "flight distance)")
@@ -296,7 +331,7 @@ def _register_replay(sub) -> None:
     r.add_argument("--json", action="store_true", help="one JSON object on stdout")
     r.add_argument("--tlog", metavar="FILE", help="the daemon's telemetry log")
     r.add_argument("--plots", metavar="DIR", help="write PNG figures of the flight")
-    r.add_argument("--loss", type=float, default=0.0,
+    r.add_argument("--loss", type=_loss, default=0.0,
                    help="relay the vehicle-daemon link dropping, duplicating and reordering "
                    "this share of packets")
     r.add_argument("--signing-key", metavar="FILE", help="sign every link with this key")

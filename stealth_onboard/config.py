@@ -57,6 +57,7 @@ __all__ = [
     "ReportBounds",
     "StatusTextConfig",
     "build_planner",
+    "check_url",
     "load_config",
     "load_threats_file",
     "refined_planner",
@@ -268,9 +269,17 @@ def _check_url(f: Fields, key: str) -> str:
                       " or a serial device /dev/...)", url)
     rest = url.split(":", 1)[1]
     host, sep, port = rest.rpartition(":")
-    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
-        raise f.error(key, "HOST:PORT after the scheme, PORT 1..65535", url)
+    if (not sep or not host or ":" in host or not host.strip() == host
+            or not port.isascii() or not port.isdigit() or not 1 <= int(port) <= 65535):
+        raise f.error(key, "HOST:PORT after the scheme (one ':' between them), PORT 1..65535",
+                      url)
     return url
+
+
+def check_url(url: str, source: str = "(command line)", field: str = "--connect") -> str:
+    """``url`` checked exactly as ``link.url`` is in a configuration file; a bad one raises
+    :class:`ConfigError` naming ``source`` and ``field`` (``run --connect``)."""
+    return _check_url(Fields({field: url}, source), field)
 
 
 def _read_link(f: Fields, base: Path) -> LinkConfig:

@@ -6,7 +6,14 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from ..config import DaemonConfig, DetectionConfig, LinkConfig, LogConfig, load_config
+from ..config import (
+    DaemonConfig,
+    DetectionConfig,
+    LinkConfig,
+    LogConfig,
+    check_url,
+    load_config,
+)
 from ..physics.limits import VehicleLimits
 from ..physics.rcs import EllipsoidRcs
 from ..scenario import Region
@@ -27,7 +34,10 @@ def default_config(url: str) -> DaemonConfig:
 
 def config_for_run(config_path: str | None, url: str | None, tlog: str | None = None
                    ) -> DaemonConfig:
-    """The configuration file (or the defaults), with ``--connect`` and ``--tlog`` applied."""
+    """The configuration file (or the defaults), with ``--connect`` and ``--tlog`` applied.
+    ``--connect`` is checked as ``link.url`` is; errors name the option."""
+    if url is not None:
+        check_url(url, "(command line)", "--connect")
     if config_path is None:
         if url is None:
             raise FieldError("(command line)", "--connect", "a MAVLink URL (or --config)")
@@ -39,8 +49,9 @@ def config_for_run(config_path: str | None, url: str | None, tlog: str | None = 
     if tlog is not None:
         cfg = replace(cfg, logs=replace(cfg.logs, tlog=Path(tlog)))
     if cfg.logs.tlog is not None and not Path(cfg.logs.tlog).parent.is_dir():
-        raise FieldError(cfg.source, "logs.tlog", "a path in an existing folder",
-                         str(cfg.logs.tlog))
+        source, name = ("(command line)", "--tlog") if tlog is not None else (cfg.source,
+                                                                             "logs.tlog")
+        raise FieldError(source, name, "a path in an existing folder", str(cfg.logs.tlog))
     return cfg
 
 
