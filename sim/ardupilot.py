@@ -105,17 +105,23 @@ class Airframe:
     loiter_radius_m: float  # WP_LOITER_RAD
     approach_km: float  # the climb loiter lies this far behind the start on its course
     speedup: float  # default --speedup of a replay with this airframe
+    params: tuple[tuple[str, float], ...] = ()  # ours, after the stock files
 
     def describe(self) -> dict:
         return {"model": self.model, "cruise_m_s": self.cruise_m_s,
                 "stock_roll_limit_deg": self.stock_roll_limit_deg,
-                "pitch_limit_deg": self.pitch_limit_deg}
+                "pitch_limit_deg": self.pitch_limit_deg, "params": dict(self.params)}
 
+
+JET_ROLL_TUNING = (("RLL2SRV_TCONST", 0.5), ("RLL2SRV_RMAX", 30.0))
+"""The jet's roll loop, slowed: with the stock SITL tuning (plane.parm's 0.25 s, 70 deg/s) it
+banked 22-24 deg beyond ROLL_LIMIT_DEG in every turn of 60-120 deg
+(benchmarks/bench_ardupilot_overshoot.py); a real aircraft's roll loop is tuned (AUTOTUNE)."""
 
 AIRFRAMES: dict[str, Airframe] = {
     "plane": Airframe("plane", ("plane.parm",), 22.0, 65.0, 20.0, 100.0, 80.0, 1.5, 20.0),
     "plane-jet": Airframe("plane-jet", ("plane.parm", "plane-jet.parm"), 40.0, 70.0, 20.0,
-                          150.0, 180.0, 2.5, 10.0),
+                          150.0, 180.0, 2.5, 10.0, JET_ROLL_TUNING),
 }
 
 
@@ -177,7 +183,7 @@ class SitlProcess:
         self.workdir.mkdir(parents=True, exist_ok=True)
         self.instance = free_instance() if instance is None else instance
         extra = self.workdir / "stealth-onboard.parm"
-        every = {**EXTRA_PARAMS, **stream_params(), **(params or {})}
+        every = {**EXTRA_PARAMS, **stream_params(), **dict(airframe.params), **(params or {})}
         extra.write_text("".join(f"{k} {v}\n" for k, v in every.items()))
         defaults = [str(self.binary.parent / f) for f in airframe.parm_files] + [str(extra)]
         lat, lon, alt, yaw = home_lla_yaw

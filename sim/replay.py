@@ -27,7 +27,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +38,7 @@ from stealth_onboard.geo import geodetic_to_enu_km
 from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.messages import Attitude, GlobalPositionInt
 from stealth_onboard.physics.kinematics import wrap_pi
-from stealth_onboard.physics.limits import check_track
+from stealth_onboard.physics.limits import VehicleLimits, check_track
 from stealth_onboard.physics.trajectory import Track
 from stealth_onboard.scenario import Scenario, load_scenario
 
@@ -59,7 +59,7 @@ def free_udp_port() -> int:
 
 @dataclass(frozen=True)
 class ReplayOptions:
-    speedup: float = 4.0
+    speedup: float | None = None  # None: 4 for the built-in vehicle, the airframe's for SITL
     flavour: str = "ardupilot"
     tlog: Path | None = None
     signing_key: Path | None = None  # sign the vehicle-daemon link with this key file
@@ -71,6 +71,10 @@ class ReplayOptions:
     planner_weights: dict | None = None  # the daemon's planner.weights (eq. 18 cost weights)
     startup_s: float = 10.0  # wall s before the vehicle clock starts: the daemon starts, hears
     # the known threats and plans its first route meanwhile, as before a real mission)
+    autopilot: str = "sim"  # "sim": the built-in vehicle; "ardupilot": ArduPlane SITL
+    ardupilot_bin: Path | None = None  # None: sim.ardupilot.resolve_binary's default
+    airframe: str | None = None  # ArduPlane model; None: chosen for the scenario's speed
+    roll_margin_deg: float | None = None  # ArduPlane's bank limit below the scenario's
 
 
 @dataclass
@@ -94,15 +98,21 @@ class ReplayReport:
     tlog: str | None = None
     reports_rejected: int = 0
     workdir: str = ""
+    autopilot: str = "sim"
+    max_roll_deg: float = 0.0  # the largest |roll| in ATTITUDE from t = 0 on
+    airframe: dict | None = None  # ArduPlane: model, speeds, limits, time scale, speed-up
     track: Track | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
         return {k: v for k, v in self.__dict__.items() if k != "track"}
 
 
-def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path) -> Path:
-    """Write the daemon configuration of a replay of ``sc`` (listening on ``port``)."""
+def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path,
+                      limits: VehicleLimits | None = None) -> Path:
+    """Write the daemon configuration of a replay of ``sc`` (listening on ``port``), planning
+    with ``limits`` (default the scenario's)."""
     r = sc.region
+    lim = limits or sc.limits
     rcs = sc.rcs.describe()
     rcs_block = ({"model": "ellipsoid", "a_m": rcs["a"], "b_m": rcs["b"], "c_m": rcs["c"]}
                  if rcs["model"] == "ellipsoid" else
@@ -112,10 +122,10 @@ def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Pat
     cfg = {
         "link": {"url": f"udpin:127.0.0.1:{port}", "sysid": 1, "compid": 195},
         "cycle": {"rate_hz": 1.0, "budget_ms": opts.budget_ms},
-        "vehicle": {"speed_km_h": sc.limits.speed_m_s * 3.6,
-                    "max_heading_change_deg": sc.limits.max_heading_change_deg,
-                    "max_pitch_deg": sc.limits.max_pitch_deg,
-                    "max_roll_deg": sc.limits.max_roll_deg},
+        "vehicle": {"speed_km_h": lim.speed_m_s * 3.6,
+                    "max_heading_change_deg": lim.max_heading_change_deg,
+                    "max_pitch_deg": lim.max_pitch_deg,
+                    "max_roll_deg": lim.max_roll_deg},
         "region": {"x_km": list(r.x_km), "y_km": list(r.y_km), "z_km": list(r.z_km)},
         "origin": {"lat_deg": sc.origin.lat_deg, "lon_deg": sc.origin.lon_deg,
                    "alt_m": sc.origin.alt_m},
@@ -204,6 +214,12 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
 
     opts = options or ReplayOptions()
     say = progress or (lambda _msg: None)
+    if opts.autopilot == "ardupilot":
+        return _replay_ardupilot(scenario_path, opts, say)
+    if opts.autopilot != "sim":
+        raise ValueError(f"unknown autopilot {opts.autopilot!r}: sim or ardupilot")
+    if opts.speedup is None:
+        opts = replace(opts, speedup=4.0)
     sc = load_scenario(scenario_path)
     workdir = Path(opts.workdir or tempfile.mkdtemp(prefix="stealth-replay-"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -397,4 +413,188 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
         speedup=opts.speedup, flavour=opts.flavour,
         tlog=str(opts.tlog) if opts.tlog else None,
         reports_rejected=int(summary.get("reports_rejected", 0)), workdir=str(workdir),
+        max_roll_deg=float(np.degrees(np.max(np.abs(flown.roll)))) if flown.roll else 0.0,
         track=track)
+
+
+# -- ArduPlane SITL in the loop ---------------------------------------------------------------
+
+HANDOVER_LEAD_S = 8.0
+"""Autopilot seconds before the start at which the SITL is slowed to real time and the emitter
+and the daemon are started: the daemon comes up, hears the known radars and makes its first
+upload while the plane flies the last of its approach, as the built-in replay's daemon does
+before its vehicle's clock starts."""
+DAEMON_READY_WALL_S = 45.0
+"""Wall seconds the SITL stays at real time waiting for the daemon's first decision."""
+
+
+def _shift_events(summary: dict, t0_s: float) -> dict:
+    """The daemon's events on the scenario's clock (its ``t_vehicle_s`` is ArduPlane's
+    time_boot)."""
+    events = [dict(e, t_vehicle_s=e["t_vehicle_s"] - t0_s) for e in summary.get("events", [])]
+    return {**summary, "events": events}
+
+
+def _daemon_decided(log_path: Path, n_known: int) -> bool:
+    """The daemon's log shows a decision on a plan made with every known radar."""
+    try:
+        lines = log_path.read_text(errors="replace").splitlines()
+    except OSError:
+        return False
+    heard = 0
+    for line in lines:
+        if "event=threat " in line:
+            heard += 1
+        elif heard >= n_known and ("event=candidate " in line or "event=upload_ok" in line):
+            return True
+    return False
+
+
+def _autopilot_state(link) -> dict:
+    """The mission on ArduPlane (downloaded) and the parameters the daemon reads or sets."""
+    items = link.mission_client().download()
+    return {"mission": [[int(m.seq), int(m.command), int(m.frame), m.lat_deg, m.lon_deg,
+                         m.alt_m] for m in items],
+            "params": {n: link.get_param(n) for n in ("ROLL_LIMIT_DEG", "AIRSPEED_CRUISE")}}
+
+
+def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
+    """The replay with ArduPlane SITL as the vehicle (docs/sim.md, "ArduPlane in the loop").
+
+    SERIAL0 is this process's monitor and ground station, SERIAL1 the daemon's companion link
+    (``udpin``), SERIAL2 the emitter's view of the vehicle. t = 0 of the scenario is when the
+    plane passes its start on the start course; the flown track and the daemon's events are
+    reported on that clock.
+    """
+    from sim import ardupilot as ap
+    from stealth_onboard.link.mav import Connection
+
+    sc0 = load_scenario(scenario_path)
+    airframe = ap.choose_airframe(sc0.limits.speed_m_s, opts.airframe)
+    binary = ap.check_binary(ap.resolve_binary(opts.ardupilot_bin))
+    speedup = float(opts.speedup or airframe.speedup)
+    workdir = Path(opts.workdir or tempfile.mkdtemp(prefix="stealth-replay-ap-"))
+    workdir.mkdir(parents=True, exist_ok=True)
+    margin = ap.DEFAULT_ROLL_MARGIN_DEG if opts.roll_margin_deg is None else opts.roll_margin_deg
+    flown_path = workdir / "scenario-as-flown.yaml"
+    sc, interp = ap.interpret(scenario_path, sc0, airframe, speedup, flown_path, margin)
+    opts = replace(opts, speedup=speedup, flavour="ardupilot")
+    limits = replace(sc.limits, max_roll_deg=interp.roll_limit_deg,
+                     max_pitch_deg=interp.pitch_limit_deg)
+    p_daemon, p_monitor, p_emit_vehicle = free_udp_port(), free_udp_port(), free_udp_port()
+    cfg_path = daemon_config_for(sc, p_daemon, opts, workdir, limits=limits)
+    summary_path = workdir / "daemon-summary.json"
+    straight_s = float(np.linalg.norm(np.subtract(sc.goal_km, sc.start_km))) * 1000.0 / \
+        sc.limits.speed_m_s
+    limit_s = opts.time_limit_factor * straight_s + 60.0
+    sitl = ap.SitlProcess(binary, airframe, ap.home_of(sc), workdir / "ardupilot", speedup,
+                          {0: f"udpclient:127.0.0.1:{p_monitor}",
+                           1: f"udpclient:127.0.0.1:{p_daemon}",
+                           2: f"udpclient:127.0.0.1:{p_emit_vehicle}"})
+    procs = _Procs()
+    py = sys.executable
+    flown = _Flown()
+    t0_box = [math.inf]
+
+    def record(m) -> None:
+        if m.src_system != 1 or m.src_component != 1:
+            return
+        if isinstance(m, GlobalPositionInt):
+            t = m.time_boot_ms / 1000.0 - t0_box[0]
+            if t < 0 or (flown.t_s and t <= flown.t_s[-1]):
+                return
+            flown.t_s.append(t)
+            flown.xyz.append(geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, sc.origin))
+            flown.course.append(math.atan2(m.vx_m_s, m.vy_m_s))
+        elif isinstance(m, Attitude):
+            t = m.time_boot_ms / 1000.0 - t0_box[0]
+            if t >= 0 and (not flown.att_t or t > flown.att_t[-1]):
+                flown.att_t.append(t)
+                flown.roll.append(m.roll_rad)
+                flown.pitch.append(m.pitch_rad)
+
+    mon = Connection(f"udpin:127.0.0.1:{p_monitor}", source_system=250, source_component=190)
+    link = ap.GroundLink(mon, on_message=record)
+    code = None
+    previous = _sigterm_raises()
+    try:
+        say(f"replay {sc.name} on ArduPlane {airframe.model} ({binary}), x{speedup:g}, "
+            f"logs in {workdir}")
+        sitl.start()
+        ap.get_airborne(link, sc, airframe, say)
+        items = ap.straight_items(sc)
+        client = link.mission_client()
+        client.upload(items)
+        client.set_current(1)
+        start = np.asarray(sc.start_km, dtype=float)
+        u = ap.course_unit(sc)
+
+        def to_start_km() -> float:
+            return float(np.dot(start - ap.local_km(sc, link.position), u))
+
+        lead_km = airframe.cruise_m_s * HANDOVER_LEAD_S / 1000.0
+        link.wait(lambda: to_start_km() <= lead_km, 300.0, "the approach to the start")
+        link.set_param("SIM_SPEEDUP", 1.0)
+        gs = max(math.hypot(link.position.vx_m_s, link.position.vy_m_s), 1.0)
+        t0_box[0] = link.boot_s + max(to_start_km(), 0.0) * 1000.0 / gs
+        say(f"ardupilot: operator's mission of {len(items) - 1} waypoints on board; real time "
+            f"for the hand-over, t = 0 at t_boot {t0_box[0]:.1f} s")
+        procs.start("threats", [py, "-m", "sim", "threats", "--scenario", str(flown_path),
+                                "--speedup", "1", "--t0-boot-s", f"{t0_box[0]:.3f}",
+                                "--connect", f"udpout:127.0.0.1:{p_daemon}",
+                                "--vehicle", f"udpin:127.0.0.1:{p_emit_vehicle}"],
+                    workdir / "threats.log")
+        procs.start("daemon", [py, "-m", "stealth_onboard.cli", "-v", "run", "--config",
+                               str(cfg_path), "--summary", str(summary_path)],
+                    workdir / "daemon.log")
+        wall_end = time.monotonic() + DAEMON_READY_WALL_S
+        n_known = sum(not th.popup for th in sc.threats)
+        while not _daemon_decided(workdir / "daemon.log", n_known) and \
+                time.monotonic() < wall_end:
+            if procs.dead():
+                raise ap.ArduPilotError(f"process ended early: {', '.join(procs.dead())} "
+                                        f"(logs in {workdir})")
+            link.pump(0.2)
+        link.set_param("SIM_SPEEDUP", speedup)
+        state = ("decided" if _daemon_decided(workdir / "daemon.log", n_known)
+                 else "not decided yet")
+        say(f"ardupilot: daemon {state} at t = {link.boot_s - t0_box[0]:.1f} s; x{speedup:g} "
+            f"from here")
+        goal = np.asarray(sc.goal_km, dtype=float)
+        last_say = time.monotonic()
+        wall_limit = time.monotonic() + 3.0 * limit_s / speedup + 120.0
+        while time.monotonic() < wall_limit:
+            link.pump(0.2)
+            if not sitl.alive() or procs.dead():
+                say(f"process ended early: {', '.join(procs.dead()) or 'arduplane'}")
+                break
+            if not flown.t_s:
+                continue
+            p, t = np.asarray(flown.xyz[-1]), flown.t_s[-1]
+            dist = float(np.linalg.norm(p - goal))
+            if dist <= sc.goal_radius_km:
+                flown.reached_goal = True
+                break
+            if t > limit_s:
+                say(f"time limit {limit_s:.0f} s of flight reached")
+                break
+            if time.monotonic() - last_say > 5.0:
+                last_say = time.monotonic()
+                say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
+                    f"{dist:5.2f} km to the goal")
+        code = procs.stop("daemon", 15.0)
+        if sitl.alive():  # what the daemon left on the autopilot, for the tests and a look
+            on_board = _autopilot_state(link)
+            (workdir / "autopilot-at-end.json").write_text(json.dumps(on_board, indent=1))
+    finally:
+        procs.stop_all()
+        sitl.stop()
+        mon.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    report = _report(sc, flown, _shift_events(summary, t0_box[0]), code, opts, workdir)
+    report.autopilot = "ardupilot"
+    report.airframe = {**interp.describe(), "set_roll_limit_deg": summary.get("bank_limit_deg"),
+                       "t0_boot_s": t0_box[0]}
+    return report

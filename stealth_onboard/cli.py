@@ -285,9 +285,20 @@ def cmd_replay(args) -> int:
                          tlog=Path(args.tlog).resolve() if args.tlog else None,
                          signing_key=Path(args.signing_key).resolve() if args.signing_key
                          else None, loss=args.loss,
-                         workdir=Path(args.workdir).resolve() if args.workdir else None)
-    report = replay(args.scenario, opts, progress=lambda m: print(m, file=sys.stderr,
-                                                                  flush=True))
+                         workdir=Path(args.workdir).resolve() if args.workdir else None,
+                         autopilot=args.autopilot, ardupilot_bin=args.ardupilot_bin,
+                         airframe=args.airframe)
+    if args.autopilot == "ardupilot" and (args.loss or args.signing_key):
+        raise FieldError("(command line)", "--autopilot ardupilot",
+                         "no --loss or --signing-key (built-in vehicle only)", "given")
+    from sim.ardupilot import ArduPilotError
+
+    try:
+        report = replay(args.scenario, opts, progress=lambda m: print(m, file=sys.stderr,
+                                                                      flush=True))
+    except ArduPilotError as exc:
+        print(f"stealth-onboard: error: {exc}", file=sys.stderr)
+        return 2 if "binary" in str(exc) else 1
     if args.plots:
         from .plots import write_replay_plots
 
@@ -323,8 +334,9 @@ def _register_replay(sub) -> None:
                        "start to goal), the threat emitter and the daemon as separate "
                        "processes on 127.0.0.1, fly the scenario to its end and report.")
     r.add_argument("scenario", help="scenario YAML file")
-    r.add_argument("--speedup", type=_speedup, default=4.0,
-                   help="simulated seconds per wall second (default 4; the daemon runs its "
+    r.add_argument("--speedup", type=_speedup, default=None,
+                   help="simulated seconds per wall second (default 4; with ArduPlane 20 for "
+                   "the trainer, 10 for the jet; the daemon runs its "
                    "1 Hz cycles in wall time, so a higher speed-up makes it react later in "
                    "flight distance)")
     r.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
@@ -336,6 +348,14 @@ def _register_replay(sub) -> None:
                    "this share of packets")
     r.add_argument("--signing-key", metavar="FILE", help="sign every link with this key")
     r.add_argument("--workdir", metavar="DIR", help="keep the processes' logs here")
+    r.add_argument("--autopilot", choices=("sim", "ardupilot"), default="sim",
+                   help="the vehicle: the built-in sim (default) or ArduPlane SITL "
+                   "(docs/sim.md, 'ArduPlane in the loop')")
+    r.add_argument("--ardupilot-bin", metavar="PATH",
+                   help="the ArduPlane SITL binary (default $STEALTH_ONBOARD_ARDUPILOT_BIN, "
+                   "else ../shared/ardupilot/arduplane beside the repository)")
+    r.add_argument("--airframe", choices=("plane", "plane-jet"), default=None,
+                   help="ArduPlane model (default: the one nearest the scenario's speed)")
     r.set_defaults(func=cmd_replay)
 
 

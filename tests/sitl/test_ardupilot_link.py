@@ -1,0 +1,159 @@
+"""The daemon against ArduPlane SITL on its companion port: the bank limit and cruise speed
+read and set, and a mission upload cut in the middle of its transfer.
+
+One SITL for the module (the plane-jet, x10): airborne at the tests' scenario start, flying
+the operator's straight mission. Each test runs the daemon in a thread on SERIAL1 and stops
+it; the SITL is stopped by its PID at the end, also when a test fails.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from sim import ardupilot as ap
+from sim.replay import ReplayOptions, daemon_config_for, free_udp_port
+from stealth_onboard.config import load_config
+from stealth_onboard.daemon.service import Daemon, DaemonOptions
+from stealth_onboard.link.mav import Connection
+from stealth_onboard.mission.qgc_wpl import read_wpl
+from stealth_onboard.scenario import load_scenario
+
+from ._sitl_helpers import SCENARIO_YAML, CuttingRelay
+
+pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(600)]
+
+SPEEDUP = 10.0
+
+
+class Plane:
+    """The module's SITL, its monitor link and the companion port's relay."""
+
+    def __init__(self, binary: Path, tmp: Path) -> None:
+        (tmp / "sc.yaml").write_text(SCENARIO_YAML)
+        self.sc = load_scenario(tmp / "sc.yaml")
+        self.tmp = tmp
+        self.airframe = ap.AIRFRAMES["plane-jet"]
+        self.p_monitor, self.p_serial1 = free_udp_port(), free_udp_port()
+        self.conn = Connection(f"udpin:127.0.0.1:{self.p_monitor}", source_system=250,
+                               source_component=190)
+        self.link = ap.GroundLink(self.conn)
+        self.sitl = ap.SitlProcess(binary, self.airframe, ap.home_of(self.sc), tmp / "ap",
+                                   SPEEDUP, {0: f"udpclient:127.0.0.1:{self.p_monitor}",
+                                             1: f"udpclient:127.0.0.1:{self.p_serial1}"})
+
+    def fly_operator_mission(self) -> list:
+        ap.get_airborne(self.link, self.sc, self.airframe)
+        items = ap.straight_items(self.sc)
+        client = self.link.mission_client()
+        client.upload(items)
+        client.set_current(1)
+        return items
+
+    def download(self) -> list:
+        return self.link.mission_client().download()
+
+    def daemon(self, name: str, max_roll_deg: float, companion_port: int) -> Daemon:
+        lim = self.sc.limits
+        limits = type(lim)(speed_m_s=self.airframe.cruise_m_s,
+                           max_heading_change_deg=lim.max_heading_change_deg,
+                           max_pitch_deg=self.airframe.pitch_limit_deg,
+                           max_roll_deg=max_roll_deg)
+        work = self.tmp / name
+        work.mkdir()
+        cfg = load_config(daemon_config_for(self.sc, companion_port, ReplayOptions(), work,
+                                            limits=limits))
+        threats = tuple(t for t in self.sc.threats if not t.popup)
+        return Daemon(cfg, DaemonOptions(threats=threats))
+
+
+@pytest.fixture(scope="module")
+def plane(arduplane_bin, tmp_path_factory):
+    p = Plane(arduplane_bin, tmp_path_factory.mktemp("ap_link"))
+    try:
+        p.sitl.start()
+        p.operator_items = p.fly_operator_mission()
+        yield p
+    finally:
+        p.sitl.stop()
+        p.conn.close()
+
+
+class Running:
+    """A daemon in a thread, stopped (bounded) on exit."""
+
+    def __init__(self, daemon: Daemon) -> None:
+        self.daemon = daemon
+        self.code: list[int] = []
+        self.thread = threading.Thread(target=lambda: self.code.append(daemon.run()),
+                                       daemon=True)
+
+    def __enter__(self) -> Daemon:
+        self.thread.start()
+        return self.daemon
+
+    def __exit__(self, *exc) -> None:
+        self.daemon.request_stop()
+        self.thread.join(20.0)
+        assert not self.thread.is_alive(), "the daemon did not stop"
+
+
+def _wait(plane: Plane, cond, autopilot_s: float, what: str) -> None:
+    plane.link.wait(cond, autopilot_s, what, wall_s=autopilot_s / SPEEDUP * 4 + 60.0)
+
+
+def test_bank_limit_and_cruise_speed_read_and_set(plane):
+    """policy ``set``: the daemon reads ROLL_LIMIT_DEG (70 on the stock jet), sets it to its
+    own limit and ArduPlane reports the new value; AIRSPEED_CRUISE is what the airframe
+    cruises at (the speed the replay gives the daemon)."""
+    assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(70.0)
+    assert plane.link.get_param("AIRSPEED_CRUISE") == pytest.approx(
+        plane.airframe.cruise_m_s)
+    # the daemon straight on the companion port (no relay)
+    relay = CuttingRelay(plane.p_serial1, free_udp_port(), min_count=10 ** 6).start()
+    try:
+        d = plane.daemon("params", 35.0, relay.to[1])
+        with Running(d):
+            _wait(plane, lambda: d.bank_limit_deg is not None and d.mission is not None,
+                  300.0, "the daemon's start")
+            time.sleep(0.5)
+        assert d.bank_limit_deg == pytest.approx(35.0)
+        assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(35.0)
+    finally:
+        relay.stop()
+
+
+def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
+    """The daemon's first swap (R1 lies on the operator's straight line) is cut after three
+    MISSION_ITEM_INTs for 2 s of wall time (20 s of autopilot time at x10: ArduPlane gives up
+    on a transfer after 8). ArduPlane writes in place, so the cut leaves a mix of the two
+    missions on it; once the link is back the daemon must leave a whole mission there: one of
+    those it uploaded and saw accepted, or the operator's."""
+    relay = CuttingRelay(plane.p_serial1, free_udp_port(), after_items=3, min_count=4,
+                         cut_s=2.0).start()
+    try:
+        d = plane.daemon("cut", 40.0, relay.to[1])
+        with Running(d):
+            _wait(plane, lambda: relay.cut_at is not None, 600.0, "an upload to cut")
+            _wait(plane, lambda: not relay.cutting() and d.counters.uploads_failed >= 1
+                  and d.counters.uploads_ok >= 1, 900.0, "an accepted upload after the cut")
+            time.sleep(1.0)
+        assert relay.items_before_cut == 3
+        got = plane.download()
+    finally:
+        relay.stop()
+    whole = [[(m.lat_deg, m.lon_deg) for m in plane.operator_items[1:]]]
+    for rec in sorted((plane.tmp / "cut" / "missions").glob("upload-*-ok.waypoints")):
+        whole.append([(m.lat_deg, m.lon_deg) for m in read_wpl(rec)[1:]])
+    on_board = [(m.lat_deg, m.lon_deg) for m in got[1:]]
+
+    def same(a, b) -> bool:
+        return len(a) == len(b) and all(abs(p[0] - q[0]) < 2e-7 and abs(p[1] - q[1]) < 2e-7
+                                        for p, q in zip(a, b, strict=True))
+
+    assert any(same(on_board, w) for w in whole), (on_board, whole)
+    # and the daemon knows what is on board
+    assert same(on_board, [(m.lat_deg, m.lon_deg) for m in d.mission.items[1:]])
