@@ -127,7 +127,7 @@ def _dense_net(rng, name, speed_km_h=PAPER_SPEED_KM_H, roll_deg=PAPER_ROLL_DEG) 
     (which pair of sides at random), 2-4 pop-ups triggered inside the flight."""
     side = _r(rng.uniform(30.0, 40.0), 1)
     per_radar = rng.uniform(40.0, 60.0)
-    m = max(1, int(round(side * side / per_radar)))
+    m = max(1, round(side * side / per_radar))
     along = [_r(rng.uniform(0.25, 0.75) * side), _r(rng.uniform(0.25, 0.75) * side)]
     inset = 2.0
     way = int(rng.integers(0, 4))  # 0 W->E, 1 E->W, 2 S->N, 3 N->S

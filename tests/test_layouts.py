@@ -23,7 +23,7 @@ def test_round_trip_through_yaml(tmp_path, family):
     scenarios = generate(family, 6, seed=3)
     paths = write_layouts(tmp_path, scenarios)
     assert [p.name for p in paths] == [f"{family}-s3-k{k:03d}.yaml" for k in range(6)]
-    for sc, p in zip(scenarios, paths):
+    for sc, p in zip(scenarios, paths, strict=True):
         back = load_scenario(p)
         assert _bare(back) == sc
         assert back.start_course_rad == sc.start_course_rad
@@ -39,7 +39,7 @@ def test_deterministic_and_layout_k_depends_only_on_seed_and_k(family):
     assert a == generate(family, 5, seed=11)
     assert generate(family, 8, seed=11)[:5] == a
     b = generate(family, 5, seed=12)
-    assert all(x.threats != y.threats for x, y in zip(a, b))
+    assert all(x.threats != y.threats for x, y in zip(a, b, strict=True))
     assert len({sc.threats for sc in a}) == 5
 
 

@@ -78,7 +78,7 @@ class ReferencePlanner:
             raise ValueError("heading_step_deg in (0, 90], peak_quantum and sample_km > 0")
         self.step_km = step_km
         self.heading_step = math.radians(heading_step_deg)
-        self.n_headings = int(round(_TWO_PI / self.heading_step))
+        self.n_headings = round(_TWO_PI / self.heading_step)
         self.cell_km = cell_km
         self.altitudes_km = None if altitudes_km is None else tuple(float(z) for z in
                                                                     altitudes_km)
@@ -105,7 +105,7 @@ class ReferencePlanner:
         return float(min(max(0.6 * r, 1.5), 4.0, side / 6.0))
 
     def _qpeak(self, p: float) -> int:
-        return int(math.floor(p / self.quantum))
+        return math.floor(p / self.quantum)
 
     def _straight(self, a, b, course, n):
         """(E, n, 3) points on segments a -> b (exclusive of a), with their courses."""
@@ -128,7 +128,7 @@ class ReferencePlanner:
         xy = centre[:, None, :] + r * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
         straight = is_straight_on(turn)
         xy = np.where(straight[:, None, None], p[None, None, :2], xy)
-        pts = np.concatenate([xy, np.full(xy.shape[:2] + (1,), z)], axis=-1)
+        pts = np.concatenate([xy, np.full((*xy.shape[:2], 1), z)], axis=-1)
         course = course_in + turn[:, None] * f[None, :]
         roll = np.where(straight, 0.0, -sgn * bank)[:, None] * np.ones_like(f)[None, :]
         return pts, course, roll, lead
@@ -162,9 +162,9 @@ class ReferencePlanner:
         levels = levels[(levels >= region.z_km[0]) & (levels <= region.z_km[1])]
         if levels.size == 0:
             levels = np.array([start[2]])
-        n_straight = max(1, int(math.ceil(step / self.sample_km)))
+        n_straight = max(1, math.ceil(step / self.sample_km))
         max_turn = min(phi_max, math.pi - 1e-6)
-        n_arc = max(2, int(math.ceil(r * max_turn / self.sample_km)))
+        n_arc = max(2, math.ceil(r * max_turn / self.sample_km))
         headings = np.arange(self.n_headings) * self.heading_step
         goal_reach = self.goal_leg_steps * step
 
@@ -198,9 +198,9 @@ class ReferencePlanner:
             return len(pos) - 1
 
         def key(p, c) -> tuple:
-            k = int(round(float(_wrap(c)) / self.heading_step)) % self.n_headings
+            k = round(float(_wrap(c)) / self.heading_step) % self.n_headings
             zi = int(np.argmin(np.abs(levels - p[2])))
-            return (int(math.floor(p[0] / cell)), int(math.floor(p[1] / cell)), k, zi)
+            return (math.floor(p[0] / cell), math.floor(p[1] / cell), k, zi)
 
         def inside(pts) -> np.ndarray:
             return region.contains(pts.reshape(-1, 3)).reshape(pts.shape[:-1]).all(axis=-1)
@@ -227,7 +227,7 @@ class ReferencePlanner:
                 arcs = self._corner_arcs(p, p[2], c, np.array([turn]), r, bank, n_arc)
                 lead = float(arcs[3][0])
                 a = (p + lead / d_xy * (goal - p))[None, :]
-                n = max(1, int(math.ceil((d_xy - lead) / self.sample_km)))
+                n = max(1, math.ceil((d_xy - lead) / self.sample_km))
                 spts, scrs = self._straight(a, goal[None, :], [bearing], n)
                 pk = float(self._price(problem, [arcs[:3], (spts, scrs, 0.0)])[0])
             total_peak = max(peak[node], pk)
@@ -310,12 +310,12 @@ class ReferencePlanner:
         s, c_t, cx, cy, a0, sweep = start_arc(p0, course0, courses, lengths, r, geometry=True)
         off = np.abs(_wrap(courses - course0))
         ok = (s > 0) & (off <= phi_max + 1e-9)
-        n = max(2, int(math.ceil(r * math.pi / self.sample_km)))
+        n = max(2, math.ceil(r * math.pi / self.sample_km))
         f = np.arange(n + 1) / n
         ang = a0[:, None] + sweep[:, None] * f[None, :]
         xy = p0[None, None, :2] + np.stack([cx[:, None] + r * np.cos(ang),
                                              cy[:, None] + r * np.sin(ang)], axis=-1)
-        arc = np.concatenate([xy, np.full(xy.shape[:2] + (1,), p0[2])], axis=-1)
+        arc = np.concatenate([xy, np.full((*xy.shape[:2], 1), p0[2])], axis=-1)
         region = problem.region
         ok &= region.contains(arc.reshape(-1, 3)).reshape(arc.shape[:2]).all(axis=1)
         roll = np.where(np.abs(sweep) > 0, -np.sign(sweep) * bank, 0.0)[:, None] * np.ones(n + 1)
@@ -323,7 +323,7 @@ class ReferencePlanner:
         end = p0[None, :] + np.column_stack([lengths * np.cos(courses),
                                              lengths * np.sin(courses),
                                              np.full(len(courses), z_end - p0[2])])
-        m = max(1, int(math.ceil(float(np.max(lengths)) / self.sample_km)))
+        m = max(1, math.ceil(float(np.max(lengths)) / self.sample_km))
         spts, scrs = self._straight(arc[:, -1, :], end, c_t, m)
         pk = self._price(problem, [(arc, arc_course, roll), (spts, scrs, 0.0)])
         if len(courses) == 1:

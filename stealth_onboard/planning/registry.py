@@ -56,5 +56,5 @@ def make_planner(name: str, **options) -> Planner:
         factory = _FACTORIES[name]
     except KeyError:
         raise ValueError(f"unknown algorithm {name!r}: expected one of "
-                         f"{', '.join(ALGORITHMS + (REFERENCE,))}") from None
+                         f"{', '.join((*ALGORITHMS, REFERENCE))}") from None
     return factory(**options)

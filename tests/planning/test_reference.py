@@ -1,5 +1,7 @@
 """The reference search (planning/reference.py) on a small wall-with-a-gap layout."""
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -36,7 +38,7 @@ def wall_problem(speed_km_h: float, roll_deg: float) -> PlanningProblem:
 
 def _crossing_y(wp) -> float:
     """Where the waypoint polyline crosses the wall's line x = 15."""
-    for a, b in zip(wp[:-1], wp[1:]):
+    for a, b in itertools.pairwise(wp):
         if (a[0] - WALL_X_KM) * (b[0] - WALL_X_KM) <= 0 and a[0] != b[0]:
             return float(a[1] + (b[1] - a[1]) * (WALL_X_KM - a[0]) / (b[0] - a[0]))
     raise AssertionError("the route never crosses the wall's line")
@@ -93,7 +95,7 @@ def test_stops_on_its_termination_with_a_partial_route():
 def test_replan_from_a_turning_state_on_a_generated_layout():
     sc = generate("fast", 1, seed=2)[0]
     pr = PlanningProblem.from_scenario(sc).moved_to(
-        np.array(sc.start_km) + [1.0, 1.0, 0.0], sc.start_course_rad + 2.0)
+        np.add(sc.start_km, (1.0, 1.0, 0.0)), sc.start_course_rad + 2.0)
     res = make_planner("reference").replan(pr, ExpansionCap(200_000))
     assert res.status is PlannerStatus.EXACT
     assert check_route(res.waypoints_km, pr.limits, pr.region,
