@@ -2,7 +2,9 @@
 
 :class:`NettedRadar` holds the radar constants as arrays; :meth:`NettedRadar.p_net` takes points
 (km), the course and roll flown there, and which radars are active at each point, and returns
-the netted detection probability P_Net per point. Pure numpy, no I/O.
+the netted detection probability P_Net per point, by the compiled kernel (:mod:`.kernel`) or
+by the numpy reference path here (``backend="numpy"``, or ``STEALTH_ONBOARD_KERNEL=numpy``).
+No I/O.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernel
 from .fusion import FusionRule, rank_k_probability
 from .kinematics import aspect_angle, slant_range
 from .radar import accumulated_detection, instantaneous_detection
@@ -59,6 +62,9 @@ class NettedRadar:
             [[s.x_km, s.y_km, s.z_km] for s in self.sites], dtype=float).reshape(-1, 3) * 1000.0)
         object.__setattr__(self, "_c1", np.array([s.c1 for s in self.sites], dtype=float))
         object.__setattr__(self, "_c2", np.array([s.c2 for s in self.sites], dtype=float))
+        object.__setattr__(self, "_ksites", kernel.Sites(self._xyz_m, self._c1, self._c2))
+        object.__setattr__(self, "_krcs", kernel.rcs_parameters(self.rcs))
+        object.__setattr__(self, "_k0s", kernel.k0_table(self.fusion, len(self.sites)))
 
     @property
     def ids(self) -> list[str]:
@@ -90,16 +96,21 @@ class NettedRadar:
             return np.ones((n_points, len(self.sites)), dtype=bool)
         return np.broadcast_to(np.asarray(active, dtype=bool), (n_points, len(self.sites)))
 
-    def p_net(self, points_km, course_rad, roll_rad, active=None) -> np.ndarray:
+    def p_net(self, points_km, course_rad, roll_rad, active=None, backend: str | None = None
+              ) -> np.ndarray:
         """Netted detection probability P_Net (eq. 12) at each point, shape (P,).
 
         ``points_km`` is (P, 3); ``course_rad`` and ``roll_rad`` are (P,) or scalars: the
         attitude flown at each point. ``active`` is (P, M) or (M,) booleans (default: all):
-        an inactive radar neither detects nor counts in the M of eq. 9.
+        an inactive radar neither detects nor counts in the M of eq. 9. ``backend``: "numba"
+        (the compiled kernel; a table RCS has its P_D from the numpy chain, fused compiled)
+        or "numpy" (the reference); None: :func:`.kernel.backend`'s default.
         """
         n = np.asarray(points_km).reshape(-1, 3).shape[0]
         if not self.sites or n == 0:
             return np.zeros(n)
+        if kernel.backend(backend) == "numba":
+            return self._p_net_compiled(points_km, course_rad, roll_rad, active)
         act = self._active(n, active)
         pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
         course = np.broadcast_to(np.asarray(course_rad, dtype=float).reshape(-1), (n,))
@@ -116,12 +127,31 @@ class NettedRadar:
             out[sl] = rank_k_probability(np.where(act[sl], p_d, 0.0), k0[sl])
         return out
 
+    def _p_net_compiled(self, points_km, course_rad, roll_rad, active) -> np.ndarray:
+        if self._krcs is not None:
+            return kernel.p_net(self._ksites, self._krcs, self.scans, self._k0s, points_km,
+                                course_rad, roll_rad, active)
+        pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
+        n = pts.shape[0]
+        course = np.broadcast_to(np.asarray(course_rad, dtype=float).reshape(-1), (n,))
+        roll = np.broadcast_to(np.asarray(roll_rad, dtype=float).reshape(-1), (n,))
+        act = None if active is None else np.asarray(active, dtype=bool)
+        out = np.empty(n)
+        for lo in range(0, n, _CHUNK):  # the numpy RCS model, then the compiled fusion
+            sl = slice(lo, lo + _CHUNK)
+            a = act if act is None or act.ndim == 1 else np.broadcast_to(
+                act, (n, len(self.sites)))[sl]
+            out[sl] = kernel.fuse(self._chain(pts[sl], course[sl], roll[sl])[-1], a, self._k0s)
+        return out
+
     def _p_d_fast(self, points_km, course_rad, roll_rad):
         """P_D of eq. 8, (P, M), with the same equations as :meth:`_chain` rearranged.
 
         cos(lambda) = -cos(alpha - phi) is the dot product of the unit course vector and the
         radar-to-UAV bearing, so eq. 6 needs no arctan2/sin; eq. 7 is evaluated as
-        P_t = 1 / (1 + e^z) with z = c1 (ln c2 + 2 ln R^2 - ln sigma), and 1 - P_t = e^z P_t.
+        P_t = 1 / (1 + e^z) with z = c1 (ln c2 + 2 ln R^2 - ln sigma), and 1 - P_t = e^z P_t;
+        eq. 8 as P_D = P_t (1 + m + ... + m^(s-1)), m = 1 - P_t, which keeps its relative
+        precision far from the radars (1 - m^s rounds to 0 there).
         """
         pts = np.asarray(points_km, dtype=float).reshape(-1, 3) * 1000.0
         dx = pts[:, 0:1] - self._xyz_m[:, 0]
@@ -136,11 +166,14 @@ class NettedRadar:
             log_sigma = self.rcs.log_rcs_from_cos2(cos2, np.asarray(roll_rad, float).reshape(-1, 1))
             z = self._c1 * (np.log(self._c2) + 2.0 * np.log(r2) - log_sigma)
         ez = np.exp(np.minimum(z, 700.0))
-        miss = ez / (1.0 + ez)  # 1 - P_t per scan
-        all_missed = miss.copy()
-        for _ in range(self.scans - 1):  # (1 - P_t)^s by repeated products: s is small
-            all_missed *= miss
-        return 1.0 - all_missed
+        p_t = 1.0 / (1.0 + ez)
+        miss = ez * p_t  # 1 - P_t per scan
+        acc = np.ones_like(miss)
+        power = np.ones_like(miss)
+        for _ in range(self.scans - 1):  # 1 + m + ... + m^(s-1) by products: s is small
+            power *= miss
+            acc += power
+        return p_t * acc
 
     def detail(self, points_km, course_rad, roll_rad, active=None) -> Detail:
         """Every intermediate value of the chain, for reports and checks."""
