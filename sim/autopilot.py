@@ -170,6 +170,13 @@ PARAMS = {
         ParamSpec("FW_AIRSPD_TRIM", "speed_m_s", lo=5.0, hi=1000.0),
     ),
 }
+#: ArduPilot Plane before 4.5 (centidegrees, cm/s): give ``params=`` to fly as that firmware.
+PARAMS_PLANE_4_4 = (
+    ParamSpec("LIM_ROLL_CD", "max_roll_deg", scale=100.0, lo=500.0, hi=8500.0),
+    ParamSpec("LIM_PITCH_MAX", "max_pitch_deg", scale=100.0, lo=500.0, hi=8500.0),
+    ParamSpec("LIM_PITCH_MIN", "max_pitch_deg", scale=100.0, lo=-8500.0, hi=-500.0, sign=-1.0),
+    ParamSpec("TRIM_ARSPD_CM", "speed_m_s", scale=100.0, lo=500.0, hi=100000.0),
+)
 
 # -- missions from a scenario --------------------------------------------------------------
 
@@ -240,7 +247,7 @@ class SimAutopilot:
                  system_id: int = 1, component_id: int = MavComponent.AUTOPILOT1,
                  clock: Clock, step_s: float = 0.02, wall_clock: Callable[[], float] =
                  time.monotonic, airframe: AirframeLimits | None = None,
-                 record: bool = False) -> None:
+                 record: bool = False, params: Sequence[ParamSpec] | None = None) -> None:
         self.scenario = scenario
         self.flavour = ServerFlavour(flavour)
         self.system_id = system_id
@@ -256,7 +263,8 @@ class SimAutopilot:
         self.record = FlightRecord() if record else None
         self._periods = dict(DEFAULT_PERIODS_S)
         self._next_due = {name: self.t_s for name in self._periods}
-        self._params = PARAMS[self.flavour]
+        # the parameters it answers (default: its flavour's); () answers none
+        self._params = tuple(PARAMS[self.flavour] if params is None else params)
         self._internal_current = False
         self._has_route = False  # an AUTO route is being flown (not finished)
         self._pending: Out = []
@@ -693,6 +701,8 @@ class VehicleConfig:
     idle_wall_s: float = 0.002  # the loop's sleep between passes, wall seconds
     mission_log: str | None = None  # JSON lines: every accepted mission (sim time, items)
     signing: object | None = None  # link.signing.SigningConfig: every link signed
+    params: tuple[ParamSpec, ...] | None = None  # the parameters answered; None: the flavour's
+    airframe: AirframeLimits | None = None  # what it flies by; None: the scenario's vehicle
 
     def __post_init__(self) -> None:
         if not self.connect:
@@ -713,7 +723,8 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
             signal.signal(sig, lambda *_: stop.set())
     clock = SimClock(config.speedup, config.t0_unix)
     ap = SimAutopilot(config.scenario, flavour=config.flavour, system_id=config.system_id,
-                      component_id=config.component_id, clock=clock)
+                      component_id=config.component_id, clock=clock, params=config.params,
+                      airframe=config.airframe)
     mission_log = open(config.mission_log, "a") if config.mission_log else None  # noqa: SIM115
     if mission_log is not None:
         def log_mission(t_s: float, items: tuple) -> None:

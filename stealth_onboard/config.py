@@ -248,6 +248,9 @@ class DaemonConfig:
     decision: DecisionConfig = field(default_factory=DecisionConfig)
     logs: LogConfig = field(default_factory=LogConfig)
     statustext: StatusTextConfig = field(default_factory=StatusTextConfig)
+    # vehicle.speed_tolerance_pct: the autopilot's cruise speed (read at start, planned with)
+    # is reported when it differs from limits.speed_m_s by more than this share, %
+    speed_tolerance_pct: float = 10.0
 
 
 # --------------------------------------------------------------------------------------------
@@ -543,7 +546,9 @@ def load_config(path: str | Path) -> DaemonConfig:
     link = _read_link(top.sub("link"), base)
     cycle = _read_cycle(top.sub("cycle", {}))
     planner = _read_planner(top.sub("planner", {}))
-    limits = read_vehicle_limits(top.sub("vehicle"))
+    vehicle = top.sub("vehicle")
+    speed_tolerance = vehicle.number("speed_tolerance_pct", 10.0, min=0.0, max=100.0)
+    limits = read_vehicle_limits(vehicle)
     r = top.sub("region")
     region = Region(r.pair("x_km"), r.pair("y_km"), r.pair("z_km"))
     r.reject_unknown()
@@ -565,7 +570,8 @@ def load_config(path: str | Path) -> DaemonConfig:
     statustext = _read_statustext(top.sub("statustext", {}))
     top.reject_unknown()
     return DaemonConfig(str(path), link, limits, region, detection, cycle, planner, origin,
-                        goal, threats_file, known, reports, bank, decision, logs, statustext)
+                        goal, threats_file, known, reports, bank, decision, logs, statustext,
+                        speed_tolerance_pct=float(speed_tolerance))
 
 
 def build_planner(config: DaemonConfig, factory: Callable[..., Any] | None = None) -> Any:

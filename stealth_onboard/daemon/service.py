@@ -71,6 +71,14 @@ log = logging.getLogger(__name__)
 
 #: the bank-limit parameters of each autopilot family, newest first (units: BANK_LIMIT_PARAMS)
 BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
+#: the cruise-speed parameters of each family, newest first: (name, factor to m/s). ArduPilot
+#: Plane 4.5 AIRSPEED_CRUISE (m/s), older Plane TRIM_ARSPD_CM (cm/s); PX4 FW_AIRSPD_TRIM (m/s)
+SPEED_PARAMS = {"ardupilot": (("AIRSPEED_CRUISE", 1.0), ("TRIM_ARSPD_CM", 0.01)),
+                "px4": (("FW_AIRSPD_TRIM", 1.0),)}
+CRUISE_SPEED_RANGE_M_S = (3.0, 5000.0 / 3.6)
+"""A cruise speed read outside this range (m/s) is not planned with (the config's is)."""
+BANK_RANGE_DEG = (5.0, 85.0)
+"""A bank limit read outside this range (deg) is not planned with (the config's is)."""
 
 
 EARLY_CYCLE_S = 0.25
@@ -142,7 +150,9 @@ class Daemon:
         self.origin = config.origin
         self.mission: VehicleMission | None = None
         self.mission_dirty = False  # an upload failed: what is on the vehicle is unknown
-        self.bank_limit_deg: float | None = None
+        self.bank_limit_deg: float | None = None  # the autopilot's bank limit, deg
+        self.cruise_speed_m_s: float | None = None  # the autopilot's cruise speed, m/s
+        self.configured_limits = config.limits  # what the planner is given: see startup
         self._hb_thread: threading.Thread | None = None
         self._last_cycle_s = -math.inf
         self._picture_planned = -1  # picture id of the last complete route found
@@ -187,6 +197,7 @@ class Daemon:
 
     def startup(self) -> None:
         cfg = self.config
+        self._make_missions_dir()
         self.conn = Connection(cfg.link.url, source_system=cfg.link.sysid,
                                source_component=cfg.link.compid, signing=cfg.link.signing,
                                tlog_path=cfg.logs.tlog, baud=cfg.link.baud)
@@ -206,6 +217,8 @@ class Daemon:
         self._start_radar_ids = frozenset(self.store.snapshot().ids)
         self._request_streams()
         self._check_bank_limit()
+        self._check_cruise_speed()
+        self._plan_with_airframe()
         self._load_vehicle_mission()
         self._resolve_goal()
         try:
@@ -269,6 +282,9 @@ class Daemon:
             "planner_restarts": stats.restarts if stats else 0,
             "planner_peak_rss_mb": getattr(self.worker, "child_peak_rss_mb", None),
             "bank_limit_deg": self.bank_limit_deg,
+            "cruise_speed_m_s": self.cruise_speed_m_s,
+            "planned_speed_m_s": self.config.limits.speed_m_s,
+            "planned_max_roll_deg": self.config.limits.max_roll_deg,
             "link": asdict(self.conn.stats) if self.conn is not None else None,
             "threat_store": self._store_stats(),
             "goal_reached": self.goal_reached,
@@ -432,11 +448,81 @@ class Daemon:
                     self.bank_limit_deg = ours
                     self._say(f"{name} set to {ours:g}", MavSeverity.NOTICE)
                     return
-            higher = self.bank_limit_deg > ours
-            self._say(f"{name} {self.bank_limit_deg:g} {'>' if higher else '<'} planned "
-                      f"{ours:g} deg", MavSeverity.WARNING)
+            if self.bank_limit_deg > ours:  # the planner keeps ours: the stealth limit
+                self._say(f"{name} {self.bank_limit_deg:g} > config {ours:g} deg",
+                          MavSeverity.WARNING)
+            else:  # the vehicle turns no tighter than its limit: planned with it
+                self._say(f"{name} {self.bank_limit_deg:g} < config {ours:g}: planning "
+                          f"{self.bank_limit_deg:g} deg", MavSeverity.WARNING)
             return
         self._say("bank limit parameter not readable", MavSeverity.WARNING)
+
+    def _check_cruise_speed(self) -> None:
+        """Read the autopilot's cruise speed (SPEED_PARAMS, newest name first): the vehicle
+        flies it, so the planner is given it (:meth:`_plan_with_airframe`); the configured
+        ``vehicle.speed_km_h`` is only checked against it. A difference beyond
+        ``vehicle.speed_tolerance_pct`` is reported; no usable answer leaves the config's."""
+        ours = self.configured_limits.speed_m_s
+        family = SPEED_PARAMS.get(self.vehicle.flavour, SPEED_PARAMS["ardupilot"])
+        for name, scale in family:
+            value = self._read_param(name)
+            if value is None:
+                continue
+            speed = value * scale
+            lo, hi = CRUISE_SPEED_RANGE_M_S
+            if not (math.isfinite(speed) and lo <= speed <= hi):
+                log.warning("event=cruise_speed_unusable param=%s value=%r planned_m_s=%.2f",
+                            name, value, ours)
+                self._say(f"{name} {value:g} unusable: planning {ours:.1f} m/s",
+                          MavSeverity.WARNING)
+                return
+            self.cruise_speed_m_s = speed
+            off_pct = 100.0 * abs(speed - ours) / ours
+            mismatch = off_pct > self.config.speed_tolerance_pct
+            log.log(logging.WARNING if mismatch else logging.INFO,
+                    "event=cruise_speed param=%s m_s=%.2f configured_m_s=%.2f off_pct=%.1f "
+                    "tolerance_pct=%g mismatch=%s", name, speed, ours, off_pct,
+                    self.config.speed_tolerance_pct, mismatch)
+            if mismatch:
+                self._say(f"{name} {speed:.1f} m/s != config {ours:.1f}",
+                          MavSeverity.WARNING)
+            return
+        log.warning("event=cruise_speed_unread params=%s planned_m_s=%.2f",
+                    ",".join(n for n, _ in family), ours)
+        self._say(f"cruise speed not read: planning {ours:.1f} m/s", MavSeverity.WARNING)
+
+    def _plan_with_airframe(self) -> None:
+        """The limits the planner is given: the vehicle's cruise speed (when read) and the
+        lower of the configured bank limit and the vehicle's (it turns no tighter than its
+        own limit; a higher one is not planned with, the configured one is the stealth
+        limit). The turn radius r_min follows from both."""
+        lim = self.configured_limits
+        speed = lim.speed_m_s if self.cruise_speed_m_s is None else self.cruise_speed_m_s
+        roll = lim.max_roll_deg
+        if (self.bank_limit_deg is not None
+                and BANK_RANGE_DEG[0] <= self.bank_limit_deg <= BANK_RANGE_DEG[1]):
+            roll = min(roll, self.bank_limit_deg)
+        planned = replace(lim, speed_m_s=float(speed), max_roll_deg=float(roll))
+        self.config = replace(self.config, limits=planned)
+        log.info("event=planning_limits speed_m_s=%.2f max_roll_deg=%.1f r_min_km=%.3f "
+                 "configured_speed_m_s=%.2f configured_max_roll_deg=%.1f", planned.speed_m_s,
+                 planned.max_roll_deg, planned.min_turn_radius_km, lim.speed_m_s,
+                 lim.max_roll_deg)
+        self._event("planning_limits", speed_m_s=round(planned.speed_m_s, 3),
+                    max_roll_deg=round(planned.max_roll_deg, 2),
+                    r_min_km=round(planned.min_turn_radius_km, 4))
+
+    def _make_missions_dir(self) -> None:
+        """``logs.missions_dir`` is created if missing (the configuration checked that its
+        parent exists); a failure stops the start, naming the field."""
+        d = self.config.logs.missions_dir
+        if d is None:
+            return
+        try:
+            Path(d).mkdir(exist_ok=True)
+        except OSError as exc:
+            raise StartupError(f"{self.config.source}: logs.missions_dir: cannot create "
+                               f"{d} ({exc.strerror or exc})") from exc
 
     def _mission_client(self) -> MissionClient:
         return MissionClient(self.conn, target_system=self.vehicle.sysid,

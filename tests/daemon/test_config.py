@@ -90,6 +90,7 @@ def test_defaults(tmp_path):
     assert cfg.limits.max_roll_deg == 45.0
     assert cfg.limits.speed_m_s == pytest.approx(500 / 3.6)
     assert cfg.bank_limit.policy == "report"
+    assert cfg.speed_tolerance_pct == 10.0
     assert cfg.logs.tlog is None and cfg.logs.missions_dir is None
     assert cfg.reports.seq_scope == "threat"
     assert cfg.detection.scans == 3 and cfg.detection.fusion.k0 is None
@@ -166,6 +167,8 @@ BAD = [
     ("statustext.repeat_interval_s", 0.5, "statustext.repeat_interval_s"),
     ("logs.tlog", "no/such/folder/x.tlog", "logs.tlog"),
     ("logs.missions_dir", "no/such/folder/missions", "logs.missions_dir"),
+    ("vehicle.speed_tolerance_pct", -1, "vehicle.speed_tolerance_pct"),
+    ("link.url", "udpin:127.0.0.1:5000:6000", "link.url"),
     ("threats_file", "missing.yaml", "threats_file"),
     ("typo_field", 1, "typo_field"),
 ]

@@ -161,6 +161,22 @@ def test_px4_parameter_names(scenario):
     assert names == ["FW_R_LIM", "FW_P_LIM_MAX", "FW_P_LIM_MIN", "FW_AIRSPD_TRIM"]
 
 
+@pytest.mark.parametrize(("flavour", "old_plane", "name", "per_m_s"), [
+    ("ardupilot", False, "AIRSPEED_CRUISE", 1.0), ("px4", False, "FW_AIRSPD_TRIM", 1.0),
+    ("ardupilot", True, "TRIM_ARSPD_CM", 100.0)])
+def test_cruise_speed_read_is_the_scenario_speed(scenario, flavour, old_plane, name, per_m_s):
+    """What the daemon reads at start (its planning speed): the speed the sim flies."""
+    from sim.autopilot import PARAMS_PLANE_4_4
+
+    ap = SimAutopilot(scenario, flavour=flavour, clock=ManualClock(),
+                      params=PARAMS_PLANE_4_4 if old_plane else None)
+    got = of([m for _, m in ap.handle(ParamRequestRead(param_id=name, **PEER))], ParamValue)
+    assert got and got[0].param_value == pytest.approx(scenario.limits.speed_m_s * per_m_s)
+    assert ap.model.state.speed_m_s == pytest.approx(scenario.limits.speed_m_s)
+    if old_plane:  # the 4.5 name is not answered by an older Plane
+        assert not ap.handle(ParamRequestRead(param_id="AIRSPEED_CRUISE", **PEER))
+
+
 def test_home_position_on_request(scenario):
     ap, _ = make(scenario)
     out = [m for _, m in ap.handle(CommandLong(command=MavCmd.REQUEST_MESSAGE, param1=242,
