@@ -28,8 +28,8 @@ import math
 from dataclasses import dataclass, replace
 
 from stealth_onboard.physics.kinematics import G_M_S2
-from stealth_onboard.physics.turns import turn_radius_km
 from stealth_onboard.physics.limits import VehicleLimits
+from stealth_onboard.physics.turns import turn_radius_km
 
 
 @dataclass(frozen=True, slots=True)

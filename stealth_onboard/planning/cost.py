@@ -29,14 +29,14 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..physics.kinematics import wrap_pi
-from ..physics.turns import (  # noqa: F401 (start_arc: re-exported for the planners)
+from ..physics.trajectory import sample_route
+from ..physics.turns import (
     STRAIGHT_ON_RAD,
     arc_length_km,
     lead_km,
     radius_for_lead_km,
     start_arc,
 )
-from ..physics.trajectory import sample_route
 
 if TYPE_CHECKING:
     from .problem import PlanningProblem

@@ -34,11 +34,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..physics.kinematics import wrap_pi
+from ..physics.turns import start_arc, turn_fits
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
-from .cost import CostModel, route_cost, start_arc
+from .cost import CostModel, route_cost
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
+from .steps import StepRule, auto_step, lattice_moves, turn_set
 from .termination import Never, Termination
 
 VARIANTS = ("improved", "paper")
@@ -51,9 +53,10 @@ _DEFAULTS = {
                   initial_h="admissible", h_levels=0,
                   h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
                   short_step_within_km=0.0, trials=1, retry="always",
-                  retry_length_ratio=1.5, retry_budget=math.inf, loop_cell_km=None),
-    "improved": dict(step_km=3.0, horizon=4, omega=0.5,
-                     turns_deg=(-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0),
+                  retry_length_ratio=1.5, retry_budget=math.inf, loop_cell_km=None,
+                  step_rule=None),
+    "improved": dict(step_km="auto", horizon=4, omega=0.5, turns_deg="auto",
+                     step_rule=StepRule(),
                      climbs_km=(-0.5, 0.0, 0.5),
                      climb_depth=1, glide_deg=0.0, peak_weight=None, peak_margin=0.1,
                      deep_horizon=None, start_turn="flown",
@@ -186,11 +189,13 @@ class ImprovedAStar:
 
     Options (defaults: paper / improved):
 
-    - ``step_km`` 3 / 3: the step length (the paper's l_min).
+    - ``step_km`` 3 / "auto": the step length (the paper's l_min); "auto" sizes it per problem
+      from r_min and the radar spacing (planning/steps.py, ``step_rule``: a ``StepRule`` or a
+      dict of its fields).
     - ``horizon`` 4 / 4: N, the look-ahead depth in steps.
     - ``omega`` 0.5 / 0.5: eq. 20's weight of h against the sequence cost.
-    - ``turns_deg`` (-60, -30, 0, 30, 60) / (-60, -45, ..., 60 by 15): course changes per step
-      (|turn| <= phi_max).
+    - ``turns_deg`` (-60, -30, 0, 30, 60) / "auto": course changes per step (|turn| <= phi_max);
+      "auto": 9 evenly over +- the largest turn whose lead fits on two step-long legs.
     - ``climbs_km`` (0,) / (-0.5, 0, 0.5): altitude changes per step on top of the glide; a
       climb saturates at the region's altitude band (pitch <= beta_max is enforced). Must
       contain 0.
@@ -226,7 +231,8 @@ class ImprovedAStar:
       deeper look-ahead.
     - ``start_turn`` "waypoint" / "flown": price the first edges from the start state with
       the shared model's waypoint turn, or as ``sample_route`` flies them (``_start_edges``).
-    - ``goal_leg_max_km`` 2 step_km: the longest closure leg onto the goal.
+    - ``goal_leg_max_km`` 2 step_km (with an "auto" step max(2 step_km, 2 r_min)): the longest
+      closure leg onto the goal.
     - ``cell_km`` 0.5, ``cell_z_km`` 0.5, ``course_bin_deg`` 30: the discretised state that keys
       the learned h and the loop detection.
     - ``max_trial_steps`` None: a trial's step cap before it restarts (None: 4 x the region's
@@ -246,10 +252,20 @@ class ImprovedAStar:
         opt = {**_DEFAULTS[variant], **options}
         self.variant = variant
         self.name = name or ("improved-astar" if variant == "improved" else "improved-astar-paper")
-        self.step_km = float(opt["step_km"])
+        # "auto": step, turns and closure sized per problem (planning/steps.py, in _adopt)
+        self._auto_step = isinstance(opt["step_km"], str)
+        self._auto_turns = isinstance(opt["turns_deg"], str)
+        for k in ("step_km", "turns_deg"):
+            if isinstance(opt[k], str) and opt[k] != "auto":
+                raise ValueError(f"{k} must be a number or 'auto', not {opt[k]!r}")
+        rule = opt["step_rule"]
+        self.step_rule = (StepRule(**rule) if isinstance(rule, dict)
+                          else rule if rule is not None else StepRule())
+        self.step_km = 3.0 if self._auto_step else float(opt["step_km"])  # until _adopt
         self.horizon = int(opt["horizon"])
         self.omega = float(opt["omega"])
-        self.turns = np.deg2rad(np.asarray(opt["turns_deg"], dtype=float))
+        self.turns = (np.deg2rad([-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0])
+                      if self._auto_turns else np.deg2rad(np.asarray(opt["turns_deg"], float)))
         self.climbs = np.asarray(opt["climbs_km"], dtype=float)
         if not (self.climbs == 0.0).any():
             raise ValueError("climbs_km must include 0 (level flight)")
@@ -278,8 +294,10 @@ class ImprovedAStar:
         self.retry_length_ratio = float(opt["retry_length_ratio"])
         self.retry_budget = float(opt["retry_budget"])
         self.loop_cell_km = None if opt["loop_cell_km"] is None else float(opt["loop_cell_km"])
+        self._goal_leg_opt = goal_leg_max_km
         self.goal_leg_max_km = (2.0 * self.step_km if goal_leg_max_km is None
                                 else float(goal_leg_max_km))
+        self.sizing = None  # the last problem's StepSizing (auto step or turns), else None
         self.cell_km, self.cell_z_km = float(cell_km), float(cell_z_km)
         self.course_bin_deg = float(course_bin_deg)
         self.max_trial_steps = max_trial_steps
@@ -365,14 +383,32 @@ class ImprovedAStar:
         self._peak_w = (problem.weights.peak if self.peak_weight is None
                         else float(self.peak_weight))
         self._problem = problem
+        self._size_steps(problem)
         t = time.perf_counter()
         self._h_grid = self._grid(problem) if self.initial_h != "admissible" else None
         self._h_init_s = time.perf_counter() - t  # 0 when the cached field was reused
 
+    def _size_steps(self, problem) -> None:
+        """Step, turns and goal closure for ``problem`` where they are "auto": from its r_min
+        and radar spacing (planning/steps.py); fixed options stay as given."""
+        if not (self._auto_step or self._auto_turns):
+            return
+        sz = auto_step(problem, self.step_rule)
+        if self._auto_step:
+            self.step_km = sz.step_km
+            if self._goal_leg_opt is None:
+                self.goal_leg_max_km = sz.goal_leg_max_km
+        if self._auto_turns:
+            self.turns = turn_set(sz.r_min_km,
+                                  math.radians(problem.limits.max_heading_change_deg),
+                                  self.step_km, self.step_rule.turn_levels)
+        self.sizing = sz
+
     def _grid(self, problem):
         """The initial-h field of this picture and goal (cached: computed once per picture)."""
         key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
-               problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref)
+               problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref,
+               self.step_km, self.turns.tobytes())
         hit = self._grid_cache.get(key)
         if hit is not None:
             return hit[0]
@@ -382,7 +418,12 @@ class ImprovedAStar:
             field = GridCostToGo(problem, self.h_grid_km)
         else:
             nb = max(round(360.0 / self.course_bin_deg), 1)
-            field = LatticeCostToGo(problem, self.step_km, self.turns, self.table.ref, nb,
+            step, turns = self.step_km, self.turns
+            if self._auto_step:  # moves the airframe can fly: whole bins that fit on them
+                step, turns = lattice_moves(problem.limits.min_turn_radius_km,
+                                            math.radians(problem.limits.max_heading_change_deg),
+                                            step, 2 * math.pi / nb)
+            field = LatticeCostToGo(problem, step, turns, self.table.ref, nb,
                                     self.h_grid_km, levels=self.h_levels)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
         return field
@@ -745,6 +786,5 @@ def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.nd
     61.6 deg one, flown)."""
     tp = np.abs(wrap_pi(turn_planned))
     tf = np.abs(wrap_pi(turn_flown))
-    half = np.minimum(leg_in, leg_out) / 2 + 1e-9
-    return ((np.maximum(tp, tf) <= phi_max) & (r_min * np.tan(tp / 2) <= half)
-            & (r_min * np.tan(np.minimum(tf, 3.0) / 2) <= half))
+    return ((np.maximum(tp, tf) <= phi_max) & turn_fits(r_min, tp, leg_in, leg_out)
+            & turn_fits(r_min, tf, leg_in, leg_out))

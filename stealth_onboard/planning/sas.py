@@ -36,10 +36,12 @@ import time
 
 import numpy as np
 
+from ..physics.turns import max_turn_rad, start_arc, turn_fits
 from .base import invalid_result, make_result
 from .cost import CostModel
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
+from .steps import StepRule, auto_step
 from .termination import Never, Termination
 
 _GOAL = -1  # the key of every state at the goal
@@ -48,17 +50,21 @@ _GOAL = -1  # the key of every state at the goal
 class SparseAStar:
     """The paper's SAS baseline.
 
-    Options (defaults: the paper's section V where it gives them):
+    Options (``SparseAStar(step_km=3.0, rho_deg=30.0)`` is the paper's rule):
 
-    - ``step_km`` (3.0, the paper's l_min): horizontal length of every expansion step;
-    - ``rho_deg`` (30): half-width of the expansion sector about the current course;
+    - ``step_km`` ("auto"; the paper's l_min is 3.0): horizontal length of every expansion
+      step; "auto" sizes it per problem from r_min and the radar spacing
+      (planning/steps.py, ``step_rule``), as the improved A* does;
+    - ``rho_deg`` ("auto"; the paper: 30): half-width of the expansion sector about the
+      current course; "auto" is 30 deg or, if less, the largest turn whose lead fits on two
+      step-long legs (so every heading of the sector is flyable);
     - ``n_headings`` (7): courses in the sector, evenly spaced from -rho to +rho (odd keeps
       straight on among them);
     - ``climb_km`` ((-0.5, 0.0, 0.5)): altitude changes per step;
     - ``cell_xy_km`` (1.0), ``cell_z_km`` (0.5), ``course_bin_deg`` (None: the heading
       spacing 2 rho / (n_headings - 1)): the duplicate-detection discretisation;
-    - ``final_leg_km`` (None: 2 step_km): how close (horizontally) a state must be to try the
-      final leg to the goal;
+    - ``final_leg_km`` (None: 2 step_km, with an "auto" step max(2 step, 2 r_min)): how close
+      (horizontally) a state must be to try the final leg to the goal;
     - ``price_batch`` (16): states whose children one ``edges`` call prices: the state being
       expanded and, speculatively, the next ones on OPEN (1: one call per expansion). It
       changes the time only: costs, expansion order and routes are the same for every value.
@@ -66,28 +72,59 @@ class SparseAStar:
 
     name = "sas"
 
-    def __init__(self, step_km: float = 3.0, rho_deg: float = 30.0, n_headings: int = 7,
-                 climb_km=(-0.5, 0.0, 0.5), cell_xy_km: float = 1.0, cell_z_km: float = 0.5,
-                 course_bin_deg: float | None = None, final_leg_km: float | None = None,
-                 price_batch: int = 16):
-        if step_km <= 0 or cell_xy_km <= 0 or cell_z_km <= 0:
+    def __init__(self, step_km: float | str = "auto", rho_deg: float | str = "auto",
+                 n_headings: int = 7, climb_km=(-0.5, 0.0, 0.5), cell_xy_km: float = 1.0,
+                 cell_z_km: float = 0.5, course_bin_deg: float | None = None,
+                 final_leg_km: float | None = None, price_batch: int = 16,
+                 step_rule: StepRule | dict | None = None):
+        for k, v in (("step_km", step_km), ("rho_deg", rho_deg)):
+            if isinstance(v, str) and v != "auto":
+                raise ValueError(f"{k} must be a number or 'auto', not {v!r}")
+        self._auto_step, self._auto_rho = isinstance(step_km, str), isinstance(rho_deg, str)
+        if (not self._auto_step and step_km <= 0) or cell_xy_km <= 0 or cell_z_km <= 0:
             raise ValueError("step and cell sizes must be positive")
-        if not 0 < rho_deg < 180:
+        if not self._auto_rho and not 0 < rho_deg < 180:
             raise ValueError("rho_deg must be in (0, 180)")
         if n_headings < 1:
             raise ValueError("n_headings must be at least 1")
-        self.step_km = float(step_km)
-        self.rho = math.radians(rho_deg)
+        self.step_rule = (StepRule(**step_rule) if isinstance(step_rule, dict)
+                          else step_rule if step_rule is not None else StepRule())
         self.n_headings = int(n_headings)
         self.climb_km = tuple(float(c) for c in climb_km)
         self.cell_xy_km = float(cell_xy_km)
         self.cell_z_km = float(cell_z_km)
-        spacing = 2 * rho_deg / (n_headings - 1) if n_headings > 1 else 2 * rho_deg
-        self.course_bin = math.radians(spacing if course_bin_deg is None else course_bin_deg)
-        self.final_leg_km = 2 * self.step_km if final_leg_km is None else float(final_leg_km)
+        self._course_bin_deg = course_bin_deg
+        self._final_leg_opt = final_leg_km
         self.price_batch = max(int(price_batch), 1)
-        self.turns = (np.linspace(-self.rho, self.rho, self.n_headings) if self.n_headings > 1
-                      else np.zeros(1))
+        self._size(3.0 if self._auto_step else float(step_km),
+                   math.radians(30.0 if self._auto_rho else float(rho_deg)), None)
+
+    def _size(self, step: float, rho: float, auto_final_leg: float | None) -> None:
+        """Set the step, sector, heading set, duplicate bins and final-leg reach."""
+        self.step_km = float(step)
+        self.rho = float(rho)
+        n = self.n_headings
+        spacing = 2 * rho / (n - 1) if n > 1 else 2 * rho
+        self.course_bin = (spacing if self._course_bin_deg is None
+                           else math.radians(self._course_bin_deg))
+        self.final_leg_km = (float(self._final_leg_opt) if self._final_leg_opt is not None
+                             else auto_final_leg if auto_final_leg is not None
+                             else 2 * self.step_km)
+        self.turns = np.linspace(-rho, rho, n) if n > 1 else np.zeros(1)
+
+    def _size_for(self, problem) -> None:
+        """The "auto" step and sector for ``problem`` (planning/steps.py)."""
+        if not (self._auto_step or self._auto_rho):
+            return
+        r_min = problem.limits.min_turn_radius_km
+        step, final = self.step_km, None
+        if self._auto_step:
+            sz = auto_step(problem, self.step_rule)
+            step, final = sz.step_km, sz.goal_leg_max_km
+        rho = self.rho
+        if self._auto_rho:
+            rho = min(math.radians(30.0), float(max_turn_rad(r_min, step, step))) * (1 - 1e-9)
+        self._size(step, rho, final)
 
     def reset(self) -> None:
         """SAS keeps nothing between searches."""
@@ -104,6 +141,7 @@ class SparseAStar:
         bad = problem.validate()
         if bad is not None:
             return invalid_result(problem, self.name, bad)
+        self._size_for(problem)
         lim = problem.limits
         model = CostModel(problem)
         goal = problem.goal_km
@@ -118,7 +156,6 @@ class SparseAStar:
                    for dz in self.climb_km if abs(dz) <= tan_pitch * step + 1e-12]
         p_turn = np.array([p[0] for p in pattern])
         p_dz = np.array([p[1] for p in pattern])
-        p_lead = r_min * np.tan(np.abs(p_turn) / 2.0)
         c0 = problem.start_course_rad
         nbins = max(1, round(2 * math.pi / self.course_bin))
         cxy, cz, cb = self.cell_xy_km, self.cell_z_km, 2 * math.pi / nbins
@@ -171,20 +208,39 @@ class SparseAStar:
             by = np.array([py[m] for m in batch])
             bz = np.array([pz[m] for m in batch])
             bc = np.array([crs[m] for m in batch])
-            room = np.minimum(np.array([leg_in[m] for m in batch]), step) / 2.0
+            lin = np.array([leg_in[m] for m in batch])
             heads = bc[:, None] + p_turn[None, :]
             cx = bx[:, None] + step * np.cos(heads)
             cy = by[:, None] + step * np.sin(heads)
             czz = bz[:, None] + p_dz[None, :]
-            ok = ((p_lead[None, :] <= room[:, None] + 1e-9)  # eq. 5: the turn's lead fits
+            ok = (turn_fits(r_min, p_turn[None, :], lin[:, None], step)  # eq. 5, as checked
                   & (cx >= lo[0] - 1e-9) & (cx <= hi[0] + 1e-9)
                   & (cy >= lo[1] - 1e-9) & (cy <= hi[1] + 1e-9)
                   & (czz >= lo[2] - 1e-9) & (czz <= hi[2] + 1e-9))
+            kleg = np.full(ok.shape, step)  # the straight part a later turn's lead may use
+            flown = heads.copy()  # the course the vehicle arrives at the child on
+            roots = np.flatnonzero(~np.isfinite(lin))
+            for j in roots:
+                # from the start state the vehicle turns where it is (sample_route's start
+                # turn): an arc at the roll limit to the tangent of the step, then straight on
+                s_leg, c_t = start_arc((bx[j], by[j]), bc[j], heads[j], np.full(len(p_turn), step),
+                                       r_min)
+                ok[j] = ((cx[j] >= lo[0] - 1e-9) & (cx[j] <= hi[0] + 1e-9)
+                         & (cy[j] >= lo[1] - 1e-9) & (cy[j] <= hi[1] + 1e-9)
+                         & (czz[j] >= lo[2] - 1e-9) & (czz[j] <= hi[2] + 1e-9) & (s_leg > 0)
+                         & (np.abs(p_dz) <= tan_pitch * np.maximum(s_leg, 0.0) + 1e-12))
+                kleg[j], flown[j] = np.maximum(s_leg, 0.0), c_t
             owner = np.nonzero(ok)[0]
             kids = np.column_stack([cx[ok], cy[ok], czz[ok]])
-            kcrs = heads[ok]
+            kcrs = flown[ok]
+            kl = kleg[ok]
             p0 = np.column_stack([bx, by, bz])
             cost = model.edges(p0[owner], kids, bc[owner], n_samples=n_reg).cost
+            for j in roots:  # first steps priced as flown from the start state
+                at = owner == j
+                if at.any():
+                    cost[at] = model.start_edges(p0[j], float(bc[j]), kids[at],
+                                                 heads[ok][at], n_samples=n_reg).cost
             hk = h_of(kids)
             kk = keys_of(kids, kcrs)
             counts = np.bincount(owner, minlength=len(batch))
@@ -197,22 +253,31 @@ class SparseAStar:
                     continue
                 gcourse = math.atan2(dgy, dgx)
                 turn = (gcourse - crs[m] + math.pi) % (2 * math.pi) - math.pi
-                if (abs(turn) <= final_turn + 1e-9
-                        and abs(goal[2] - pz[m]) <= tan_pitch * dh + 1e-12
-                        and r_min * math.tan(abs(turn) / 2.0) <= min(leg_in[m], dh) / 2.0
-                        + 1e-9):
+                if not math.isfinite(leg_in[m]):  # from the start state: its start turn
+                    room = float(start_arc((px[m], py[m]), crs[m], [gcourse], [dh], r_min)[0][0])
+                    fits = room > 0
+                else:
+                    room = dh
+                    fits = bool(turn_fits(r_min, turn, leg_in[m], dh))
+                if (abs(turn) <= final_turn + 1e-9 and fits
+                        and abs(goal[2] - pz[m]) <= tan_pitch * room + 1e-12):
                     fin.append((j, gcourse, dh))
             fcost = {}
             if fin:
                 fj = [f[0] for f in fin]
                 c_fin = model.edges(p0[fj], np.broadcast_to(goal, (len(fin), 3)), bc[fj],
                                     n_samples=n_fin).cost
+                for i, f in enumerate(fin):
+                    if not math.isfinite(leg_in[batch[f[0]]]):  # from the start: as flown
+                        c_fin[i] = model.start_edges(p0[f[0]], float(bc[f[0]]), goal[None, :],
+                                                     [f[1]], n_samples=n_fin).cost[0]
                 fcost = {f[0]: (f[1], f[2], float(c)) for f, c in zip(fin, c_fin, strict=True)}
             lo_i = 0
             for j, m in enumerate(batch):
                 hi_i = lo_i + int(counts[j])
                 sl = slice(lo_i, hi_i)
-                priced[m] = (kids[sl].tolist(), kcrs[sl].tolist(), cost[sl].tolist(),
+                priced[m] = (kids[sl].tolist(), kcrs[sl].tolist(), kl[sl].tolist(),
+                             cost[sl].tolist(),
                              hk[sl].tolist(), kk[sl].tolist(), fcost.get(j))
                 lo_i = hi_i
 
@@ -260,7 +325,7 @@ class SparseAStar:
                 price(batch)
                 batches += 1
             # step 5: children in neither list go on OPEN; on OPEN, a lower g replaces
-            kids, kcrs, cost, hk, kk, fin = priced.pop(n)
+            kids, kcrs, kl, cost, hk, kk, fin = priced.pop(n)
             g = gs[n]
             if fin is not None:
                 kids = [*kids, goal.tolist()]
@@ -280,7 +345,7 @@ class SparseAStar:
                 best_g[key] = gk
                 last = fin is not None and i == nk - 1
                 kx, ky, kz = kids[i]
-                m = add(kx, ky, kz, kcrs[i], gk, hk[i], n, fin[1] if last else step, last,
+                m = add(kx, ky, kz, kcrs[i], gk, hk[i], n, fin[1] if last else kl[i], last,
                         key)
                 if hk[i] < hs[best]:
                     best = m

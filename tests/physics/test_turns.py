@@ -42,7 +42,7 @@ def test_lead_max_turn_and_shortest_leg_are_one_relation():
 
 
 def test_straight_on_threshold_is_half_a_degree():
-    assert T.STRAIGHT_ON_RAD == pytest.approx(math.radians(0.5))
+    assert math.isclose(T.STRAIGHT_ON_RAD, math.radians(0.5), rel_tol=1e-12)
     assert T.is_straight_on(math.radians(0.49)) and not T.is_straight_on(math.radians(0.51))
 
 

@@ -15,6 +15,7 @@ from stealth_onboard.physics.limits import VehicleLimits, check_route, heading_c
 from stealth_onboard.physics.radar import c2_for_r50
 from stealth_onboard.physics.rcs import ConstantRcs
 from stealth_onboard.physics.trajectory import sample_route
+from stealth_onboard.physics.turns import start_arc
 from stealth_onboard.planning.cost import CostModel
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.registry import make_planner
@@ -89,7 +90,9 @@ def test_strong_radar_is_gone_around():
 
 def brute_force(problem, sas: SparseAStar, depth: int) -> float:
     """The cheapest route of at most ``depth`` sector steps plus a final leg, by enumeration
-    with SAS's own expansion rules and sample counts (no duplicate merging)."""
+    with SAS's own expansion rules and sample counts (no duplicate merging). From the start
+    state the vehicle turns where it is (``start_arc``, priced by ``start_edges``): the step
+    after it turns from the arc's final course, with the arc's straight rest as its room."""
     model = CostModel(problem)
     lim, goal, reg = problem.limits, problem.goal_km, problem.region
     n_reg, n_fin = model.samples_for(sas.step_km), model.samples_for(sas.final_leg_km)
@@ -104,11 +107,18 @@ def brute_force(problem, sas: SparseAStar, depth: int) -> float:
         dh = np.hypot(dg[:, 0], dg[:, 1])
         gc = np.arctan2(dg[:, 1], dg[:, 0])
         turn = (gc - crs + np.pi) % (2 * np.pi) - np.pi
-        ok = ((dh > 1e-9) & (dh <= sas.final_leg_km) & (np.abs(turn) <= sas.rho + 1e-9)
-              & (r_min * np.tan(np.abs(turn) / 2) <= np.minimum(leg, dh) / 2 + 1e-9))
+        if level == 0:
+            fits = start_arc(pos[0], crs[0], gc, dh, r_min)[0] > 0
+        else:
+            fits = r_min * np.tan(np.abs(turn) / 2) <= np.minimum(leg, dh) / 2 + 1e-9
+        ok = ((dh > 1e-9) & (dh <= sas.final_leg_km) & (np.abs(turn) <= sas.rho + 1e-9) & fits)
         if ok.any():
-            c = model.edges(pos[ok], np.broadcast_to(goal, (ok.sum(), 3)), crs[ok],
-                            n_samples=n_fin).cost
+            if level == 0:
+                c = model.start_edges(pos[0], float(crs[0]), goal[None, :], gc,
+                                      n_samples=n_fin).cost
+            else:
+                c = model.edges(pos[ok], np.broadcast_to(goal, (ok.sum(), 3)), crs[ok],
+                                n_samples=n_fin).cost
             best = min(best, float(np.min(g[ok] + c)))
         if level == depth:
             break
@@ -120,6 +130,13 @@ def brute_force(problem, sas: SparseAStar, depth: int) -> float:
         par = np.repeat(np.arange(len(pos)), heads[0].size)
         inside = reg.contains(kid, tol_km=1e-9)
         kid, par, hk = kid[inside], par[inside], heads.reshape(-1)[inside]
+        if level == 0:
+            room, flown = start_arc(pos[0], crs[0], hk, np.full(len(hk), sas.step_km), r_min)
+            ok = room > 0
+            kid, par, hk, room, flown = kid[ok], par[ok], hk[ok], room[ok], flown[ok]
+            c = model.start_edges(pos[0], float(crs[0]), kid, hk, n_samples=n_reg).cost
+            pos, crs, g, leg = kid, flown, g[par] + c, room
+            continue
         c = model.edges(pos[par], kid, crs[par], n_samples=n_reg).cost
         pos, crs, g, leg = kid, hk, g[par] + c, np.full(len(kid), sas.step_km)
     return best
@@ -127,7 +144,9 @@ def brute_force(problem, sas: SparseAStar, depth: int) -> float:
 
 def test_optimal_against_brute_force_enumeration():
     p = small_problem(sites=[radar("A", 5.5, 5.0, r50_km=3.0)], goal=(10.0, 4.0, 1.0))
-    sas = SparseAStar(cell_xy_km=1e-3, cell_z_km=1e-3, course_bin_deg=0.01)  # no merging
+    # the paper's 3 km step (the auto rule's 1.2 km here makes routes too deep to enumerate)
+    sas = SparseAStar(step_km=3.0, rho_deg=30.0, cell_xy_km=1e-3, cell_z_km=1e-3,
+                      course_bin_deg=0.01)  # no merging
     r = sas.plan(p)
     assert r.status is PlannerStatus.EXACT and ends_at_goal(p, r)
     assert len(r.waypoints_km) - 2 <= 3
