@@ -386,10 +386,12 @@ class ProcessPlannerWorker(_Worker):
             if self._running_rid:
                 self._cancel_upto.value = self._running_rid
             self._cond.notify_all()
+            proc = self._proc
         if self._thread.is_alive():
             self._thread.join(timeout_s + 2.0)
-        proc = self._proc
-        if proc is not None:  # the supervisor did not get to it
+        if self._proc is not None:  # the supervisor did not get to it
+            proc = self._proc
+        if proc is not None and proc.is_alive():
             _reap(proc, 0.0)
         return not self._thread.is_alive() and (proc is None or not proc.is_alive())
 
