@@ -29,7 +29,8 @@ planner:
     peak_weight: 20                  # km of path one unit of peak P_net is worth
 
 vehicle:
-  speed_km_h: 500
+  speed_km_h: 500                    # expected; the autopilot's cruise speed is planned with
+  speed_tolerance_pct: 10            # a bigger difference from it is reported (STATUSTEXT)
   max_heading_change_deg: 60         # phi_max, eq. 3
   max_pitch_deg: 60                  # beta_max, eq. 4
   max_roll_deg: 45                   # theta_max, eq. 5
