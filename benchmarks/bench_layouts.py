@@ -8,7 +8,8 @@ Each family's layouts come from ``layouts.generate(family, N, seed)`` (the same 
 every layout in the paper's two situations as compare's ``run_one`` flies them (original plan
 on the known threats; replanning at each pop-up), optionally also wrapped in route refinement
 (``--refine``). Printed per (family, algorithm, situation): success (goal reached, no eq. 3-5
-breach), mean P_h, share with P_h < 0.5, median planning time per flight and, with
+breach), mean P_h, share with P_h < 0.5, median planning time per flight, ``cut``: flights
+with a planner call that did not end EXACT (stopped by its limit, or none found) and, with
 ``--reference``, how many layouts the algorithm flies through the net (P_h > 0.5) although
 the reference search (planning/reference.py, stopped after ``--reference-s`` per call) flew a
 flyable route below 0.5 in the same situation; those layouts are listed. It prints, never
@@ -85,8 +86,9 @@ def main() -> None:
                     r = run_one(sc, situation, algorithm, termination=term_for(algorithm),
                                 reaction_s=args.reaction_s, refine=refine)
                     ok = r.reached_goal and not r.violations
+                    cut = any(not x.complete for x in r.outcome.results)
                     rows.setdefault((algorithm, refine, situation), {})[sc.name] = (
-                        ok, r.p_h, r.runtime_s)
+                        ok, r.p_h, r.runtime_s, cut)
                     line.append(f"{algorithm}{'+refine' if refine else ''} {situation[:4]} "
                                 f"P_h {r.p_h:.3f}{'' if ok else ' FAIL'} {r.runtime_s:.1f}s")
             print(f"{sc.name}: {len(sc.threats)} radars, {sc.region.x_km[1]:g} km, "
@@ -101,7 +103,7 @@ def _print_family(family: str, args, rows: dict) -> None:
           f"{args.reaction_s:g} s" + (f", reference limit {args.reference_s:g} s per call"
                                       if args.reference else ""))
     print(f"{'algorithm':24} {'situation':10} {'success':>7} {'mean P_h':>8} {'P_h<0.5':>7} "
-          f"{'median s':>8} {'fly-thru':>8}")
+          f"{'median s':>8} {'fly-thru':>8} {'cut':>4}")
     through: list[str] = []
     for (algorithm, refine, situation), per in rows.items():
         v = list(per.values())
@@ -110,7 +112,7 @@ def _print_family(family: str, args, rows: dict) -> None:
         n_through = "-"
         ref = rows.get((REFERENCE, False, situation))
         if ref is not None and algorithm != REFERENCE:
-            bad = [name for name, (_, ph, _) in per.items()
+            bad = [name for name, (_, ph, _, _) in per.items()
                    if ph > FLY_THROUGH and ref[name][0] and ref[name][1] < FLY_THROUGH]
             n_through = str(len(bad))
             name = algorithm + ("+refine" if refine else "")
@@ -118,7 +120,8 @@ def _print_family(family: str, args, rows: dict) -> None:
                         f"{ref[b][1]:.3f}" for b in bad]
         print(f"{algorithm + ('+refine' if refine else ''):24} {situation:10} "
               f"{100 * np.mean(ok):6.0f}% {p.mean():8.3f} {100 * np.mean(p < 0.5):6.0f}% "
-              f"{statistics.median(x[2] for x in v):8.2f} {n_through:>8}")
+              f"{statistics.median(x[2] for x in v):8.2f} {n_through:>8} "
+              f"{sum(x[3] for x in v):>4}")
     if through:
         print("flown through the net (P_h > 0.5) where the reference flew a flyable route "
               "below 0.5:")
