@@ -47,6 +47,7 @@ from ..link.messages import (
     set_message_interval,
 )
 from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
+from ..physics import kernel
 from ..planning.result import PlannerStatus
 from .decision import Accepted, Reason, assess, held, unsafe_unanswered, waits_for_search
 from .mission_swap import (
@@ -221,6 +222,7 @@ class Daemon:
         self._plan_with_airframe()
         self._load_vehicle_mission()
         self._resolve_goal()
+        kernel.warm_up()  # this process prices routes too (the decision): compiled before cycles
         try:
             self.worker.wait_ready()  # before the first cycle: no compilation inside one
         except PlannerProcessError as exc:
