@@ -410,6 +410,10 @@ def main(argv: list[str] | None = None) -> int:
         level=logging.WARNING - 10 * min(verbose, 2),
         format="%(asctime)s %(levelname)s %(name)s %(message)s", stream=sys.stderr)
     try:
+        if args.command in ("plan", "compare", "evaluate"):  # P_Net compiled before timings
+            from .physics import kernel
+
+            kernel.warm_up()
         return int(args.func(args) or 0)
     except FieldError as exc:
         print(f"stealth-onboard: error: {exc}", file=sys.stderr)
