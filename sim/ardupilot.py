@@ -100,7 +100,7 @@ class Airframe:
     parm_files: tuple[str, ...]  # beside the binary, loaded in this order
     cruise_m_s: float  # AIRSPEED_CRUISE
     stock_roll_limit_deg: float  # ROLL_LIMIT_DEG of the parameter files
-    pitch_limit_deg: float  # min(PTCH_LIM_MAX_DEG, -PTCH_LIM_MIN_DEG): the planner's pitch
+    pitch_limit_deg: float  # the flight-path angle TECS holds both ways: the planner's pitch
     takeoff_alt_m: float  # NAV_TAKEOFF altitude (relative), before the climb in a loiter
     loiter_radius_m: float  # WP_LOITER_RAD
     approach_km: float  # the climb loiter lies this far behind the start on its course
@@ -119,9 +119,11 @@ banked 22-24 deg beyond ROLL_LIMIT_DEG in every turn of 60-120 deg
 (benchmarks/bench_ardupilot_overshoot.py); a real aircraft's roll loop is tuned (AUTOTUNE)."""
 
 AIRFRAMES: dict[str, Airframe] = {
-    "plane": Airframe("plane", ("plane.parm",), 22.0, 65.0, 20.0, 100.0, 80.0, 1.5, 20.0),
-    "plane-jet": Airframe("plane-jet", ("plane.parm", "plane-jet.parm"), 40.0, 70.0, 20.0,
-                          150.0, 180.0, 2.5, 10.0, JET_ROLL_TUNING),
+    # pitch: asin(TECS_SINK_MAX / cruise), the lesser of climb and sink (5 and 5 m/s stock:
+    # 13 deg; the jet 15 and 8.5 m/s: 12 deg); a route planned steeper arrives high
+    "plane": Airframe("plane", ("plane.parm",), 22.0, 65.0, 13.0, 100.0, 80.0, 1.5, 20.0),
+    "plane-jet": Airframe("plane-jet", ("plane.parm", "plane-jet.parm"), 40.0, 70.0, 12.0,
+                          150.0, 180.0, 2.5, 5.0, JET_ROLL_TUNING),
 }
 
 

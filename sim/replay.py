@@ -69,6 +69,7 @@ class ReplayOptions:
     budget_ms: float = 200.0
     workdir: Path | None = None  # keep the processes' logs and files here
     planner_weights: dict | None = None  # the daemon's planner.weights (eq. 18 cost weights)
+    planner_isolation: str = "process"  # the daemon's planner.isolation: process | thread
     startup_s: float = 10.0  # wall s before the vehicle clock starts: the daemon starts, hears
     # the known threats and plans its first route meanwhile, as before a real mission)
     autopilot: str = "sim"  # "sim": the built-in vehicle; "ardupilot": ArduPlane SITL
@@ -137,8 +138,9 @@ def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Pat
         "logs": {"tlog": str(opts.tlog) if opts.tlog else None,
                  "missions_dir": str(workdir / "missions")},
     }
+    cfg["planner"] = {"isolation": opts.planner_isolation}
     if opts.planner_weights:
-        cfg["planner"] = {"weights": dict(opts.planner_weights)}
+        cfg["planner"]["weights"] = dict(opts.planner_weights)
     if opts.signing_key is not None:
         cfg["link"]["signing"] = {"key_file": str(opts.signing_key), "link_id": 1}
     (workdir / "missions").mkdir(exist_ok=True)
@@ -596,5 +598,6 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     report = _report(sc, flown, _shift_events(summary, t0_box[0]), code, opts, workdir)
     report.autopilot = "ardupilot"
     report.airframe = {**interp.describe(), "set_roll_limit_deg": summary.get("bank_limit_deg"),
+                       "daemon_cruise_m_s": summary.get("cruise_speed_m_s"),
                        "t0_boot_s": t0_box[0]}
     return report

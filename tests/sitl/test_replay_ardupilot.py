@@ -1,7 +1,7 @@
 """`replay --autopilot ardupilot`: ArduPlane SITL flies the tests' scenario with the daemon on
 its SERIAL1, a pop-up is answered and the swapped mission flown to the goal.
 
-One replay for the module (about a minute of wall time at x10). Judged on what ArduPlane
+One replay for the module (about 70 s of wall time at x10). Judged on what ArduPlane
 itself reported: its GLOBAL_POSITION_INT and ATTITUDE, its MISSION_ACKs in the daemon's tlog,
 and the mission downloaded from it after the flight.
 """
@@ -31,7 +31,7 @@ def flight(arduplane_bin, tmp_path_factory):
     sc.write_text(SCENARIO_YAML)
     tlog = tmp / "daemon.tlog"
     report = replay(sc, ReplayOptions(autopilot="ardupilot", ardupilot_bin=arduplane_bin,
-                                      tlog=tlog, workdir=tmp / "work"))
+                                      speedup=10.0, tlog=tlog, workdir=tmp / "work"))
     return report, tlog, tmp / "work"
 
 
