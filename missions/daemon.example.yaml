@@ -27,6 +27,9 @@ planner:
     enabled: true
     plan_share: 0.75                 # the search gets 75 % of the planner's deadline
     peak_weight: 20                  # km of path one unit of peak P_net is worth
+  isolation: process                 # the planner in a child process (thread: in the daemon's)
+  process_timeout_s: 5               # no answer within max(3 x budget, 5 s): process replaced
+  start_timeout_s: 120               # the planner process's start (kernel compilation)
 
 vehicle:
   speed_km_h: 500                    # expected; the autopilot's cruise speed is planned with

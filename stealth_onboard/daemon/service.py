@@ -61,7 +61,7 @@ from .mission_swap import (
     start_worth_keeping,
     swap_mission,
 )
-from .planner_process import PlannerProcessError, make_worker
+from .planner_process import PlannerProcessError, make_worker, warm_up_kernel
 from .planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from .problem import problem_for
 from .status import StatusReporter
@@ -210,6 +210,7 @@ class Daemon:
         # the planner (its process) starts and warms up while the vehicle is looked for; an
         # injected planner object plans in a thread
         self.worker = make_worker(cfg, self._planner).start(wait=False)
+        warm_up_kernel()  # the decision prices routes (P_Net) in this process too
         self._wait_for_vehicle()
         if self.origin is None:
             self.origin = self._home_origin()
