@@ -367,12 +367,19 @@ class ProcessPlannerWorker(_Worker):
             self.wait_ready()
         return self
 
-    def wait_ready(self, timeout_s: float | None = None) -> None:
+    def wait_ready(self, timeout_s: float | None = None,
+                   abort: threading.Event | None = None) -> None:
         """Block until the first child said ready; :class:`PlannerProcessError` if it could
-        not start (its error, or no "ready" within the start timeout)."""
+        not start (its error, or no "ready" within the start timeout), or if ``abort`` is
+        set meanwhile (a stop asked for during the start)."""
         limit = self.start_timeout_s + 5.0 if timeout_s is None else timeout_s
-        if not self._up.wait(limit):
-            raise PlannerProcessError(f"the planner process was not ready within {limit:g} s")
+        end = time.monotonic() + limit
+        while not self._up.wait(min(0.1, max(end - time.monotonic(), 0.0))):
+            if abort is not None and abort.is_set():
+                raise PlannerProcessError("stopped while the planner process started")
+            if time.monotonic() >= end:
+                raise PlannerProcessError(f"the planner process was not ready within "
+                                          f"{limit:g} s")
         if self._start_error:
             raise PlannerProcessError(self._start_error)
 

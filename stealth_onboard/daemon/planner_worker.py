@@ -304,7 +304,8 @@ class _Worker:
         with self._cond:
             return self._outcome is not None
 
-    def wait_ready(self, timeout_s: float | None = None) -> None:
+    def wait_ready(self, timeout_s: float | None = None,
+                   abort: threading.Event | None = None) -> None:
         """Block until the worker can plan (a process worker's child is up). Nothing to wait
         for in a thread."""
 

@@ -225,7 +225,8 @@ class Daemon:
         self._resolve_goal()
         kernel.warm_up()  # this process prices routes too (the decision): compiled before cycles
         try:
-            self.worker.wait_ready()  # before the first cycle: no compilation inside one
+            # before the first cycle: no compilation inside one
+            self.worker.wait_ready(abort=self.stop_requested)
         except PlannerProcessError as exc:
             raise StartupError(f"planner process: {exc}") from exc
 

@@ -84,3 +84,9 @@ class ToyFactory:
 def broken_factory():
     """A factory that cannot build its planner (the child reports it and exits)."""
     raise ValueError("no such planner option: warp")
+
+
+def slow_factory():
+    """A factory that takes ten minutes to build its planner (a start that never ends)."""
+    time.sleep(600.0)
+    return Toy()

@@ -35,7 +35,13 @@ from stealth_onboard.daemon.threat_store import ThreatStore
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.scenario import load_scenario
-from tests.daemon._planner_standins import START, ToyFactory, broken_factory, toy_problem
+from tests.daemon._planner_standins import (
+    START,
+    ToyFactory,
+    broken_factory,
+    slow_factory,
+    toy_problem,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "missions" / "daemon.example.yaml"
@@ -237,6 +243,22 @@ def test_a_planner_that_cannot_be_built_fails_the_start(tmp_path):
     with pytest.raises(PlannerProcessError, match=r"d\.yaml: planner\.options"):
         w.start()
     w.stop()
+
+
+def test_a_start_that_does_not_end_is_bounded_and_leaves_no_process():
+    import threading
+
+    w = ProcessPlannerWorker(slow_factory, budget_s=0.2, start_timeout_s=1.0)
+    with pytest.raises(PlannerProcessError, match="was not ready within 1 s"):
+        w.start()
+    assert w.stop() and w.pid is None
+    w = ProcessPlannerWorker(slow_factory, budget_s=0.2).start(wait=False)
+    pid = wait_for(lambda: w.pid, 30, "the child started")
+    stop = threading.Event()
+    stop.set()  # a SIGTERM during the daemon's start
+    with pytest.raises(PlannerProcessError, match="stopped while"):
+        w.wait_ready(abort=stop)
+    assert w.stop(timeout_s=1.0) and gone(pid)
 
 
 def test_make_worker_follows_planner_isolation(tmp_path):
