@@ -377,9 +377,12 @@ def _fuse_kernel(p_d, act, k0_table, out):
 
 # --------------------------------------------------------------------------- array wrappers
 class Sites:
-    """The radar constants as the kernel takes them (positions in metres), for ``n`` radars."""
+    """The radar constants as the kernel takes them (positions in metres), for ``n`` radars.
+    Subsets (:meth:`active`) and c2 / sigma scalings (:meth:`c2k`) are kept once made: a
+    planner asks for the same few many times."""
 
-    __slots__ = ("c1", "c2", "log_c2", "n1", "rx", "ry", "rz", "xyz_m")
+    __slots__ = ("_c2k", "_subsets", "c1", "c2", "log_c2", "n1", "rx", "ry", "rz", "xyz_m")
+    _KEEP = 16  # subsets kept per Sites
 
     def __init__(self, xyz_m, c1, c2):
         self.xyz_m = np.asarray(xyz_m, dtype=float).reshape(-1, 3)
@@ -389,10 +392,29 @@ class Sites:
         self.n1 = integer_c1(self.c1)
         with np.errstate(divide="ignore"):
             self.log_c2 = np.log(self.c2)
+        self._subsets: dict = {}
+        self._c2k: dict = {}
 
     def take(self, idx) -> Sites:
         """The radars at ``idx`` (indices or a boolean mask)."""
         return Sites(self.xyz_m[idx], self.c1[idx], self.c2[idx])
+
+    def active(self, mask) -> Sites:
+        """The radars where the boolean (M,) ``mask`` is true (kept for the next call)."""
+        key = mask.tobytes()
+        hit = self._subsets.get(key)
+        if hit is None:
+            if len(self._subsets) >= self._KEEP:
+                self._subsets.pop(next(iter(self._subsets)))
+            hit = self._subsets[key] = self.take(mask)
+        return hit
+
+    def c2k(self, scale: float) -> np.ndarray:
+        """c2 / scale per radar (eq. 7's c2 over the RCS model's :attr:`Rcs.scale`)."""
+        hit = self._c2k.get(scale)
+        if hit is None:
+            hit = self._c2k[scale] = _c(self.c2 / scale)
+        return hit
 
     def __len__(self) -> int:
         return len(self.c1)
@@ -433,14 +455,15 @@ def k0_table(fusion, m: int) -> np.ndarray:
 
 
 _NO_PD = np.empty((0, 0))
+_ALL_ON = np.ones((1, 1), dtype=np.bool_)  # the mask of a compacted net: its one row, all on
 
 
 def _call(sites: Sites, rcs: Rcs, scans: int, pts_m, course, roll, act, k0s, out, out_pd):
     if scans < 1:
         raise ValueError(f"scans must be >= 1, got {scans}")
     _chain_kernel(pts_m, course, roll, sites.rx, sites.ry, sites.rz, sites.c1, sites.n1,
-                  sites.log_c2, _c(sites.c2 / rcs.scale), act, _c(k0s, np.int64), rcs.kind,
-                  rcs.rc, int(scans), out, out_pd)
+                  sites.log_c2, sites.c2k(rcs.scale), act, k0s, rcs.kind, rcs.rc, int(scans),
+                  out, out_pd)
 
 
 def p_net(sites: Sites, rcs: Rcs, scans: int, k0s, points_km, course_rad, roll_rad,
@@ -456,11 +479,11 @@ def p_net(sites: Sites, rcs: Rcs, scans: int, k0s, points_km, course_rad, roll_r
     act = _mask(active, n, m)
     if act.shape[0] == 1:  # one mask for every point: only the active radars are passed
         if not act.all():
-            sites = sites.take(act[0])
+            sites = sites.active(act[0])
             if len(sites) == 0:
                 return out
-        act = np.ones((1, len(sites)), dtype=np.bool_)
-    _call(sites, rcs, scans, pts_m, course, roll, act, k0s, out, _NO_PD)
+        act = _ALL_ON  # the kernel reads only whether it has one row (m is the sites')
+    _call(sites, rcs, scans, pts_m, course, roll, act, _c(k0s, np.int64), out, _NO_PD)
     return out
 
 
@@ -470,7 +493,7 @@ def p_d_matrix(sites: Sites, rcs: Rcs, scans: int, points_km, course_rad,
     pts_m, course, roll = _points(points_km, course_rad, roll_rad)
     out = np.empty((pts_m.shape[0], len(sites)))
     if out.size:
-        _call(sites, rcs, scans, pts_m, course, roll, np.ones((1, len(sites)), dtype=np.bool_),
+        _call(sites, rcs, scans, pts_m, course, roll, _ALL_ON,
               np.zeros(len(sites) + 1, dtype=np.int64), np.empty(0), out)
     return out
 
