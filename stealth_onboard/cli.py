@@ -170,8 +170,28 @@ def _loss(text: str) -> float:
 
 def _out_path(path: str | None, option: str) -> None:
     """A file to write: its folder must exist (checked before any work is done)."""
-    if path is not None and not Path(path).resolve().parent.is_dir():
+    if path is None:
+        return
+    if Path(path).is_dir():
+        raise FieldError("(command line)", option, "a file path (this is a folder)", path)
+    if not Path(path).resolve().parent.is_dir():
         raise FieldError("(command line)", option, "a file in an existing folder", path)
+
+
+def out_dir(path, option: str) -> None:
+    """A folder to write into, made if missing (``--plots``): checked before any work is
+    done. What exists of it must be a writable folder."""
+    if path is None:
+        return
+    p = Path(path).resolve()
+    while not p.exists():
+        p = p.parent
+    if not p.is_dir():
+        raise FieldError("(command line)", option, "a folder (or one that can be made)",
+                         str(path), detail=f"{p} is a file")
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise FieldError("(command line)", option, "a folder we may write in", str(path),
+                         detail=f"{p} is not writable")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -271,6 +291,7 @@ def cmd_replay(args) -> int:
     from sim.replay import ReplayOptions, replay
 
     _out_path(args.tlog, "--tlog")
+    out_dir(args.plots, "--plots")
     if args.signing_key:
         from .link.errors import KeyFileError
         from .link.signing import load_key_file
@@ -423,6 +444,10 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # stdout closed early (``| head``): not an error of ours
         with contextlib.suppress(OSError):
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+    except OSError as exc:  # a file the job had to write (the options were checked first)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"stealth-onboard: error: {where}{exc.strerror or exc}", file=sys.stderr)
         return 1
 
 

@@ -64,6 +64,9 @@ def test_run_connect_with_a_config_file_is_checked_too(tmp_path, capsys):
     (["replay", SCEN, "--loss", "1.5"], "--loss"),
     (["replay", SCEN, "--signing-key", "/no/such/key"], "--signing-key"),
     (["replay", SCEN, "--tlog", "/no/such/dir/x.tlog"], "--tlog"),
+    (["replay", SCEN, "--plots", "/dev/null/figures"], "--plots"),
+    (["compare", SCEN, "--plots", "/dev/null/figures"], "--plots"),
+    (["plan", SCEN, "--out", str(MISSIONS)], "--out"),  # a folder
 ])
 def test_bad_options_are_errors_naming_them(argv, names, capsys):
     """Each is refused before anything runs (a replay would start processes)."""
@@ -104,3 +107,16 @@ def test_every_command_takes_verbose_after_it(capsys):
             main([name, "-v", "--help"])
         assert done.value.code == 0, name
         assert "-v, --verbose" in capsys.readouterr().out, name
+
+
+def test_a_file_that_cannot_be_written_is_an_error_not_a_traceback(monkeypatch, capsys):
+    """What no option check can foresee (a full disk): a message naming the file, exit 1."""
+    import stealth_onboard.evaluate as evaluate
+
+    def full_disk(path, *args, **kw):
+        raise OSError(28, "No space left on device", str(path))
+
+    monkeypatch.setattr(evaluate, "write_route_csv", full_disk)
+    assert main(["plan", SCEN, "--no-refine", "--out", "route.csv"]) == 1
+    err = capsys.readouterr().err
+    assert "route.csv: No space left on device" in err and "Traceback" not in err, err
