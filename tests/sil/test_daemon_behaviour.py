@@ -41,6 +41,16 @@ REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "missions" / "scenario1.yaml"
 
 
+def poll(cond, timeout_s: float, step_s: float = 0.02):
+    """True as soon as ``cond()`` is, False after ``timeout_s``."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(step_s)
+    return bool(cond())
+
+
 def wait_for(cond, timeout_s: float, what: str, step_s: float = 0.05):
     end = time.monotonic() + timeout_s
     while time.monotonic() < end:
@@ -348,37 +358,92 @@ def test_signed_link_rejects_unsigned_threat_reports(tmp_path, free_udp_port):
         assert d.vehicle.heartbeats >= 1  # the signed vehicle is heard
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                 HealthCheck.function_scoped_fixture])
-@given(blobs=st.lists(st.binary(min_size=0, max_size=300), min_size=1, max_size=30),
-       fields=st.fixed_dictionaries({
-           "threat_id": st.integers(0, 2**32 - 1), "seq": st.integers(0, 2**32 - 1),
-           "lat_deg": st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
-                                st.floats(-1000, 1000)),
-           "lon_deg": st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
-                                st.floats(-1000, 1000)),
-           "alt_m": st.floats(allow_nan=True, allow_infinity=True, width=32),
-           "c1": st.floats(allow_nan=True, allow_infinity=True, width=32),
-           "c2_per_m2": st.floats(allow_nan=True, allow_infinity=True, width=32),
-           "kind": st.integers(0, 255)}))
-def test_garbage_at_the_ingest_never_crashes_nor_applies(running, blobs, fields):
+_WILD_FIELDS = st.fixed_dictionaries({
+    "threat_id": st.integers(0, 2**32 - 1), "seq": st.integers(0, 2**32 - 1),
+    "lat_deg": st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                         st.floats(-1000, 1000)),
+    "lon_deg": st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=32),
+                         st.floats(-1000, 1000)),
+    "alt_m": st.floats(allow_nan=True, allow_infinity=True, width=32),
+    "c1": st.floats(allow_nan=True, allow_infinity=True, width=32),
+    "c2_per_m2": st.floats(allow_nan=True, allow_infinity=True, width=32),
+    "kind": st.integers(0, 255)})
+
+
+def _plausible_fields(origin, c2):
+    """A report the daemon must accept: a radar inside the scenario's region."""
+    from stealth_onboard.geo import enu_km_to_geodetic
+
+    @st.composite
+    def draw(d):
+        lat, lon, _ = enu_km_to_geodetic(d(st.floats(0, 25)), d(st.floats(0, 25)), 0.0, origin)
+        return {"threat_id": d(st.integers(100, 103)), "seq": None, "lat_deg": lat,
+                "lon_deg": lon, "alt_m": 0.0, "c1": d(st.floats(1.0, 2.0)), "c2_per_m2": c2,
+                "kind": d(st.sampled_from([ThreatKind.KNOWN, ThreatKind.POPUP]))}
+
+    return draw()
+
+
+def test_garbage_at_the_ingest_never_crashes_nor_applies(running):
+    """Raw bytes, wild reports and plausible ones at the daemon's link: every report is
+    counted as accepted or rejected (polled, not slept on), a rejected one leaves the picture
+    as it was, an accepted one is in it, and whatever is in the picture is a valid radar."""
     d, port, sock, _hb = running
-    before = d.store.snapshot()
-    accepted = d.counters.reports_accepted
-    for b in blobs:
-        sock.sendto(b, ("127.0.0.1", port))
-    with contextlib.suppress(ValueError, OverflowError, TypeError):
-        report = ThreatReport(time_observed_usec=0, **fields)
-        d_conn_send(port, report)
-    time.sleep(0.05)
-    assert d.thread.is_alive()
-    after = d.store.snapshot()
-    if d.counters.reports_accepted == accepted:
-        assert after.ids == before.ids  # nothing rejected touched the picture
-    for rid in after.ids:  # whatever is in the picture is a valid radar
-        r = after.get(rid)
-        assert all(math.isfinite(v) for v in (r.x_km, r.y_km, r.z_km, r.c1, r.c2))
-        assert r.c1 > 0 and r.c2 > 0
+    sc = load_scenario(SCENARIO)
+    seq = iter(range(1, 10**6))
+    seen = {"accepted": 0, "rejected": 0}
+    # a report the store refuses (c1 <= 0) closes each example: when it is counted, every
+    # datagram sent before it (same order on loopback) has been read
+    closing = ThreatReport(threat_id=999, seq=0, time_observed_usec=0, lat_deg=0.0,
+                           lon_deg=0.0, alt_m=0.0, c1=-1.0, c2_per_m2=1e-20)
+
+    @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(blobs=st.lists(st.binary(min_size=0, max_size=300), min_size=0, max_size=20),
+           fields=st.one_of(_WILD_FIELDS, _plausible_fields(sc.origin, sc.threats[0].c2)))
+    def run(blobs, fields):
+        if fields["seq"] is None:
+            fields = {**fields, "seq": next(seq)}
+
+        def total():
+            return d.counters.reports_accepted + d.counters.reports_rejected
+
+        for b in blobs:
+            sock.sendto(b, ("127.0.0.1", port))
+        # a cut frame in the garbage may swallow what follows it: resend the closing report
+        # until one is counted, and the link's parser is in step again
+        for _ in range(20):
+            n = total()
+            d_conn_send(port, closing)
+            if poll(lambda: total() > n, 2.0):
+                break
+        else:
+            raise AssertionError("the daemon stopped counting reports after garbage")
+        before = d.store.snapshot()
+        counted, accepted = total(), d.counters.reports_accepted
+        sent = 0
+        with contextlib.suppress(ValueError, OverflowError, TypeError):
+            report = ThreatReport(time_observed_usec=0, **fields)
+            d_conn_send(port, report)
+            sent = 1
+        d_conn_send(port, closing)
+        wait_for(lambda: total() >= counted + sent + 1, 20, "the daemon to count the reports")
+        assert d.thread.is_alive()
+        after = d.store.snapshot()
+        if d.counters.reports_accepted == accepted:
+            assert after.ids == before.ids  # nothing rejected touched the picture
+            seen["rejected"] += sent
+        else:
+            assert d.counters.reports_accepted == accepted + 1
+            assert any(rid.endswith(f"/{fields['threat_id']}") for rid in after.ids)
+            seen["accepted"] += 1
+        for rid in after.ids:  # whatever is in the picture is a valid radar
+            r = after.get(rid)
+            assert all(math.isfinite(v) for v in (r.x_km, r.y_km, r.z_km, r.c1, r.c2_per_m2))
+            assert r.c1 > 0 and r.c2_per_m2 > 0
+
+    run()
+    # not vacuous: plausible reports got into the picture, wild ones were refused
+    assert seen["accepted"] >= 5 and seen["rejected"] >= 5, seen
 
 
 _SENDERS: dict[int, Connection] = {}
