@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import socket
 import struct
 import subprocess
@@ -248,7 +249,7 @@ def test_send_is_safe_from_two_threads(tmp_path, free_udp_port):
         sys.setswitchinterval(old)
     seqs = _tlog_seqs(tlog)
     assert len(seqs) == 2 * n
-    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:])), "frames out of order"
+    assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(seqs)), "frames out of order"
 
 
 def test_tlog_is_readable_by_pymavlink(tmp_path, free_udp_port):

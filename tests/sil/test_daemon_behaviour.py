@@ -414,7 +414,7 @@ def test_garbage_at_the_ingest_never_crashes_nor_applies(running):
         for _ in range(20):
             n = total()
             d_conn_send(port, closing)
-            if poll(lambda: total() > n, 2.0):
+            if poll(lambda n=n: total() > n, 2.0):
                 break
         else:
             raise AssertionError("the daemon stopped counting reports after garbage")
