@@ -246,6 +246,15 @@ def write_route_csv(path: str | Path, xyz_km, course_rad=None, roll_rad=None) ->
     xyz = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
+    try:
+        _write_route_rows(tmp, xyz, course_rad, roll_rad)
+        tmp.replace(path)
+    except BaseException:  # no half-written file left behind, whatever stopped the write
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write_route_rows(tmp: Path, xyz, course_rad, roll_rad) -> None:
     with tmp.open("w", newline="") as fh:
         w = csv.writer(fh)
         header = list(ROUTE_COLUMNS)
@@ -262,4 +271,3 @@ def write_route_csv(path: str | Path, xyz_km, course_rad=None, roll_rad=None) ->
             if roll_rad is not None:
                 row.append(f"{np.rad2deg(roll_rad[i]):.6f}")
             w.writerow(row)
-    tmp.replace(path)

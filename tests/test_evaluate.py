@@ -114,3 +114,13 @@ def test_bad_route_csv_names_line_and_column(tmp_path, capsys):
     assert main(["evaluate", str(MISSIONS / "scenario2.yaml"), str(path)]) == 2
     err = capsys.readouterr().err
     assert "r.csv: line 3, column y_km: expected a number, got 'eight'" in err
+
+
+def test_route_csv_write_that_fails_leaves_no_file_behind(tmp_path):
+    from stealth_onboard.evaluate import write_route_csv
+
+    target = tmp_path / "route.csv"
+    target.mkdir()  # a folder where the file should go: the final rename fails
+    with pytest.raises(OSError):
+        write_route_csv(target, [[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["route.csv"]
