@@ -450,8 +450,30 @@ def _frames(dialect):
             data[i] ^= draw(st.integers(1, 255))
         return bytes(data)
 
-    return st.lists(st.one_of(st.binary(min_size=1, max_size=300), frame()), min_size=1,
-                    max_size=4)
+    @st.composite
+    def report_frame(draw, plausible: bool):
+        """A THREAT_REPORT frame as an emitter sends it: a radar within 50 km of the origin
+        (``plausible``), or one as ``wild_reports`` draws it, encoded whole when its fields
+        fit the wire (else garbage)."""
+        from stealth_onboard.link.mav import encode
+
+        if plausible:
+            lat, lon, _ = enu_km_to_geodetic(draw(st.floats(-50, 50)),
+                                             draw(st.floats(-50, 50)), 0.0, ORIGIN)
+            rep = ThreatReport(threat_id=draw(st.integers(0, 5)), seq=draw(st.integers(0, 50)),
+                               time_observed_usec=0, lat_deg=lat, lon_deg=lon,
+                               alt_m=draw(st.floats(0, 500)), c1=draw(st.floats(0.5, 3.0)),
+                               c2_per_m2=C2, kind=ThreatKind.KNOWN)
+        else:
+            rep = draw(wild_reports())
+        mav = dialect.MAVLink(None, srcSystem=draw(st.integers(1, 3)), srcComponent=1)
+        try:
+            return bytes(encode(rep, dialect).pack(mav))
+        except Exception:  # a wild field that no frame can carry: garbage instead
+            return b"\xfd\x00"
+
+    return st.lists(st.one_of(st.binary(min_size=1, max_size=300), frame(),
+                              report_frame(True), report_frame(False)), min_size=1, max_size=4)
 
 
 def test_fuzz_link_bytes_to_store(udp_link):
@@ -461,7 +483,7 @@ def test_fuzz_link_bytes_to_store(udp_link):
     dialect = conn.dialect
     sentinel = dialect.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3).pack(
         dialect.MAVLink(None, srcSystem=99, srcComponent=99))
-    counts = {"reports": 0, "examples": 0}
+    counts = {"reports": 0, "examples": 0, "accepted": 0, "pictures": 0}
 
     @settings(max_examples=60, deadline=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture])
@@ -487,10 +509,15 @@ def test_fuzz_link_bytes_to_store(udp_link):
         assert got_sentinel, "the link stopped delivering after garbage"
         assert s.stats.accepted + s.stats.rejected_total == fed
         counts["reports"] += fed
+        counts["accepted"] += s.stats.accepted
+        counts["pictures"] += bool(s.snapshot().radars)
         counts["examples"] += 1
 
     run()
-    assert counts["reports"] > 0  # random frames did reach the store
+    # not vacuous: frames reached the store, some were accepted, and non-empty pictures were
+    # checked radar by radar
+    assert counts["reports"] > 0
+    assert counts["accepted"] >= 5 and counts["pictures"] >= 5, counts
 
 
 def _drain(conn, wait_s: float = 0.05):
