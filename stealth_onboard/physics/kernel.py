@@ -501,7 +501,9 @@ def p_d_matrix(sites: Sites, rcs: Rcs, scans: int, points_km, course_rad,
 def fuse(p_d, active, k0s) -> np.ndarray:
     """Eq. 12 from P_D (P, M): the probability that at least K0 of the active radars detect,
     K0 = ``k0s[number active]``. ``active``: None (all), (M,) or (P, M) booleans."""
-    p_d = _c(p_d)
+    p_d = np.asarray(p_d, dtype=np.float64)
+    if not (p_d.flags.f_contiguous and p_d.flags.writeable):  # columns kept (pd_cache) or rows
+        p_d = _c(p_d)
     if p_d.ndim != 2:
         raise ValueError(f"p_d must be (P, M), got shape {p_d.shape}")
     n, m = p_d.shape
@@ -528,7 +530,8 @@ def warm_up() -> float:
         p_net(sites, rcs, 3, k0s, pts, 0.1, 0.2)
         p_net(sites, rcs, 3, k0s, pts, 0.1, 0.2, np.array([[True, False], [True, True]]))
         p_d_matrix(sites, rcs, 3, pts, 0.1, 0.2)
-    fuse(np.full((2, 2), 0.5), None, k0s)
-    fuse(np.full((2, 2), 0.5), np.array([[True, False], [True, True]]), k0s)
+    for order in "CF":
+        fuse(np.full((3, 2), 0.5, order=order), None, k0s)
+        fuse(np.full((3, 2), 0.5, order=order), np.array([[True, False]] * 3), k0s)
     _warm_s = time.perf_counter() - t
     return _warm_s

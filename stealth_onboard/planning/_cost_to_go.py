@@ -115,11 +115,14 @@ class LatticeCostToGo:
     threat-free cost-to-go (a second Dijkstra on the same moves priced by length only). The
     planner adds it to the straight-line bound, so snapping errors of the lattice cancel and in
     threat-free space h is exactly the admissible heuristic.
+
+    ``pd_cache``: a :class:`.pd_cache.PdCache` that keeps the tables' P_D per radar, so the
+    field of a picture with a pop-up computes only the new radar's column and the fusion.
     """
 
     def __init__(self, problem, step_km: float, turns, ref_course: float, n_bins: int = 12,
                  cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5,
-                 levels: int = 0):
+                 levels: int = 0, pd_cache=None):
         region, w, lim = problem.region, problem.weights, problem.limits
         lo, hi = region.lo, region.hi
         ext = max(hi[0] - lo[0], hi[1] - lo[1])
@@ -147,8 +150,12 @@ class LatticeCostToGo:
             at[:, 2] = alt
             pts = np.broadcast_to(at, (n_bins, n, 3)).reshape(-1, 3)
             crs = np.repeat(courses, n)
-            tables = [problem.p_net(pts, crs, roll).reshape(n_bins, n)
-                      for roll in (0.0, -bank, bank)]  # level; left turn: left wing down; right
+            # level; left turn: left wing down; right. With a ``pd_cache`` (planning/
+            # pd_cache.py) a new picture prices only its new radars' P_D at these nodes
+            tables = [(problem.p_net(pts, crs, roll) if pd_cache is None else pd_cache.p_net(
+                ("lattice", tuple(lo), tuple(hi), nx, ny, ref_course, n_bins, alt, roll),
+                problem.net, problem.active, pts, crs, roll)).reshape(n_bins, n)
+                for roll in (0.0, -bank, bank)]
             if level is None:
                 level, left, right = tables
             else:

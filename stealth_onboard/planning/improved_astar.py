@@ -38,6 +38,7 @@ from ..physics.turns import start_arc, turn_fits
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
 from .cost import CostModel, route_cost
+from .pd_cache import PdCache
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .steps import StepRule, auto_step, lattice_moves, turn_set
@@ -305,6 +306,7 @@ class ImprovedAStar:
         if self.horizon < 1 or self.step_km <= 0 or not 0.0 <= self.omega <= 1.0:
             raise ValueError("need horizon >= 1, step_km > 0 and 0 <= omega <= 1")
         self._grid_cache: dict = {}
+        self._pd_cache = PdCache()  # the lattice h's P_D per radar: a pop-up adds one column
         self.reset()
 
     # ------------------------------------------------------------------ session state
@@ -424,7 +426,8 @@ class ImprovedAStar:
                                             math.radians(problem.limits.max_heading_change_deg),
                                             step, 2 * math.pi / nb)
             field = LatticeCostToGo(problem, step, turns, self.table.ref, nb,
-                                    self.h_grid_km, levels=self.h_levels)
+                                    self.h_grid_km, levels=self.h_levels,
+                                    pd_cache=self._pd_cache)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
         return field
 
