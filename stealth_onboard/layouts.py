@@ -56,14 +56,18 @@ def _limits(speed_km_h: float, roll_deg: float) -> VehicleLimits:
                          max_pitch_deg=MAX_PITCH_DEG, max_roll_deg=roll_deg)
 
 
-def _radars(rng, m: int, lo: float, hi: float, keep_clear, n_popup: int, trigger) -> tuple:
-    """``m`` radars uniform in [lo, hi]^2, none within CLEAR_KM of a point of ``keep_clear``;
-    ``n_popup`` of them (chosen at random) pop-ups with ``trigger(rng)``."""
+def _radars(rng, m: int, lo: float, hi: float, keep_clear, n_popup: int, trigger,
+            within=None) -> tuple:
+    """``m`` radars uniform in [lo, hi]^2 (and where ``within(xy)`` holds, if given), none
+    within CLEAR_KM of a point of ``keep_clear``; ``n_popup`` of them (chosen at random)
+    pop-ups with ``trigger(rng)``."""
     pts: list[tuple[float, float]] = []
     clear = np.asarray(keep_clear, dtype=float).reshape(-1, 2)
     while len(pts) < m:
         xy = rng.uniform(lo, hi, 2)
         if np.min(np.hypot(*(clear - xy).T)) < CLEAR_KM:
+            continue
+        if within is not None and not within(xy):
             continue
         pts.append((_r(xy[0]), _r(xy[1])))
     popup = set(rng.choice(m, size=min(n_popup, m), replace=False).tolist()) if n_popup else set()
@@ -155,9 +159,17 @@ def _fast(rng, name) -> Scenario:
                                     + sc.description)
 
 
+def _segment_distance(xy, a, b) -> float:
+    ab = np.subtract(b, a)
+    t = float(np.clip(np.dot(np.subtract(xy, a), ab) / np.dot(ab, ab), 0.0, 1.0))
+    return float(np.hypot(*(np.asarray(xy) - (np.asarray(a) + t * ab))))
+
+
 def _wide(rng, name) -> Scenario:
-    """A 40-60 km square, 20-40 radars, start and goal anywhere 3 km inside it at least half
-    the side apart (any direction), the start course toward the goal +- 45 deg, 2-4 pop-ups."""
+    """A 40-60 km square, start and goal anywhere 3 km inside it at least half the side
+    apart (any direction), the start course toward the goal +- 45 deg; 20-40 radars within
+    10-16 km of the start-goal line (the net stands where the flight goes: spread over the
+    whole square the same radars leave it nearly empty), 2-4 of them pop-ups."""
     side = _r(rng.uniform(40.0, 60.0), 1)
     m = int(rng.integers(20, 41))
     while True:
@@ -170,9 +182,12 @@ def _wide(rng, name) -> Scenario:
     heading_deg = _r((to_goal_deg + rng.uniform(-45.0, 45.0)) % 360.0, 2)
     course = float(compass_deg_to_course(heading_deg))
     n_pop = int(rng.integers(2, 5))
+    corridor = rng.uniform(10.0, 16.0)
     threats = _radars(rng, m, 1.0, side - 1.0, [start[:2], goal[:2]], n_pop,
-                      _flight_trigger(start, goal, PAPER_SPEED_KM_H))
-    return _scenario(name, f"wide net, {m} radars over {side:g} km, heading {heading_deg:g}",
+                      _flight_trigger(start, goal, PAPER_SPEED_KM_H),
+                      within=lambda xy: _segment_distance(xy, start[:2], goal[:2]) <= corridor)
+    return _scenario(name, f"wide net, {m} radars within {corridor:.0f} km of the line over "
+                     f"{side:g} km, heading {heading_deg:g}",
                      side, start, goal, course, _limits(PAPER_SPEED_KM_H, PAPER_ROLL_DEG),
                      threats)
 

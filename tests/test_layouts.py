@@ -100,6 +100,10 @@ def test_wide_family():
         off = abs(float(wrap_pi(sc.start_course_rad - math.atan2(d[1], d[0]))))
         assert off <= math.radians(45.0) + 1e-9
         quadrants.add((d[0] > 0, d[1] > 0))
+        s, g = np.array(sc.start_km[:2]), np.array(sc.goal_km[:2])
+        for t in sc.threats:  # within 16 km of the start-goal segment
+            f = np.clip(np.dot([t.x_km, t.y_km] - s, g - s) / np.dot(g - s, g - s), 0, 1)
+            assert np.hypot(*([t.x_km, t.y_km] - (s + f * (g - s)))) <= 16.0
     assert len(quadrants) >= 3  # any flight direction, not only SW -> NE
 
 
