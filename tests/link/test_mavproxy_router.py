@@ -2,21 +2,17 @@
 
 from __future__ import annotations
 
-import shutil
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
-
-import pytest
 
 from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.mav import Connection
 from stealth_onboard.link.messages import Heartbeat, ThreatKind, ThreatReport
 from stealth_onboard.link.signing import SigningConfig
+from tests._peers import executable
 
-MAVPROXY = Path(sys.executable).parent / "mavproxy.py"
 KEY = bytes(range(1, 33))
 
 
@@ -28,12 +24,11 @@ def report(threat_id: int) -> ThreatReport:
     )
 
 
-@pytest.mark.skipif(not MAVPROXY.exists() and not shutil.which("mavproxy.py"),
-                    reason="MAVProxy not installed")
 def test_threat_report_through_mavproxy(tmp_path, free_udp_port):
+    mavproxy = executable("mavproxy.py")
     master, out_plain, out_signed = free_udp_port(), free_udp_port(), free_udp_port()
     proc = subprocess.Popen(
-        [sys.executable, str(MAVPROXY), f"--master=udpin:127.0.0.1:{master}",
+        [sys.executable, str(mavproxy), f"--master=udpin:127.0.0.1:{master}",
          f"--out=udpout:127.0.0.1:{out_plain}", f"--out=udpout:127.0.0.1:{out_signed}",
          "--daemon", "--non-interactive", "--no-state", "--default-modules="],
         cwd=tmp_path, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

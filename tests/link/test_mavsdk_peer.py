@@ -5,8 +5,6 @@ from __future__ import annotations
 import threading
 import time
 
-import pytest
-
 from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.mav import Connection, HeartbeatSender
 from stealth_onboard.link.messages import (
@@ -18,8 +16,9 @@ from stealth_onboard.link.messages import (
     MissionItemInt,
 )
 from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
+from tests._peers import module
 
-mavsdk = pytest.importorskip("mavsdk")
+mavsdk = module("mavsdk", module_level=True)
 from mavsdk.plugins.mission_raw_server import (  # noqa: E402
     MissionRawServer,
     MissionRawServerResult,

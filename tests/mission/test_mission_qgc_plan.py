@@ -32,6 +32,7 @@ from stealth_onboard.mission.qgc_plan import (
     write_plan,
 )
 from stealth_onboard.mission.threat_zones import detection_radius_for
+from tests._peers import module
 
 
 @pytest.fixture
@@ -153,7 +154,7 @@ def test_only_circles_go_in_the_fence(scenario, route_km, tmp_path):
 
 def _mavsdk_system(autopilot: int):
     """A MAVSDK ground station and the System of a fixed wing with ``autopilot``."""
-    mavsdk = pytest.importorskip("mavsdk")
+    mavsdk = module("mavsdk")
     from pymavlink.dialects.v20 import common as mavlink2
 
     sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -35,8 +36,8 @@ from stealth_onboard.link.messages import (
 )
 from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
 from stealth_onboard.scenario import load_scenario
+from tests._peers import executable, module
 from tests.sim._sim_helpers import (
-    REPO,
     SIM_SCENARIO,
     passing_report,
     quiet_streams,
@@ -77,7 +78,7 @@ def check_flight(w, scenario, items, flavour, timeout_s=90.0):
 
 @pytest.mark.parametrize("flavour", ["px4", "ardupilot"])
 def test_mavsdk_mission_raw_upload_download_and_flight(free_udp_port, tmp_path, flavour):
-    mavsdk = pytest.importorskip("mavsdk")
+    mavsdk = module("mavsdk")
     from mavsdk.plugins.mission_raw import MissionItem as RawItem
     from mavsdk.plugins.mission_raw import MissionRaw
 
@@ -121,12 +122,10 @@ def read_wpl(path: Path) -> list[list[float]]:
 
 
 def mavproxy(port: int, cmd: str, log: Path) -> subprocess.Popen:
-    exe = Path(REPO / ".venv" / "bin" / "mavproxy.py")
-    if not exe.exists():
-        pytest.skip("mavproxy.py not installed in the venv")
+    exe = executable("mavproxy.py")
     return subprocess.Popen(
-        [str(exe), f"--master=udpin:127.0.0.1:{port}", "--daemon", "--non-interactive",
-         "--no-state", "--default-modules=wp,misc", f"--cmd={cmd}"],
+        [sys.executable, str(exe), f"--master=udpin:127.0.0.1:{port}", "--daemon",
+         "--non-interactive", "--no-state", "--default-modules=wp,misc", f"--cmd={cmd}"],
         cwd=log.parent, stdout=log.open("w"), stderr=subprocess.STDOUT)
 
 
