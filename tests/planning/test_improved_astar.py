@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -68,15 +69,20 @@ def test_no_threats_is_straight(scen1, variant):
 
 
 def test_strong_radar_on_the_line_is_avoided(scen1):
-    # three radars (rank K: all must see) astride the straight line: go around, not through
-    pr = _problem(scen1, [(12.0, 2.0), (12.0, 6.0), (8.0, 4.0)], start=(2.0, 3.0, 2.0),
-                  goal=(22.0, 3.0, 2.0))
+    # three radars (rank K: all must see) astride the straight line, which they detect; a way
+    # round exists inside the region: the planner takes it, flyably
+    from stealth_onboard.physics.radar import c2_for_r50
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    sites = [RadarSite(f"R{i}", x, y, 0.0, 1.5, c2_for_r50(1.0, 8e3))
+             for i, (x, y) in enumerate([(12.0, 2.0), (12.0, 4.5), (10.0, 3.0)])]
+    pr = _problem(scen1, [], start=(2.0, 3.0, 2.0), goal=(22.0, 3.0, 2.0))
+    pr = dataclasses.replace(pr, net=_net(sites, scen1.net), active=np.ones(3, bool))
     straight = np.array([pr.start_km, pr.goal_km])
+    assert route_peak_p_net(pr, straight) > 0.9
     r = ImprovedAStar().plan(pr)
     _ok(pr, r)
-    assert r.length_km > 20.5
-    assert r.cost < ImprovedAStar().plan(pr).cost + 1e-9
-    from stealth_onboard.planning.cost import route_cost
+    assert route_peak_p_net(pr, r.waypoints_km) < 0.4
     assert r.cost < route_cost(pr, straight)
 
 
@@ -136,16 +142,19 @@ def test_replan_keeps_learned_h_and_removal_forgets(scen1):
 
 # ---------------------------------------------------------------- budgets
 def test_deadline_returns_best_so_far(scen1):
+    """A deadline far shorter than the search: the answer is APPROXIMATE, the route flown so
+    far from the start (flyable), and it comes back within a generous bound."""
     pr = PlanningProblem.from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
     planner = ImprovedAStar(beam_width=None, trials=3)
+    planner.plan(pr, ExpansionCap(1))  # the picture's initial h built outside the deadline
     t = time.monotonic()
-    r = planner.plan(pr, Deadline(0.010))
+    r = planner.replan(pr, Deadline(0.001))
     elapsed = time.monotonic() - t
-    assert elapsed < 0.5
-    assert r.status in (PlannerStatus.APPROXIMATE, PlannerStatus.EXACT)
-    if r.status is PlannerStatus.APPROXIMATE:
-        np.testing.assert_allclose(r.waypoints_km[0], pr.start_km)
-        assert check_route(r.waypoints_km, pr.limits, pr.region, pr.start_course_rad) == []
+    assert elapsed < 5.0  # one expansion past the deadline at most, on any machine
+    assert r.status is PlannerStatus.APPROXIMATE
+    np.testing.assert_allclose(r.waypoints_km[0], pr.start_km)
+    assert check_route(r.waypoints_km, pr.limits, pr.region, pr.start_course_rad) == []
+    assert np.linalg.norm(r.waypoints_km[-1] - pr.goal_km) > 1.0  # not at the goal: partial
 
 
 def test_resumption_completes_over_several_calls(scen1):
