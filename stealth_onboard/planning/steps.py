@@ -12,10 +12,12 @@ could not fly. The rule here:
   L_fly = 2 r_min tan(``turn_per_step`` / 2) * (1 + 1e-6), the shortest step on which a turn
   of ``turn_per_step`` (default 30 deg, one learned-h / lattice course bin) fits at both ends,
   so the search can turn as tightly as the airframe can at every step; L_net =
-  ``net_fraction`` (0.5) x the median nearest-neighbour distance of the active radars, so a
-  gap between two radars is about two steps wide and a waypoint can sit in it (no radars or
-  one: the region's diagonal / 12). ``max_km`` defaults to the region's diagonal / 6, so a
-  route has a few steps at least.
+  ``net_fraction`` (0.6) x the median nearest-neighbour distance of the active radars, so a
+  gap between two radars is less than two steps wide and a waypoint can sit in it (no radars
+  or one: the region's diagonal / 12). ``min_km`` (2.5) and ``max_km`` (the region's
+  diagonal / 6, so a route has a few steps at least) bound it: on dense nets shorter steps
+  flew no lower (each step adds a banked turn near the radars, and a look-ahead of N steps
+  sees less far) and cost more look-aheads (docs/planners.md, "Step sizing").
 - **turns**: 2 ``turn_levels`` + 1 course changes evenly over +- the largest turn that fits on
   two step-long legs (:func:`physics.turns.max_turn_rad`), within phi_max: no wasted branch on
   an unflyable turn, and the full turn per step the airframe allows.
@@ -42,8 +44,8 @@ class StepRule:
     """Options of the ``"auto"`` rule (see the module docstring for why each)."""
 
     turn_per_step_deg: float = 30.0  # the turn every step must allow (sets L_fly)
-    net_fraction: float = 0.5  # L_net = this x the median nearest-neighbour radar distance
-    min_km: float = 1.0  # the step's floor
+    net_fraction: float = 0.6  # L_net = this x the median nearest-neighbour radar distance
+    min_km: float = 2.5  # the step's floor
     max_km: float | None = None  # its ceiling (None: the region's diagonal / 6)
     turn_levels: int = 4  # turns per side (2 levels + 1 turns in all)
 

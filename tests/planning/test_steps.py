@@ -75,16 +75,19 @@ def test_auto_step_follows_r_min_and_the_radar_spacing():
     assert sz.step_km == pytest.approx(2 * r * math.tan(math.radians(15)), rel=1e-5)
     assert math.degrees(sz.max_turn_rad) == pytest.approx(30.0, abs=1e-3)
     assert sz.goal_leg_max_km == pytest.approx(2 * r)
-    # the paper's airframe over the same net: half the radar spacing (median nearest
-    # neighbour 2 km) is below L_fly(30 deg) = 1.05 km, which sets the step; over scenario 2
-    # (median spacing 5.24 km) the step is half the spacing
+    # the paper's airframe over the same net: 0.6 x the radar spacing (median nearest
+    # neighbour 2 km) and L_fly(30 deg) = 1.05 km are below the 2.5 km floor; over scenario 2
+    # (median spacing 5.24 km) the step is 0.6 x the spacing; without the floor 0.6 x 2 km,
+    # and with a finer net fraction L_fly
     paper_wall = PlanningProblem.from_scenario(wall_with_gap(500.0, 45.0))
     assert radar_spacing_km(paper_wall) == pytest.approx(2.0)
+    assert auto_step(paper_wall).step_km == pytest.approx(2.5)
+    assert auto_step(paper_wall, StepRule(min_km=0.1)).step_km == pytest.approx(1.2)
     r_paper = paper_wall.limits.min_turn_radius_km
-    assert auto_step(paper_wall).step_km == pytest.approx(
-        2 * r_paper * math.tan(math.radians(15)), rel=1e-5)
+    assert auto_step(paper_wall, StepRule(min_km=0.1, net_fraction=0.1)).step_km == \
+        pytest.approx(2 * r_paper * math.tan(math.radians(15)), rel=1e-5)
     s2 = PlanningProblem.from_scenario(BASE, all_threats=True)
-    assert auto_step(s2).step_km == pytest.approx(0.5 * radar_spacing_km(s2))
+    assert auto_step(s2).step_km == pytest.approx(0.6 * radar_spacing_km(s2))
     assert math.degrees(auto_step(s2).max_turn_rad) == pytest.approx(60.0, abs=1e-3)
     # every turn of a set fits on two step-long legs; the top one is the largest that does
     for p in (pr, paper_wall, s2):
