@@ -426,8 +426,10 @@ HANDOVER_LEAD_S = 8.0
 and the daemon are started: the daemon comes up, hears the known radars and makes its first
 upload while the plane flies the last of its approach, as the built-in replay's daemon does
 before its vehicle's clock starts."""
-DAEMON_READY_WALL_S = 45.0
-"""Wall seconds the SITL stays at real time waiting for the daemon's first decision."""
+DAEMON_READY_WALL_S = 60.0
+"""Wall seconds the SITL stays at real time waiting for the daemon to take charge (its first
+upload, or the operator's mission judged safe). Its first route for scenario 3 took 18 s of
+wall time on a loaded machine: at x5 the jet had flown 3.6 km into the radar net by then."""
 
 
 def _shift_events(summary: dict, t0_s: float) -> dict:
@@ -437,8 +439,9 @@ def _shift_events(summary: dict, t0_s: float) -> dict:
     return {**summary, "events": events}
 
 
-def _daemon_decided(log_path: Path, n_known: int) -> bool:
-    """The daemon's log shows a decision on a plan made with every known radar."""
+def _daemon_decided(log_path: Path, n_known: int, unsafe_p_net: float = 0.4) -> bool:
+    """The daemon's log shows, after every known radar was heard, an accepted upload or a
+    decision finding the flown mission safe: it has taken charge of the flight."""
     try:
         lines = log_path.read_text(errors="replace").splitlines()
     except OSError:
@@ -447,8 +450,15 @@ def _daemon_decided(log_path: Path, n_known: int) -> bool:
     for line in lines:
         if "event=threat " in line:
             heard += 1
-        elif heard >= n_known and ("event=candidate " in line or "event=upload_ok" in line):
+        elif heard >= n_known and "event=upload_ok" in line:
             return True
+        elif heard >= n_known and "event=candidate " in line and " current_peak=" in line:
+            peak = line.split(" current_peak=", 1)[1].split()[0]
+            try:
+                if float(peak) <= unsafe_p_net:
+                    return True
+            except ValueError:
+                continue
     return False
 
 
@@ -558,8 +568,8 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
                                         f"(logs in {workdir})")
             link.pump(0.2)
         link.set_param("SIM_SPEEDUP", speedup)
-        state = ("decided" if _daemon_decided(workdir / "daemon.log", n_known)
-                 else "not decided yet")
+        state = ("in charge" if _daemon_decided(workdir / "daemon.log", n_known)
+                 else "not in charge yet")
         say(f"ardupilot: daemon {state} at t = {link.boot_s - t0_box[0]:.1f} s; x{speedup:g} "
             f"from here")
         goal = np.asarray(sc.goal_km, dtype=float)

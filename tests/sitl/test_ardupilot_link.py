@@ -3,7 +3,8 @@ read and set, and a mission upload cut in the middle of its transfer.
 
 One SITL for the module (the plane-jet, x10): airborne at the tests' scenario start, flying
 the operator's straight mission. Each test runs the daemon in a thread on SERIAL1 and stops
-it; the SITL is stopped by its PID at the end, also when a test fails.
+it; the SITL is stopped by its PID at the end, also when a test fails. The cut test runs
+first: it needs the plane on the operator's first leg, with R1 ahead.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ def plane(arduplane_bin, tmp_path_factory):
     p = Plane(arduplane_bin, tmp_path_factory.mktemp("ap_link"))
     try:
         p.sitl.start()
+        p.stock_roll_limit_deg = p.link.get_param("ROLL_LIMIT_DEG")
         p.operator_items = p.fly_operator_mission()
         yield p
     finally:
@@ -105,27 +107,6 @@ def _wait(plane: Plane, cond, autopilot_s: float, what: str) -> None:
     plane.link.wait(cond, autopilot_s, what, wall_s=autopilot_s / SPEEDUP * 4 + 60.0)
 
 
-def test_bank_limit_and_cruise_speed_read_and_set(plane):
-    """policy ``set``: the daemon reads ROLL_LIMIT_DEG (70 on the stock jet), sets it to its
-    own limit and ArduPlane reports the new value; AIRSPEED_CRUISE is what the airframe
-    cruises at (the speed the replay gives the daemon)."""
-    assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(70.0)
-    assert plane.link.get_param("AIRSPEED_CRUISE") == pytest.approx(
-        plane.airframe.cruise_m_s)
-    # the daemon straight on the companion port (no relay)
-    relay = CuttingRelay(plane.p_serial1, free_udp_port(), min_count=10 ** 6).start()
-    try:
-        d = plane.daemon("params", 35.0, relay.to[1])
-        with Running(d):
-            _wait(plane, lambda: d.bank_limit_deg is not None and d.mission is not None,
-                  300.0, "the daemon's start")
-            time.sleep(0.5)
-        assert d.bank_limit_deg == pytest.approx(35.0)
-        assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(35.0)
-    finally:
-        relay.stop()
-
-
 def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     """The daemon's first swap (R1 lies on the operator's straight line) is cut after three
     MISSION_ITEM_INTs for 2 s of wall time (20 s of autopilot time at x10: ArduPlane gives up
@@ -134,6 +115,7 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     those it uploaded and saw accepted, or the operator's."""
     relay = CuttingRelay(plane.p_serial1, free_udp_port(), after_items=3, min_count=4,
                          cut_s=2.0).start()
+    assert plane.link.mission_seq == 1  # the first test: still on the operator's first leg
     try:
         d = plane.daemon("cut", 40.0, relay.to[1])
         with Running(d):
@@ -157,3 +139,26 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     assert any(same(on_board, w) for w in whole), (on_board, whole)
     # and the daemon knows what is on board
     assert same(on_board, [(m.lat_deg, m.lon_deg) for m in d.mission.items[1:]])
+
+
+def test_bank_limit_and_cruise_speed_read_and_set(plane):
+    """policy ``set``: the daemon reads ROLL_LIMIT_DEG, sets it to its own limit and ArduPlane
+    reports the new value; AIRSPEED_CRUISE is what the airframe cruises at (the speed the
+    replay gives the daemon). Runs after the cut test, whose daemon set 40."""
+    assert plane.stock_roll_limit_deg == pytest.approx(plane.airframe.stock_roll_limit_deg)
+    before = plane.link.get_param("ROLL_LIMIT_DEG")
+    assert before != pytest.approx(35.0)
+    assert plane.link.get_param("AIRSPEED_CRUISE") == pytest.approx(
+        plane.airframe.cruise_m_s)
+    # the daemon straight on the companion port (no relay)
+    relay = CuttingRelay(plane.p_serial1, free_udp_port(), min_count=10 ** 6).start()
+    try:
+        d = plane.daemon("params", 35.0, relay.to[1])
+        with Running(d):
+            _wait(plane, lambda: d.bank_limit_deg is not None and d.mission is not None,
+                  300.0, "the daemon's start")
+            time.sleep(0.5)
+        assert d.bank_limit_deg == pytest.approx(35.0)
+        assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(35.0)
+    finally:
+        relay.stop()
