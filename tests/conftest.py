@@ -7,6 +7,7 @@ from __future__ import annotations
 import os
 import socket
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import pytest
 from hypothesis import settings
@@ -48,3 +49,20 @@ def _dialect_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[None]:
         os.environ.pop("STEALTH_ONBOARD_CACHE", None)
     else:
         os.environ["STEALTH_ONBOARD_CACHE"] = old
+
+
+# Folders whose every test starts processes (vehicles, daemons, autopilots): marked ``sil`` so
+# that ``pytest -m "not sil"`` is the quick unit run. Multi-process tests elsewhere carry
+# ``@pytest.mark.sil`` themselves.
+_SIL_FOLDERS = ("sil", "sitl")
+
+
+def pytest_collection_modifyitems(config, items):
+    root = Path(__file__).resolve().parent
+    for item in items:
+        try:
+            folder = Path(item.fspath).resolve().relative_to(root).parts[0]
+        except ValueError:
+            continue
+        if folder in _SIL_FOLDERS:
+            item.add_marker(pytest.mark.sil)
