@@ -8,6 +8,7 @@ from what the code does.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import signal
@@ -219,8 +220,10 @@ def test_the_child_exits_when_its_parent_dies(tmp_path, hung):
     """))
     parent = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, text=True,
                               cwd=tmp_path)
+    helpers = []
     try:
         child = int(parent.stdout.readline())
+        helpers = psutil.Process(parent.pid).children()  # the child, spawn's resource tracker
         assert psutil.Process(child).ppid() == parent.pid
         parent.kill()  # SIGKILL: no atexit, no stop()
         parent.wait(10)
@@ -229,6 +232,9 @@ def test_the_child_exits_when_its_parent_dies(tmp_path, hung):
         parent.kill()
         parent.wait(10)
         parent.stdout.close()
+        for proc in helpers:  # whatever the test found, nothing is left running
+            with contextlib.suppress(psutil.NoSuchProcess):
+                proc.kill()
 
 
 def test_a_planner_that_cannot_be_built_fails_the_start(tmp_path):
