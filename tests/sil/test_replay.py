@@ -85,7 +85,9 @@ def test_each_popup_is_answered(paper_replay):
         assert pop["uploads_before_next"] >= 1, pop
         assert len(pop["upload_reasons"]) == pop["uploads_before_next"], pop
         assert all(isinstance(r, str) and r for r in pop["upload_reasons"]), pop
-        assert 0.0 <= pop["peak_p_net_before_next"] <= 1.0, pop  # (the target: the next test)
+        # the peak over a part of the track is at most the track's (P_h: the target's test)
+        assert 0.0 <= pop["peak_p_net_before_next"] <= d["p_h"] + 1e-12, (pop, d["p_h"])
+    assert max(p["peak_p_net_before_next"] for p in d["popups"]) > 0.0
 
 
 def test_replay_px4_flavour(tmp_path):
