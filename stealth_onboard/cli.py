@@ -420,7 +420,14 @@ def _register_layouts(sub) -> None:
     r.set_defaults(func=cmd_layouts)
 
 
-_EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay, _register_layouts]
+def _register_campaign(sub) -> None:
+    from .campaign.cli import register_campaign
+
+    register_campaign(sub)
+
+
+_EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay, _register_layouts,
+                         _register_campaign]
 
 
 def main(argv: list[str] | None = None) -> int:

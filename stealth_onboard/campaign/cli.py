@@ -1,0 +1,164 @@
+"""``stealth-onboard campaign``: argument parsing and the run; the work is in this package's
+other modules (docs/campaigns.md)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from ..planning.registry import ALGORITHMS, REFERENCE
+from .tasks import DEFAULT_BUDGETS, DEFAULT_DEADLINE_S, SITUATIONS, TaskError
+
+
+def _names(text: str, allowed, what: str) -> list[str]:
+    names = [a.strip() for a in text.split(",") if a.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError(f"expected a comma-separated list of {what}")
+    for a in names:
+        if a not in allowed:
+            raise argparse.ArgumentTypeError(
+                f"unknown {what[:-1]} {a!r}: expected some of {', '.join(allowed)}")
+    return names
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return v
+
+
+def _budgets(text: str) -> dict[str, int]:
+    """``N`` (every algorithm) or ``A=N,B=M`` (those algorithms; the rest keep defaults)."""
+    names = (*ALGORITHMS, REFERENCE)
+    if "=" not in text:
+        n = _positive_int(text)
+        return dict.fromkeys(names, n)
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        a, _, n = part.partition("=")
+        if a.strip() not in names:
+            raise argparse.ArgumentTypeError(
+                f"unknown algorithm {a.strip()!r} in --budget: expected some of "
+                f"{', '.join(names)}")
+        out[a.strip()] = _positive_int(n.strip())
+    return out
+
+
+def _seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not (v > 0 and v < float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
+    return v
+
+
+def _address(text: str) -> str:
+    host, sep, port = text.rpartition(":")
+    if text != "auto" and not (sep and host and port.isdigit()):
+        raise argparse.ArgumentTypeError(f"expected HOST:PORT of a Ray head (or auto), got "
+                                         f"{text!r}")
+    return text
+
+
+def cmd_campaign(args) -> int:
+    from ..cli import out_dir
+    from .store import ResultStore, StoreError
+
+    if args.replay:
+        print("stealth-onboard: error: --replay: lock-step replays are not yet available "
+              "(they come with reproducible flights); campaigns fly compare's flights",
+              file=sys.stderr)
+        return 2
+    try:
+        store = ResultStore(args.out)
+        out_dir(args.report, "--report")
+        from .tasks import make_tasks
+
+        tasks = make_tasks(args.layouts, args.algorithms, args.situations, args.seeds,
+                           args.budget, args.deadline, args.reference)
+    except (TaskError, StoreError) as exc:
+        print(f"stealth-onboard: error: {exc}", file=sys.stderr)
+        return 2
+    try:
+        store.lock()
+    except StoreError as exc:
+        print(f"stealth-onboard: error: --out {exc}", file=sys.stderr)
+        return 2
+    try:
+        from .runner import run_tasks
+
+        prog = run_tasks(tasks, store, workers=args.workers, address=args.address)
+        store.compact()
+    finally:
+        store.unlock()
+    keys = {t.key for t in tasks}
+    rows = [r for r in store.read().to_pylist() if r["task_key"] in keys]
+    print(f"{len(rows)} of {len(tasks)} task results in {args.out} ({prog.skipped} from "
+          f"before, {prog.done} now; {prog.failed} errors, {prog.deadline} past the deadline)",
+          file=sys.stderr)
+    from .summary import format_summary, summarize
+
+    s = summarize(rows, total=len(tasks))
+    if args.json:
+        json.dump(s, sys.stdout, separators=(",", ":"))
+        sys.stdout.write("\n")
+    else:
+        print(format_summary(s))
+    if args.report:
+        from .report import write_report
+
+        for p in write_report(rows, args.report):
+            print(f"wrote {p}", file=sys.stderr)
+    return 0
+
+
+def register_campaign(subparsers) -> argparse.ArgumentParser:
+    budgets = ", ".join(f"{a} {n}" for a, n in DEFAULT_BUDGETS.items())
+    c = subparsers.add_parser(
+        "campaign", help="every planner on many layouts, locally or on a Ray cluster",
+        description="Fly every (layout, algorithm, situation, seed) as compare does, on a "
+        "local Ray instance or a Ray cluster, and keep the rows in a Parquet results folder "
+        "(resumable); print a summary per algorithm x situation x family. Each planner call "
+        "is bounded by a work budget (counted expansions), so results are the same on every "
+        "machine; docs/campaigns.md.")
+    c.add_argument("layouts", nargs="+", metavar="LAYOUT_OR_DIR",
+                   help="scenario files, or folders of them (*.yaml)")
+    c.add_argument("--algorithms", type=lambda t: _names(t, ALGORITHMS, "algorithms"),
+                   default=list(ALGORITHMS), metavar="A,B",
+                   help=f"comma-separated subset of {', '.join(ALGORITHMS)} (default: all)")
+    c.add_argument("--situations", type=lambda t: _names(t, SITUATIONS, "situations"),
+                   default=list(SITUATIONS), metavar="S,T",
+                   help="original and/or replanning (default: both)")
+    c.add_argument("--seeds", type=_positive_int, default=1, metavar="K",
+                   help="seeds 0..K-1 per task: seed 0 flies the layout as written, seed k >= "
+                   "1 a variant (start course and pop-up times drawn from k; default 1)")
+    c.add_argument("--budget", type=_budgets, default=None, metavar="N|A=N,...",
+                   help=f"counted expansions per planner call: what decides the results "
+                   f"(default {budgets})")
+    c.add_argument("--deadline", type=_seconds, default=DEFAULT_DEADLINE_S, metavar="S",
+                   help="wall-clock stall guard per planner call; a flight past it is kept "
+                   f"with status deadline (default {DEFAULT_DEADLINE_S:g} s)")
+    where = c.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_positive_int, default=None, metavar="N",
+                       help="a local Ray instance of N workers (default: all cores)")
+    where.add_argument("--address", type=_address, default=None, metavar="HOST:PORT",
+                       help="run on the Ray cluster whose head is at HOST:PORT")
+    c.add_argument("--out", required=True, type=Path, metavar="RESULTS.parquet",
+                   help="results folder (a Parquet dataset); tasks already in it are skipped")
+    c.add_argument("--report", type=Path, metavar="DIR", help="write PNG figures into DIR")
+    c.add_argument("--reference", action="store_true",
+                   help="also fly the reference search per layout and report each planner's "
+                   "gap to it and the layouts flown through the net")
+    c.add_argument("--replay", action="store_true",
+                   help="lock-step replays instead of compare's flights: not yet available")
+    c.add_argument("--json", action="store_true", help="the summary as one JSON object")
+    c.set_defaults(func=cmd_campaign)
+    return c

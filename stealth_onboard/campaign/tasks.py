@@ -1,0 +1,292 @@
+"""One campaign task: a layout flown by one algorithm in one situation (and seed), as a row.
+
+A :class:`Task` carries the layout's YAML text (so a worker on another machine needs no file),
+the algorithm, the situation (compare's ``original`` or ``replanning``), a seed and the work
+budget. :func:`run_task` flies it with compare's :func:`~stealth_onboard.compare.run_one` and
+returns one flat dict: the layout's features and every figure ``compare --json`` gives.
+
+Determinism: what decides a task's result is its work budget, an
+:class:`~stealth_onboard.planning.termination.ExpansionCap` on every planner call (counted
+expansions: the improved A*'s look-aheads, SAS's and the reference's node expansions, D*'s
+PROCESS-STATE calls), never wall time. The wall-clock ``deadline_s`` per call is only a stall
+guard: if it ever says stop, the row is marked ``status="deadline"`` (its figures depend on
+the machine's speed and are kept, flagged). docs/campaigns.md ("Determinism").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import re
+import socket
+import tempfile
+import time
+import traceback
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..layouts import FAMILIES
+from ..planning.registry import ALGORITHMS, REFERENCE
+from ..planning.termination import AnyOf, Deadline, ExpansionCap
+from ..scenario import Scenario, load_scenario
+
+SITUATIONS = ("original", "replanning")
+
+DEFAULT_BUDGETS: dict[str, int] = {
+    # Counted expansions per planner call (what each planner passes to Termination.count).
+    # Sized from dense layouts (18-30 radars, docs/campaigns.md): the improved A* used 4-15
+    # look-aheads a call (about 50 ms each), SAS 200-12 000 expansions, the reference
+    # 1400-2100; the budgets leave 10x or more of headroom.
+    "improved-astar": 200,
+    "improved-astar-paper": 200,
+    "sas": 50_000,
+    "dstar": 500_000,
+    REFERENCE: 100_000,
+}
+DEFAULT_DEADLINE_S = 120.0  # per planner call: a stall guard only (module docstring)
+
+SEED_COURSE_DEG = 30.0  # seed >= 1: the start course turned by up to this, either way
+SEED_TRIGGER_SCALE = (0.8, 1.2)  # seed >= 1: each pop-up's time trigger scaled within this
+
+WALL_COLUMNS = ("runtime_s", "replan_s", "wall_s", "host", "pid", "finished_at",
+                "lost_workers")
+"""Columns that measure the machine, not the flight: they differ between runs and workers.
+Every other column of a row with status ok is the same on every worker and machine."""
+
+
+class TaskError(ValueError):
+    """A bad campaign request (unknown algorithm or situation, bad budget)."""
+
+
+@dataclass(frozen=True)
+class Task:
+    """One (layout, algorithm, situation, seed) flight with its work budget."""
+
+    layout: str  # the scenario's name
+    layout_file: str  # the path it was read from (as given)
+    layout_sha256: str  # of the file's bytes: the key changes when the file does
+    layout_text: str
+    algorithm: str
+    situation: str
+    seed: int
+    budget: int  # counted expansions per planner call
+    deadline_s: float  # per planner call, the stall guard
+
+    @property
+    def key(self) -> str:
+        """What decides the result: the layout's bytes, the algorithm, situation, seed and
+        budget (not the deadline, which only guards)."""
+        return task_key(self.layout, self.layout_sha256, self.algorithm, self.situation,
+                        self.seed, self.budget)
+
+
+def task_key(layout: str, sha256: str, algorithm: str, situation: str, seed: int,
+             budget: int) -> str:
+    return f"{layout}@{sha256[:16]}|{algorithm}|{situation}|seed={seed}|budget={budget}"
+
+
+def layout_files(paths) -> list[Path]:
+    """Scenario files from files and folders (a folder: its ``*.yaml`` / ``*.yml``, sorted,
+    not recursive). A missing path or a folder without layouts raises TaskError."""
+    out: list[Path] = []
+    for p in map(Path, paths):
+        if p.is_dir():
+            found = sorted([*p.glob("*.yaml"), *p.glob("*.yml")])
+            if not found:
+                raise TaskError(f"{p}: no scenario files (*.yaml) in this folder")
+            out += found
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise TaskError(f"{p}: no such file or folder")
+    seen: set[Path] = set()
+    return [p for p in out if not (p.resolve() in seen or seen.add(p.resolve()))]
+
+
+def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
+               budgets: dict[str, int] | None = None,
+               deadline_s: float = DEFAULT_DEADLINE_S, reference: bool = False) -> list[Task]:
+    """Every (layout, algorithm, situation, seed) task, in that order; ``reference`` adds the
+    reference planner's tasks for each layout, situation and seed. Every file is read and
+    validated here (a bad file raises its ScenarioError naming the field)."""
+    algs = list(algorithms) + ([REFERENCE] if reference and REFERENCE not in algorithms else [])
+    for a in algs:
+        if a not in (*ALGORITHMS, REFERENCE):
+            raise TaskError(f"unknown algorithm {a!r}: expected some of "
+                            f"{', '.join((*ALGORITHMS, REFERENCE))}")
+    for s in situations:
+        if s not in SITUATIONS:
+            raise TaskError(f"unknown situation {s!r}: expected some of {', '.join(SITUATIONS)}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise TaskError(f"seeds must be a positive integer, got {seeds!r}")
+    budgets = {**DEFAULT_BUDGETS, **(budgets or {})}
+    if not (math.isfinite(deadline_s) and deadline_s > 0):
+        raise TaskError(f"deadline must be a positive number of seconds, got {deadline_s!r}")
+    tasks = []
+    for path in layout_files(paths):
+        raw = path.read_bytes()
+        sc = load_scenario(path)  # validates: ScenarioError names the file and field
+        sha = hashlib.sha256(raw).hexdigest()
+        text = raw.decode("utf-8")
+        for a in algs:
+            b = budgets[a]
+            if isinstance(b, bool) or not isinstance(b, int) or b < 1:
+                raise TaskError(f"budget of {a} must be a positive integer, got {b!r}")
+            for s in situations:
+                for seed in range(seeds):
+                    tasks.append(Task(sc.name, str(path), sha, text, a, s, seed, b,
+                                      float(deadline_s)))
+    unique: dict[str, Task] = {}
+    for t in tasks:
+        unique.setdefault(t.key, t)
+    return list(unique.values())
+
+
+# --- on the worker ---------------------------------------------------------------------------
+
+
+class StallGuard(Deadline):
+    """A :class:`Deadline` that remembers whether it ever said stop (the row is then
+    ``status="deadline"``)."""
+
+    fired = False
+
+    def should_stop(self) -> bool:
+        if super().should_stop():
+            self.fired = True
+        return self.fired
+
+
+def load_layout(task: Task) -> Scenario:
+    """The task's scenario: from its file when that file here has the same bytes, else from
+    the text it carries (written to a temporary file of the same name)."""
+    p = Path(task.layout_file)
+    try:
+        if p.is_file() and hashlib.sha256(p.read_bytes()).hexdigest() == task.layout_sha256:
+            return load_scenario(p)
+    except OSError:
+        pass
+    with tempfile.TemporaryDirectory(prefix="campaign-") as d:
+        q = Path(d) / p.name
+        q.write_text(task.layout_text, encoding="utf-8")
+        return load_scenario(q)
+
+
+def vary(sc: Scenario, seed: int, sha256: str) -> Scenario:
+    """Seed 0: the layout as written. Seed k >= 1: the start course turned by up to
+    SEED_COURSE_DEG either way and each pop-up's time trigger scaled within
+    SEED_TRIGGER_SCALE, drawn from (k, the layout's bytes) only: the same variant
+    everywhere."""
+    if seed == 0:
+        return sc
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(sha256[:15], 16)]))
+    course = sc.start_course_rad + math.radians(rng.uniform(-SEED_COURSE_DEG, SEED_COURSE_DEG))
+    course = math.atan2(math.sin(course), math.cos(course))
+    threats = []
+    for t in sc.threats:
+        scale = rng.uniform(*SEED_TRIGGER_SCALE)
+        if t.popup and t.trigger.at_time_s is not None:
+            trig = dataclasses.replace(t.trigger, at_time_s=float(t.trigger.at_time_s * scale))
+            t = dataclasses.replace(t, trigger=trig)
+        threats.append(t)
+    return dataclasses.replace(sc, start_course_rad=course, threats=tuple(threats), _net=None)
+
+
+def features(sc: Scenario) -> dict:
+    """The layout's features stored in every row."""
+    lim = sc.limits
+    m = re.fullmatch(r"([a-z]+)-s\d+-k\d+", sc.name)  # layouts.layout_name's pattern
+    family = m.group(1) if m and m.group(1) in FAMILIES else "custom"
+    return {
+        "family": family,
+        "n_radars": len(sc.threats),
+        "n_popups": int(sc.popup_mask.sum()),
+        "region_x_km": float(sc.region.x_km[1] - sc.region.x_km[0]),
+        "region_y_km": float(sc.region.y_km[1] - sc.region.y_km[0]),
+        "straight_km": float(math.dist(sc.start_km[:2], sc.goal_km[:2])),
+        "speed_km_h": float(lim.speed_m_s * 3.6),
+        "bank_deg": float(lim.max_roll_deg),
+        "r_min_km": float(lim.min_turn_radius_km),
+    }
+
+
+_warm = False
+
+
+def _warm_up() -> None:
+    """Compile or load the P_Net kernel once per worker process, before any timing."""
+    global _warm
+    if not _warm:
+        from ..physics import kernel
+
+        kernel.warm_up()
+        _warm = True
+
+
+def base_row(task: Task) -> dict:
+    return {"task_key": task.key, "layout": task.layout, "layout_file": task.layout_file,
+            "layout_sha256": task.layout_sha256, "algorithm": task.algorithm,
+            "situation": task.situation, "seed": task.seed, "budget": task.budget,
+            "deadline_s": task.deadline_s, "host": socket.gethostname(), "pid": os.getpid()}
+
+
+def run_task(task: Task) -> dict:
+    """Fly ``task``; one flat row. Never raises for the task's own failures: an exception is
+    the row's ``status="error"`` with its text in ``error``."""
+    t0 = time.perf_counter()
+    row = base_row(task)
+    try:
+        _warm_up()
+        sc = vary(load_layout(task), task.seed, task.layout_sha256)
+        row.update(features(sc))
+        guards: list[StallGuard] = []
+
+        def termination():
+            g = StallGuard(task.deadline_s)
+            guards.append(g)
+            return AnyOf(ExpansionCap(task.budget), g)  # the cap is asked first
+
+        from ..compare import run_one
+
+        r = run_one(sc, task.situation, task.algorithm, termination=termination)
+        row.update(figures(r))
+        row["status"] = "deadline" if any(g.fired for g in guards) else "ok"
+        row["error"] = None
+    except Exception as exc:  # recorded, never dropped (a lost worker is the runner's)
+        tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}\n{''.join(tb[-3:])}"[:4000]
+    row["success"] = bool(row["status"] != "error" and row.get("reached_goal")
+                          and row.get("n_violations") == 0)
+    row["wall_s"] = time.perf_counter() - t0
+    row["finished_at"] = time.time()
+    return row
+
+
+def figures(r) -> dict:
+    """Every figure of a :class:`~stealth_onboard.compare.CompareRow` (``compare --json``'s
+    and the planner answers'), flat."""
+    results = r.outcome.results
+    d = r.to_dict()
+    return {
+        "distance_km": float(r.distance_km),
+        "p_h": float(r.p_h),
+        "p_h_unreplanned": None if r.p_h_unreplanned is None else float(r.p_h_unreplanned),
+        "runtime_s": float(r.runtime_s),
+        "replan_s": float(r.replan_s),
+        "reached_goal": bool(r.reached_goal),
+        "n_violations": len(r.violations),
+        "violations": json.dumps(d["violations"], allow_nan=False, default=str),
+        "n_replans": int(r.n_replans),
+        "n_calls": len(results),
+        "statuses": ",".join(x.status.value for x in results),
+        "n_cut": sum(not x.complete for x in results),
+        "expansions": int(sum(int(x.stats.get("expansions", 0)) for x in results)),
+        "stopped": "; ".join(x.message for x in results if x.message) or None,
+        "route": json.dumps(d["route"]),
+    }
