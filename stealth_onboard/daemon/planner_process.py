@@ -446,6 +446,9 @@ class ProcessPlannerWorker(_Worker):
                     return
                 except _Lost as exc:
                     self._replace(str(exc))
+        except Exception:  # a bug here must not pass in silence: no plan would come again
+            log.exception("event=planner_supervisor_failed")
+            raise
         finally:
             self._up.set()
             self._close_child()
