@@ -20,6 +20,7 @@ from .physics.kinematics import compass_deg_to_course
 from .physics.limits import VehicleLimits
 from .physics.radar import c2_for_r50
 from .physics.rcs import ConstantRcs, EllipsoidRcs, RcsModel, RcsTableError, TableRcs
+from .physics.region import Region
 from .validation import FieldError, Fields, load_yaml_mapping
 
 ScenarioError = FieldError
@@ -35,35 +36,6 @@ class Origin:
     lat_deg: float
     lon_deg: float
     alt_m: float
-
-
-@dataclass(frozen=True, slots=True)
-class Region:
-    """The box the vehicle must stay in, km in the local frame (bounds inclusive)."""
-
-    x_km: tuple[float, float]
-    y_km: tuple[float, float]
-    z_km: tuple[float, float]
-
-    @property
-    def lo(self) -> np.ndarray:
-        return np.array([self.x_km[0], self.y_km[0], self.z_km[0]])
-
-    @property
-    def hi(self) -> np.ndarray:
-        return np.array([self.x_km[1], self.y_km[1], self.z_km[1]])
-
-    def contains(self, points_km, tol_km: float = 1e-6) -> np.ndarray:
-        p = np.asarray(points_km, dtype=float).reshape(-1, 3)
-        return np.all((p >= self.lo - tol_km) & (p <= self.hi + tol_km), axis=1)
-
-    def distance_outside(self, point_km) -> float:
-        p = np.asarray(point_km, dtype=float)
-        return float(np.linalg.norm(np.maximum(self.lo - p, 0) + np.maximum(p - self.hi, 0)))
-
-    def describe(self) -> str:
-        return (f"x {self.x_km[0]:g}..{self.x_km[1]:g}, y {self.y_km[0]:g}..{self.y_km[1]:g}, "
-                f"z {self.z_km[0]:g}..{self.z_km[1]:g} km")
 
 
 @dataclass(frozen=True, slots=True)

@@ -8,7 +8,8 @@ import numpy as np
 
 from ..physics.detection import NettedRadar
 from ..physics.limits import VehicleLimits
-from ..scenario import Region, Scenario
+from ..physics.region import Region
+from ..scenario import Scenario
 from .cost import CostWeights
 from .result import PlannerStatus
 
