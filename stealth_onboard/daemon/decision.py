@@ -83,8 +83,9 @@ from ..planning.cost import route_cost, route_peak_p_net
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
 
-__all__ = ["Accepted", "Assessment", "Reason", "assess", "held", "route_deviation_km",
-           "route_peak_p_net", "should_upload", "unsafe_unanswered", "waits_for_search"]
+__all__ = ["KEPT_OUT", "Accepted", "Act", "Action", "Assessment", "DecisionMemory", "Reason",
+           "Situation", "assess", "decide", "held", "route_deviation_km", "route_peak_p_net",
+           "should_upload", "unsafe_unanswered", "waits_for_search"]
 
 _SAME_POINT_KM = 1e-3  # 1 m: the flown mission already starts at the vehicle
 
@@ -400,3 +401,104 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
         return (a.candidate_cost >= accepted.cost * (1.0 - d.min_improvement)
                 or a.candidate_peak_p_net > accepted.peak_p_net)
     return False
+
+
+# -- the decision with its memory -------------------------------------------------------------
+
+KEPT_OUT = (Reason.LIMITS, Reason.CANDIDATE_UNSAFE, Reason.BAD_ROUTE, Reason.NOT_AT_GOAL)
+"""Reasons for which a complete candidate is counted as rejected (``candidates_rejected``)."""
+
+
+@dataclass(frozen=True)
+class Situation:
+    """What a cycle hands to :func:`decide`: a usable plan result, the problem (picture and
+    vehicle state) it was planned for, and the flown mission as the daemon knows it."""
+
+    candidate: PlanResult
+    problem: PlanningProblem
+    current_km: np.ndarray | None = None  # the flown mission's remaining waypoints (None: none)
+    leg_start_km: np.ndarray | None = None  # where the leg to its first one began (None: unknown)
+    now_s: float = 0.0  # daemon clock, s
+    time_scale: float = 1.0  # vehicle seconds per daemon second
+
+
+@dataclass(frozen=True)
+class DecisionMemory:
+    """Everything the decision remembers between candidates, as one value."""
+
+    start_radar_ids: frozenset[str] = frozenset()  # known at start: the vehicle's mission knew them
+    accepted: Accepted | None = None  # the flown mission as uploaded by us (None: not ours)
+    swapped_s: float | None = None  # daemon time of the last accepted swap, s
+    picture_planned: int = -1  # picture id of the last usable candidate
+    last_decision: tuple[int, Reason] | None = None  # (picture id, reason) decided last
+    waited_picture: int | None = None  # picture of the last interim answer waited for
+    unsafe_unanswered: bool = False  # the flown mission is unsafe, no better route uploaded yet
+
+    def uploaded(self, action: Action, t_s: float) -> DecisionMemory:
+        """The memory once ``action``'s upload is on the vehicle (at daemon time ``t_s``)."""
+        return replace(self, accepted=action.accepted, swapped_s=t_s, unsafe_unanswered=False)
+
+
+class Act(Enum):
+    UPLOAD = "upload"  # send action.route_km
+    KEEP = "keep"  # the rules keep the flown mission
+    HOLD = "hold"  # the rules would upload; hysteresis (:func:`held`) holds it back
+    WAIT = "wait"  # an unsafe interim answer: plan again, take the next answer
+
+
+@dataclass(frozen=True)
+class Action:
+    """What :func:`decide` chose, with the assessment it chose it by."""
+
+    act: Act
+    assessment: Assessment
+    route_km: np.ndarray | None = field(default=None, compare=False)  # UPLOAD: what to send
+    accepted: Accepted | None = None  # UPLOAD: the flown mission's figures once it is sent
+    replan: bool = False  # the first usable candidate for its picture
+    decision_changed: bool = False  # (picture, reason) differs from the last decision
+
+    @property
+    def kept_out(self) -> bool:
+        """The candidate was refused for itself (limits, unsafe, bad route, not at goal)."""
+        return self.act is Act.KEEP and self.assessment.reason in KEPT_OUT
+
+
+def decide(situation: Situation, memory: DecisionMemory,
+           config: DecisionConfig | None = None) -> tuple[Action, DecisionMemory]:
+    """The decision on one candidate: :func:`assess` with what ``memory`` says about the flown
+    mission (a new picture, new radars, settling), then :func:`held` and
+    :func:`waits_for_search`. Returns the action and the memory after it; when an upload is
+    carried out, :meth:`DecisionMemory.uploaded` gives the memory after that. Pure."""
+    cfg = config or DecisionConfig()
+    s, acc = situation, memory.accepted
+    pid = s.problem.picture_id
+    new_picture = acc is None or acc.picture_id != pid
+    radar_ids = frozenset(site.id for site in s.problem.net.sites)
+    known = memory.start_radar_ids if acc is None else acc.radar_ids
+    settling = None
+    if (not new_picture and memory.swapped_s is not None
+            and (s.now_s - memory.swapped_s) * s.time_scale < cfg.settle_s):
+        settling = acc
+    a = assess(s.current_km, s.candidate, s.problem, cfg, leg_start_km=s.leg_start_km,
+               new_picture=new_picture, new_threats=bool(radar_ids - known), settling=settling)
+    marks = dict(replan=pid != memory.picture_planned,
+                 decision_changed=(pid, a.reason) != memory.last_decision)
+    # the flown mission is unsafe and this candidate does not replace it: plan again at once
+    mem = replace(memory, picture_planned=pid, last_decision=(pid, a.reason),
+                  unsafe_unanswered=unsafe_unanswered(a, cfg))
+    if not a.upload:
+        return Action(Act.KEEP, a, **marks), mem
+    if held(a, acc, pid, cfg):
+        return Action(Act.HOLD, a, **marks), mem
+    if waits_for_search(a, s.candidate, cfg) and memory.waited_picture != pid:
+        # once per picture; plan again at once: the search goes on
+        return Action(Act.WAIT, a, **marks), replace(mem, waited_picture=pid,
+                                                     unsafe_unanswered=True)
+    # until the upload is on the vehicle (the swap window may be closed, the upload may fail)
+    # an unsafe flown mission is still unanswered
+    mem = replace(mem, unsafe_unanswered=a.current_peak_p_net > cfg.unsafe_p_net)
+    route = np.asarray(s.candidate.waypoints_km, dtype=float) if a.route_km is None \
+        else a.route_km
+    return Action(Act.UPLOAD, a, route_km=route,
+                  accepted=Accepted(pid, float(a.uploaded_peak_p_net), float(a.uploaded_cost),
+                                    radar_ids), **marks), mem

@@ -10,10 +10,12 @@ Three threads, none waiting for another:
   child process by default (:mod:`.planner_process`, ``planner.isolation``); its results are
   stamped and judged before use. A planner process that dies or hangs is replaced.
 
+Start-up is the exchange of :mod:`.handshake` (vehicle, home, parameters, mission, goal).
 Each cycle: snapshot the vehicle state and the threat picture; collect the worker's last
-result (dropped if stale, approximate or failed); if it is usable and :mod:`.decision` says
-so, swap the mission (:mod:`.mission_swap`); then submit the next request, from the vehicle's
-state predicted to when a swap would take effect. Errors are states: counted, logged, told to
+result (dropped if stale, approximate or failed); hand a usable one to
+:func:`.decision.decide`, which returns the action (upload, keep, hold, wait) and the
+decision's memory, one value; carry out an upload (:mod:`.mission_swap`); then submit the
+next request, from the vehicle's state predicted to when a swap would take effect. Errors are states: counted, logged, told to
 the ground station by rate-limited STATUSTEXT (:mod:`.status`), never a crash of the loop.
 Signal handlers only set a flag; shutdown is bounded.
 """
@@ -25,31 +27,20 @@ import logging
 import math
 import threading
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..config import BANK_LIMIT_PARAMS, DaemonConfig, GoalConfig
+from ..config import DaemonConfig
 from ..link.errors import LinkError, LinkTimeout
 from ..link.mav import Connection
-from ..link.messages import (
-    CommandLong,
-    HomePosition,
-    MavCmd,
-    MavSeverity,
-    MavType,
-    Message,
-    ParamRequestRead,
-    ParamSet,
-    ParamValue,
-    ThreatReport,
-    set_message_interval,
-)
-from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts
+from ..link.messages import MavSeverity, MavType, Message, ThreatReport
+from ..link.mission_protocol import MissionClient, MissionTimeouts
 from ..physics import kernel
 from ..planning.result import PlannerStatus
-from .decision import Accepted, Reason, assess, held, unsafe_unanswered, waits_for_search
+from .decision import Act, DecisionMemory, Situation, decide
+from .handshake import Handshake, StartupError
 from .mission_swap import (
     SwapError,
     VehicleMission,
@@ -57,7 +48,6 @@ from .mission_swap import (
     build_mission,
     entry_corner,
     first_ahead,
-    mission_from_items,
     start_worth_keeping,
     swap_mission,
 )
@@ -70,29 +60,13 @@ from .vehicle import VehicleView
 
 log = logging.getLogger(__name__)
 
-#: the bank-limit parameters of each autopilot family, newest first (units: BANK_LIMIT_PARAMS)
-BANK_PARAMS = {"ardupilot": ("ROLL_LIMIT_DEG", "LIM_ROLL_CD"), "px4": ("FW_R_LIM",)}
-#: the cruise-speed parameters of each family, newest first: (name, factor to m/s). ArduPilot
-#: Plane 4.5 AIRSPEED_CRUISE (m/s), older Plane TRIM_ARSPD_CM (cm/s); PX4 FW_AIRSPD_TRIM (m/s)
-SPEED_PARAMS = {"ardupilot": (("AIRSPEED_CRUISE", 1.0), ("TRIM_ARSPD_CM", 0.01)),
-                "px4": (("FW_AIRSPD_TRIM", 1.0),)}
-CRUISE_SPEED_RANGE_M_S = (3.0, 5000.0 / 3.6)
-"""A cruise speed read outside this range (m/s) is not planned with (the config's is)."""
-BANK_RANGE_DEG = (5.0, 85.0)
-"""A bank limit read outside this range (deg) is not planned with (the config's is)."""
-
+__all__ = ["Counters", "Daemon", "DaemonOptions", "StartupError"]
 
 EARLY_CYCLE_S = 0.25
 """A changed threat picture, an unfinished plan or a flown mission judged unsafe with no
 better route found yet starts a cycle at once, but not sooner than this after the last."""
 UPLOAD_ALLOWANCE_S = 0.3
 """Daemon seconds allowed for uploading a mission, setting its current item and confirming."""
-STREAM_HZ = 5.0
-"""Rate (vehicle time) asked for GLOBAL_POSITION_INT and ATTITUDE."""
-
-
-class StartupError(Exception):
-    """The daemon could not start (no vehicle, no origin...): the message says why."""
 
 
 @dataclass
@@ -156,23 +130,21 @@ class Daemon:
         self.configured_limits = config.limits  # what the planner is given: see startup
         self._hb_thread: threading.Thread | None = None
         self._last_cycle_s = -math.inf
-        self._picture_planned = -1  # picture id of the last complete route found
-        self._last_decision: tuple | None = None  # (picture id, Reason) of the last decision
         self._was_alive = False
         self.goal_reached = False
         self._picture_changed = False  # a report changed the picture since the last cycle
-        self._unsafe_unanswered = False  # the flown mission is unsafe, no better route yet
-        self._swapped_s: float | None = None  # daemon time of the last accepted swap
         # where an unfinished (best-so-far) plan started: planning resumes from the same
         # state next cycle while the vehicle has not reached it, so a route too long for one
         # budget completes over a few cycles: (start_km, course_rad, picture_id)
         self._anchor: tuple[np.ndarray, float, int] | None = None
-        # the picture the flown mission was chosen for, and its peak P_Net and cost then
-        self._accepted: Accepted | None = None
-        # the radars known at the start (the threats file): the mission found on the vehicle
-        # is taken to be chosen with them, so only later ones count as new (decision rule 4)
-        self._start_radar_ids: frozenset[str] = frozenset()
-        self._waited_picture: int | None = None  # picture of the last interim answer waited
+        # what the decision remembers between candidates (decision.decide); its start radars
+        # are those known at the start (the threats file): the mission found on the vehicle is
+        # taken to be chosen with them, so only later ones count as new (decision rule 4)
+        self.memory = DecisionMemory()
+        self.handshake = Handshake(self.options, self.vehicle, clock=lambda: self.clock(),
+                                   send=self._send, say=self._say, event=self._event,
+                                   wait_messages=self._wait_messages,
+                                   mission_client=self._mission_client)
         self._restarts_told = 0  # planner process restarts already reported
         self.events: list[dict] = []  # what happened, stamped with the vehicle's clock
 
@@ -211,18 +183,22 @@ class Daemon:
         # injected planner object plans in a thread
         self.worker = make_worker(cfg, self._planner).start(wait=False)
         warm_up_kernel()  # the decision prices routes (P_Net) in this process too
-        self._wait_for_vehicle()
+        hs = self.handshake
+        hs.wait_for_vehicle()
+        self._was_alive = True
         if self.origin is None:
-            self.origin = self._home_origin()
+            self.origin = hs.home_origin()
         self.store = ThreatStore(self.origin, cfg.reports,
                                  tuple(cfg.known_threats) + tuple(self.options.threats))
-        self._start_radar_ids = frozenset(self.store.snapshot().ids)
-        self._request_streams()
-        self._check_bank_limit()
-        self._check_cruise_speed()
-        self._plan_with_airframe()
+        self.memory = DecisionMemory(start_radar_ids=frozenset(self.store.snapshot().ids))
+        hs.request_streams()
+        self.bank_limit_deg = hs.check_bank_limit(self.config)
+        self.cruise_speed_m_s = hs.check_cruise_speed(self.configured_limits,
+                                                      self.config.speed_tolerance_pct)
+        self.config = hs.plan_with_airframe(self.config, self.configured_limits,
+                                            self.cruise_speed_m_s, self.bank_limit_deg)
         self._load_vehicle_mission()
-        self._resolve_goal()
+        self.config = hs.resolve_goal(self.config, self.mission, self.origin)
         kernel.warm_up()  # this process prices routes too (the decision): compiled before cycles
         try:
             # before the first cycle: no compilation inside one
@@ -242,7 +218,7 @@ class Daemon:
             # without a better route yet starts the next cycle at once (at most every
             # EARLY_CYCLE_S), each with its own budget
             early = ((self._picture_changed or self._anchor is not None
-                      or self._unsafe_unanswered)
+                      or self.memory.unsafe_unanswered)
                      and now - self._last_cycle_s >= EARLY_CYCLE_S)
             if early or now - self._last_cycle_s >= period:
                 self._last_cycle_s = now
@@ -378,143 +354,7 @@ class Daemon:
                 return msg
         return None
 
-    # -- start-up steps -----------------------------------------------------------------------
-
-    def _wait_for_vehicle(self) -> None:
-        deadline = self.clock() + self.options.vehicle_timeout_s
-        got = self._wait_messages(deadline, lambda m: self.vehicle.last_heartbeat_s is not None
-                                  and self.vehicle.is_vehicle(m))
-        if got is None:
-            raise StartupError(f"no HEARTBEAT from the vehicle {self.vehicle.sysid}/"
-                               f"{self.vehicle.compid} within {self.options.vehicle_timeout_s} s")
-        self._was_alive = True
-        log.info("event=vehicle_found autopilot=%s flavour=%s", self.vehicle.autopilot,
-                 self.vehicle.flavour)
-
-    def _request_streams(self) -> None:
-        """Ask for position and attitude at STREAM_HZ (SET_MESSAGE_INTERVAL): enough to follow
-        the vehicle, and no more than the loop needs to decode."""
-        for msg_id in (33, 30):  # GLOBAL_POSITION_INT, ATTITUDE
-            self._send(set_message_interval(target_system=self.vehicle.sysid,
-                                            target_component=self.vehicle.compid,
-                                            message_id=msg_id, interval_s=1.0 / STREAM_HZ))
-
-    def _home_origin(self):
-        """The vehicle's home position as the local frame's origin (MAV_CMD_REQUEST_MESSAGE)."""
-        from ..scenario import Origin
-
-        for _ in range(5):
-            self._send(CommandLong(target_system=self.vehicle.sysid,
-                                   target_component=self.vehicle.compid,
-                                   command=MavCmd.REQUEST_MESSAGE, param1=242))
-            got = self._wait_messages(self.clock() + 1.0,
-                                      lambda m: isinstance(m, HomePosition))
-            if got is not None:
-                log.info("event=origin_from_home lat=%.7f lon=%.7f alt=%.1f", got.lat_deg,
-                         got.lon_deg, got.alt_m)
-                return Origin(got.lat_deg, got.lon_deg, got.alt_m)
-        raise StartupError("no origin in the configuration and no HOME_POSITION from the "
-                           "vehicle")
-
-    def _read_param(self, name: str) -> float | None:
-        for _ in range(3):
-            self._send(ParamRequestRead(target_system=self.vehicle.sysid,
-                                        target_component=self.vehicle.compid, param_id=name))
-            got = self._wait_messages(self.clock() + 1.0, lambda m: isinstance(m, ParamValue)
-                                      and m.param_id == name)
-            if got is not None:
-                return float(got.param_value)
-        return None
-
-    def _check_bank_limit(self) -> None:
-        """Read the autopilot's bank limit; report a mismatch; set it if the policy allows."""
-        ours = self.config.limits.max_roll_deg
-        family = BANK_PARAMS.get(self.vehicle.flavour, BANK_PARAMS["ardupilot"])
-        configured = self.config.bank_limit.param
-        names = (configured, *(n for n in family if n != configured))
-        for name in names:
-            scale = BANK_LIMIT_PARAMS[name][1]
-            value = self._read_param(name)
-            if value is None:
-                continue
-            self.bank_limit_deg = value * scale
-            log.info("event=bank_limit param=%s deg=%.1f planned=%.1f", name,
-                     self.bank_limit_deg, ours)
-            if abs(self.bank_limit_deg - ours) < 0.5:
-                return
-            if self.config.bank_limit.policy == "set":
-                self._send(ParamSet(target_system=self.vehicle.sysid,
-                                    target_component=self.vehicle.compid, param_id=name,
-                                    param_value=ours / scale))
-                got = self._wait_messages(self.clock() + 2.0, lambda m, n=name: isinstance(
-                    m, ParamValue) and m.param_id == n)
-                if got is not None and abs(got.param_value * scale - ours) < 0.5:
-                    self.bank_limit_deg = ours
-                    self._say(f"{name} set to {ours:g}", MavSeverity.NOTICE)
-                    return
-            if self.bank_limit_deg > ours:  # the planner keeps ours: the stealth limit
-                self._say(f"{name} {self.bank_limit_deg:g} > config {ours:g} deg",
-                          MavSeverity.WARNING)
-            else:  # the vehicle turns no tighter than its limit: planned with it
-                self._say(f"{name} {self.bank_limit_deg:g} < config {ours:g}: planning "
-                          f"{self.bank_limit_deg:g} deg", MavSeverity.WARNING)
-            return
-        self._say("bank limit parameter not readable", MavSeverity.WARNING)
-
-    def _check_cruise_speed(self) -> None:
-        """Read the autopilot's cruise speed (SPEED_PARAMS, newest name first): the vehicle
-        flies it, so the planner is given it (:meth:`_plan_with_airframe`); the configured
-        ``vehicle.speed_km_h`` is only checked against it. A difference beyond
-        ``vehicle.speed_tolerance_pct`` is reported; no usable answer leaves the config's."""
-        ours = self.configured_limits.speed_m_s
-        family = SPEED_PARAMS.get(self.vehicle.flavour, SPEED_PARAMS["ardupilot"])
-        for name, scale in family:
-            value = self._read_param(name)
-            if value is None:
-                continue
-            speed = value * scale
-            lo, hi = CRUISE_SPEED_RANGE_M_S
-            if not (math.isfinite(speed) and lo <= speed <= hi):
-                log.warning("event=cruise_speed_unusable param=%s value=%r planned_m_s=%.2f",
-                            name, value, ours)
-                self._say(f"{name} {value:g} unusable: planning {ours:.1f} m/s",
-                          MavSeverity.WARNING)
-                return
-            self.cruise_speed_m_s = speed
-            off_pct = 100.0 * abs(speed - ours) / ours
-            mismatch = off_pct > self.config.speed_tolerance_pct
-            log.log(logging.WARNING if mismatch else logging.INFO,
-                    "event=cruise_speed param=%s m_s=%.2f configured_m_s=%.2f off_pct=%.1f "
-                    "tolerance_pct=%g mismatch=%s", name, speed, ours, off_pct,
-                    self.config.speed_tolerance_pct, mismatch)
-            if mismatch:
-                self._say(f"{name} {speed:.1f} m/s != config {ours:.1f}",
-                          MavSeverity.WARNING)
-            return
-        log.warning("event=cruise_speed_unread params=%s planned_m_s=%.2f",
-                    ",".join(n for n, _ in family), ours)
-        self._say(f"cruise speed not read: planning {ours:.1f} m/s", MavSeverity.WARNING)
-
-    def _plan_with_airframe(self) -> None:
-        """The limits the planner is given: the vehicle's cruise speed (when read) and the
-        lower of the configured bank limit and the vehicle's (it turns no tighter than its
-        own limit; a higher one is not planned with, the configured one is the stealth
-        limit). The turn radius r_min follows from both."""
-        lim = self.configured_limits
-        speed = lim.speed_m_s if self.cruise_speed_m_s is None else self.cruise_speed_m_s
-        roll = lim.max_roll_deg
-        if (self.bank_limit_deg is not None
-                and BANK_RANGE_DEG[0] <= self.bank_limit_deg <= BANK_RANGE_DEG[1]):
-            roll = min(roll, self.bank_limit_deg)
-        planned = replace(lim, speed_m_s=float(speed), max_roll_deg=float(roll))
-        self.config = replace(self.config, limits=planned)
-        log.info("event=planning_limits speed_m_s=%.2f max_roll_deg=%.1f r_min_km=%.3f "
-                 "configured_speed_m_s=%.2f configured_max_roll_deg=%.1f", planned.speed_m_s,
-                 planned.max_roll_deg, planned.min_turn_radius_km, lim.speed_m_s,
-                 lim.max_roll_deg)
-        self._event("planning_limits", speed_m_s=round(planned.speed_m_s, 3),
-                    max_roll_deg=round(planned.max_roll_deg, 2),
-                    r_min_km=round(planned.min_turn_radius_km, 4))
+    # -- start-up steps (the exchange with the vehicle: handshake.py) ---------------------
 
     def _make_missions_dir(self) -> None:
         """``logs.missions_dir`` is created if missing (the configuration checked that its
@@ -538,35 +378,10 @@ class Daemon:
         return self.vehicle.flavour == "ardupilot"
 
     def _load_vehicle_mission(self) -> None:
-        try:
-            items = self._mission_client().download()
-        except MissionError as exc:
-            log.warning("event=mission_download_failed error=%r", str(exc))
-            self._say("mission download failed", MavSeverity.WARNING)
-            return
-        self.mission = mission_from_items(items, self.origin, self._home_first)
-        log.info("event=mission_found items=%d waypoints=%d", len(items),
-                 len(self.mission.waypoints_km))
-
-    def _resolve_goal(self) -> None:
-        from ..geo import geodetic_to_enu_km
-
-        if self.options.goal_lla is not None:
-            x, y, z = geodetic_to_enu_km(*self.options.goal_lla, self.origin)
-            goal = GoalConfig(x, y, z)
-        elif self.config.goal is not None:
-            return
-        elif self.mission is not None and self.mission.goal_km is not None:
-            x, y, z = (float(v) for v in self.mission.goal_km)
-            goal = GoalConfig(x, y, z)
-        else:
-            self._say("no goal: waiting", MavSeverity.WARNING)
-            return
-        if not self.config.region.contains(np.array(goal.xyz_km))[0]:
-            raise StartupError(f"goal {np.round(goal.xyz_km, 3).tolist()} km is outside the "
-                               f"region {self.config.region.describe()}")
-        self.config = replace(self.config, goal=goal)
-        log.info("event=goal x_km=%.3f y_km=%.3f z_km=%.3f", *goal.xyz_km)
+        """Download the vehicle's mission; a failed download leaves the one known."""
+        mission = self.handshake.load_mission(self.origin)
+        if mission is not None:
+            self.mission = mission
 
     # -- the cycle ----------------------------------------------------------------------------
 
@@ -728,6 +543,7 @@ class Daemon:
         self._consider(outcome, now)
 
     def _consider(self, outcome, now: float) -> None:
+        """Hand a usable result to :func:`.decision.decide`, then carry out its action."""
         result = outcome.result
         problem = outcome.request.problem
         current = (None if self.mission is None or self.mission_dirty
@@ -736,18 +552,10 @@ class Daemon:
             log.debug("event=candidate_route current=%s candidate=%s",
                       _km(current) if current is not None else "-", _km(result.waypoints_km))
         leg_start = None if current is None else self._leg_start()
-        new_picture = self._accepted is None or self._accepted.picture_id != problem.picture_id
-        radar_ids = frozenset(site.id for site in problem.net.sites)
-        known = (self._start_radar_ids if self._accepted is None
-                 else self._accepted.radar_ids)
-        settling = None
-        if (not new_picture and self._swapped_s is not None
-                and (now - self._swapped_s) * self.vehicle.time_scale
-                < self.config.decision.settle_s):
-            settling = self._accepted
-        a = assess(current, result, problem, self.config.decision, leg_start_km=leg_start,
-                   new_picture=new_picture, new_threats=bool(radar_ids - known),
-                   settling=settling)
+        action, self.memory = decide(
+            Situation(result, problem, current, leg_start, now, self.vehicle.time_scale),
+            self.memory, self.config.decision)
+        a = action.assessment
         log.info("event=candidate upload=%s reason=%s current_peak=%.3f candidate_peak=%.3f "
                  "start_km=%s course_deg=%.1f seq=%s current_next=%s candidate_next=%s",
                  a.upload, a.reason.value, a.current_peak_p_net, a.candidate_peak_p_net,
@@ -756,49 +564,33 @@ class Daemon:
                  _km(result.waypoints_km[1:3]))
         figures = dict(decision=a.reason.value, current_peak=_finite(a.current_peak_p_net),
                        candidate_peak=_finite(a.candidate_peak_p_net))
-        if problem.picture_id != self._picture_planned:
-            self._picture_planned = problem.picture_id
+        if action.replan:
             self.counters.replans += 1
             self._event("replan", picture_id=problem.picture_id,
                         planning_ms=round(outcome.elapsed_s * 1000.0, 2), **figures)
         # each change of the decision's reason, so a record shows how a picture was answered
         # in the end (an upload the first decision wanted may be postponed, and the flown
         # mission found safe again a cycle later)
-        if (problem.picture_id, a.reason) != self._last_decision:
-            self._last_decision = (problem.picture_id, a.reason)
+        if action.decision_changed:
             self._event("decision", picture_id=problem.picture_id, **figures)
-        # the flown mission is unsafe and this candidate did not replace it: plan again at
-        # once rather than a cycle later (at x1 a cycle is 140 m of flight towards the threat)
-        self._unsafe_unanswered = unsafe_unanswered(a, self.config.decision)
-        if not a.upload:
-            if a.reason in (Reason.LIMITS, Reason.CANDIDATE_UNSAFE, Reason.BAD_ROUTE,
-                            Reason.NOT_AT_GOAL):
+        if action.act is Act.KEEP:
+            if action.kept_out:
                 self.counters.candidates_rejected += 1
                 log.info("event=candidate_kept_out reason=%s detail=%r", a.reason.value,
                          a.detail)
             return
-        if held(a, self._accepted, problem.picture_id, self.config.decision):
+        if action.act is Act.HOLD:
             self.counters.uploads_held += 1
             return
-        if (waits_for_search(a, result, self.config.decision)
-                and self._waited_picture != problem.picture_id):
-            self._waited_picture = problem.picture_id
+        if action.act is Act.WAIT:
             self.counters.uploads_waited += 1
-            self._unsafe_unanswered = True  # plan again at once: the search goes on
             self._event("waited", picture_id=problem.picture_id, **figures)
             return
-        # a swap not made now (window closed, or the upload failed) leaves an unsafe flown
-        # mission unanswered: try again at once
-        self._unsafe_unanswered = a.current_peak_p_net > self.config.decision.unsafe_p_net
         if not self._swap_window_open():
             self.counters.uploads_postponed += 1
             return
-        route = result.waypoints_km if a.route_km is None else a.route_km
-        if self._swap(route, a.reason.value):
-            self._unsafe_unanswered = False
-            self._accepted = Accepted(problem.picture_id, float(a.uploaded_peak_p_net),
-                                      float(a.uploaded_cost), radar_ids)
-            self._swapped_s = self.clock()
+        if self._swap(action.route_km, a.reason.value):
+            self.memory = self.memory.uploaded(action, self.clock())
 
     def _swap_window_open(self) -> bool:
         """The vehicle is well short of its current target (ArduPilot writes in place)."""
