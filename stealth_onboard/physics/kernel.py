@@ -198,24 +198,34 @@ def _block_out(tail, k0b, lo, nb, out):
 
 @_njit
 def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_table, kind,
-                  rc, scans, out, out_pd):
+                  rc, scans, out, out_pd, out_tail):
     """P_Net (eq. 12) into ``out`` (P,) or, when ``out_pd`` has P rows, P_D (eq. 8) into it
-    (P, M) and no fusion. Per block of _B points and per radar, each stage is a loop over
-    the block's points without branches (the small integer c1 and scan counts each get
-    their own loop: a branch inside one, or a helper called here, halved the speed)."""
+    (P, M) and no fusion; when ``out_tail`` has P columns also every "at least k" probability
+    into it (K + 1, P), no K0 (``act`` must then have one row). Per block of _B points and
+    per radar, each stage is a loop over the block's points without branches (the small
+    integer c1 and scan counts each get their own loop: a branch inside one, or a helper
+    called here, halved the speed)."""
     n, m = pts_m.shape[0], rx.shape[0]
     want_pd = out_pd.shape[0] == n and n > 0
+    want_tail = out_tail.shape[1] == n and n > 0
     per_point = act.shape[0] > 1  # else its one row holds for every point
     xb, yb, zb, cb, sb, sideb = (np.empty(_B), np.empty(_B), np.empty(_B), np.empty(_B),
                                  np.empty(_B), np.empty(_B))
     p, q, w = np.empty(_B), np.empty(_B), np.empty(_B)
-    tail = np.empty((m + 1, _B))
+    tail = np.empty((max(m, out_tail.shape[0] - 1) + 1, _B))
     k0b = np.empty(_B, dtype=np.int64)
     cz = rc[2] if kind == RCS_ELLIPSOID else 0.0
     kmax = kmin = 0
     for lo in range(0, n, _B):
         nb = min(_B, n - lo)
-        if not want_pd:  # K0 of each point (0: P_Net = 0); the block's largest and smallest
+        if want_tail:  # every row of the tails, none skipped
+            kmax, kmin = out_tail.shape[0] - 1, 0
+            for b in range(nb):
+                tail[0, b] = 1.0
+            for k in range(1, kmax + 1):
+                for b in range(nb):
+                    tail[k, b] = 0.0
+        elif not want_pd:  # K0 of each point (0: P_Net = 0); the block's largest and smallest
             kmax, kmin = 0, m + 1
             for b in range(nb):
                 count = m
@@ -331,7 +341,8 @@ def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_
             if want_pd:
                 for b in range(nb):
                     out_pd[lo + b, j] = p[b]
-                continue
+                if not want_tail:
+                    continue
             if per_point:  # an inactive radar neither detects nor counts
                 for b in range(nb):
                     on = act[lo + b, j]
@@ -343,7 +354,11 @@ def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_
             for k in range(min(j + 1, kmax), k_low - 1, -1):
                 for b in range(nb):
                     tail[k, b] = q[b] * tail[k, b] + p[b] * tail[k - 1, b]
-        if not want_pd:
+        if want_tail:
+            for k in range(kmax + 1):
+                for b in range(nb):
+                    out_tail[k, lo + b] = tail[k, b]
+        elif not want_pd:
             for b in range(nb):
                 k0 = k0b[b]
                 out[lo + b] = min(max(tail[k0, b], 0.0), 1.0) if k0 > 0 else 0.0
@@ -373,6 +388,28 @@ def _fuse_kernel(p_d, act, k0_table, out):
                 for b in range(nb):
                     tail[k, b] = q[b] * tail[k, b] + p[b] * tail[k - 1, b]
         _block_out(tail, k0b, lo, nb, out)
+
+
+_TAIL_CHUNK = 256  # points per pass of :func:`_tails_add_kernel`: its rows stay in cache
+
+
+@_njit
+def _tails_add_kernel(tail, p_cols, k_top):
+    """Fold radars into the "at least k" probabilities of every point: ``tail`` (K + 1, P),
+    row k = P(S >= k) (row 0 = 1); ``p_cols`` (P, J) Fortran order, a P_D column per radar;
+    rows 1..k_top updated, T[k] <- (1 - p) T[k] + p T[k - 1]."""
+    n, n_cols = p_cols.shape[0], p_cols.shape[1]
+    pb, qb = np.empty(_TAIL_CHUNK), np.empty(_TAIL_CHUNK)
+    for lo in range(0, n, _TAIL_CHUNK):
+        nc = min(_TAIL_CHUNK, n - lo)
+        for j in range(n_cols):
+            for i in range(nc):
+                p = min(max(p_cols[lo + i, j], 0.0), 1.0)
+                pb[i] = p
+                qb[i] = 1.0 - p
+            for k in range(k_top, 0, -1):
+                for i in range(nc):
+                    tail[k, lo + i] = qb[i] * tail[k, lo + i] + pb[i] * tail[k - 1, lo + i]
 
 
 # --------------------------------------------------------------------------- array wrappers
@@ -458,12 +495,13 @@ _NO_PD = np.empty((0, 0))
 _ALL_ON = np.ones((1, 1), dtype=np.bool_)  # the mask of a compacted net: its one row, all on
 
 
-def _call(sites: Sites, rcs: Rcs, scans: int, pts_m, course, roll, act, k0s, out, out_pd):
+def _call(sites: Sites, rcs: Rcs, scans: int, pts_m, course, roll, act, k0s, out, out_pd,
+          out_tail=_NO_PD):
     if scans < 1:
         raise ValueError(f"scans must be >= 1, got {scans}")
     _chain_kernel(pts_m, course, roll, sites.rx, sites.ry, sites.rz, sites.c1, sites.n1,
                   sites.log_c2, sites.c2k(rcs.scale), act, k0s, rcs.kind, rcs.rc, int(scans),
-                  out, out_pd)
+                  out, out_pd, out_tail)
 
 
 def p_net(sites: Sites, rcs: Rcs, scans: int, k0s, points_km, course_rad, roll_rad,
@@ -488,14 +526,37 @@ def p_net(sites: Sites, rcs: Rcs, scans: int, k0s, points_km, course_rad, roll_r
 
 
 def p_d_matrix(sites: Sites, rcs: Rcs, scans: int, points_km, course_rad,
-               roll_rad) -> np.ndarray:
-    """P_D of eq. 8, (P, M): each of the ``sites`` at each point (arguments as :func:`p_net`)."""
+               roll_rad, out=None) -> np.ndarray:
+    """P_D of eq. 8, (P, M): each of the ``sites`` at each point (arguments as :func:`p_net`);
+    into ``out`` if given (a (P, M) C- or Fortran-contiguous array)."""
     pts_m, course, roll = _points(points_km, course_rad, roll_rad)
-    out = np.empty((pts_m.shape[0], len(sites)))
+    if out is None:
+        out = np.empty((pts_m.shape[0], len(sites)))
+    elif out.shape != (pts_m.shape[0], len(sites)) or not (
+            out.flags.c_contiguous or out.flags.f_contiguous):
+        raise ValueError(f"out must be a contiguous ({pts_m.shape[0]}, {len(sites)}) array")
     if out.size:
         _call(sites, rcs, scans, pts_m, course, roll, _ALL_ON,
               np.zeros(len(sites) + 1, dtype=np.int64), np.empty(0), out)
     return out
+
+
+def p_d_and_tails(sites: Sites, rcs: Rcs, scans: int, points_km, course_rad, roll_rad,
+                  out_pd, out_tail) -> None:
+    """P_D of each of the ``sites`` into ``out_pd`` (P, M, C or Fortran order) and, in the
+    same pass, into ``out_tail`` (K + 1, P) every "at least k" probability over them (as
+    :func:`tails_add` from :func:`new_tails` would give): a sample set's first picture in
+    planning/pd_cache.py at about the cost of :func:`p_net`."""
+    pts_m, course, roll = _points(points_km, course_rad, roll_rad)
+    n = pts_m.shape[0]
+    if out_pd.shape != (n, len(sites)) or out_tail.shape[1] != n:
+        raise ValueError("out_pd must be (P, M) and out_tail (K + 1, P)")
+    if n and len(sites):
+        _call(sites, rcs, scans, pts_m, course, roll, _ALL_ON,
+              np.zeros(len(sites) + 1, dtype=np.int64), np.empty(0), out_pd, out_tail)
+    else:
+        out_tail[:] = 0.0
+        out_tail[0] = 1.0
 
 
 def fuse(p_d, active, k0s) -> np.ndarray:
@@ -514,6 +575,24 @@ def fuse(p_d, active, k0s) -> np.ndarray:
     return out
 
 
+def tails_add(tail, p_cols) -> None:
+    """Fold P_D columns ``p_cols`` (P, J) into ``tail`` (K + 1, P) in place: row k is the
+    probability that at least k of the radars folded so far detect (eq. 12 for K0 = k), row
+    0 is 1. O(J K) per point: a pop-up added to kept tails costs one radar, not the net."""
+    p_cols = np.asarray(p_cols, dtype=np.float64)
+    if not (p_cols.flags.f_contiguous and p_cols.flags.writeable):
+        p_cols = np.require(p_cols, requirements=("F", "W"))
+    if tail.shape[0] > 1 and p_cols.size:
+        _tails_add_kernel(tail, p_cols, tail.shape[0] - 1)
+
+
+def new_tails(k_max: int, n: int) -> np.ndarray:
+    """Tails of no radar for ``n`` points, rows 0..k_max: P(S >= 0) = 1, P(S >= k) = 0."""
+    tail = np.zeros((k_max + 1, n))
+    tail[0] = 1.0
+    return tail
+
+
 def warm_up() -> float:
     """Compile, or load from numba's cache, every specialisation the planners use, on tiny
     inputs; the seconds it took. Once done in this process (or without numba): 0.0 at once."""
@@ -530,6 +609,13 @@ def warm_up() -> float:
         p_net(sites, rcs, 3, k0s, pts, 0.1, 0.2)
         p_net(sites, rcs, 3, k0s, pts, 0.1, 0.2, np.array([[True, False], [True, True]]))
         p_d_matrix(sites, rcs, 3, pts, 0.1, 0.2)
+        p_d_matrix(sites, rcs, 3, pts, 0.1, 0.2, out=np.empty((2, 2), order="F"))
+    for order in "CF":
+        p_d_and_tails(sites, ellipsoid(0.3, 0.2, 1.0), 3, pts, 0.1, 0.2,
+                      np.empty((2, 2), order=order), new_tails(3, 2))
+    t = new_tails(2, 3)
+    tails_add(t, np.full((3, 2), 0.5, order="F"))
+    tails_add(t, np.full((3, 1), 0.5))  # one column: C and F at once, typed C
     for order in "CF":
         fuse(np.full((3, 2), 0.5, order=order), None, k0s)
         fuse(np.full((3, 2), 0.5, order=order), np.array([[True, False]] * 3), k0s)

@@ -45,6 +45,7 @@ def test_pop_up_moved_and_withdrawn_radars_equal_a_fresh_evaluation():
     p1 = cache.p_net("s", net, popped, pts, course, roll)
     _rel(p1, net.p_net(pts, course, roll, popped))
     assert cache.stats.columns_computed == 11 and cache.stats.columns_reused == 10
+    assert cache.stats.tails_rebuilt == 0  # the pop-up was folded into the kept tails
     two = popped.copy()
     two[np.flatnonzero(sc.popup_mask)[1]] = True
     _rel(cache.p_net("s", net, two, pts, course, roll), net.p_net(pts, course, roll, two))
@@ -58,6 +59,7 @@ def test_pop_up_moved_and_withdrawn_radars_equal_a_fresh_evaluation():
     p2 = cache.p_net("s", moved, withdrawn, pts, course, roll)
     _rel(p2, moved.p_net(pts, course, roll, withdrawn))
     assert cache.stats.columns_computed == 13  # only the moved radar's column
+    assert cache.stats.tails_rebuilt == 1  # the tails held the withdrawn and the moved one
     assert not np.allclose(p2, net.p_net(pts, course, roll, withdrawn))  # it did move
     # changed constants are a new column too
     sites[0] = dataclasses.replace(sites[0], c2=sites[0].c2 * 4.0)
@@ -73,7 +75,9 @@ def test_memory_bound_and_sample_sets():
     sc = load_scenario(MISSIONS / "scenario3.yaml")
     net, on = sc.net, np.ones(len(sc.net), bool)
     pts, course, roll = _samples(1000)
-    cache = PdCache(max_mib=13 * 1000 * 8 * 2.5 / 2**20)  # room for two full sample sets
+    one = PdCache()
+    one.p_net("one", net, on, pts, course, roll)
+    cache = PdCache(max_mib=2.5 * one.nbytes / 2**20)  # room for two sample sets
     for k in range(4):
         _rel(cache.p_net(k, net, on, pts + k, course, roll), net.p_net(pts + k, course, roll))
         assert cache.nbytes <= cache.max_bytes
