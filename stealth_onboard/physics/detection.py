@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kernel
+from . import kernel, work
 from .fusion import FusionRule, rank_k_probability
 from .kinematics import aspect_angle, slant_range
 from .radar import accumulated_detection, instantaneous_detection
@@ -109,6 +109,7 @@ class NettedRadar:
         n = np.asarray(points_km).reshape(-1, 3).shape[0]
         if not self.sites or n == 0:
             return np.zeros(n)
+        work.add(n * len(self.sites))  # the work a WorkBudget counts
         if kernel.backend(backend) == "numba":
             return self._p_net_compiled(points_km, course_rad, roll_rad, active)
         act = self._active(n, active)

@@ -26,10 +26,10 @@ vertical neighbours: 24 arcs per interior node.
 from __future__ import annotations
 
 import heapq
-import time
 
 import numpy as np
 
+from ..clock import wall_s
 from .base import invalid_result, make_result
 from .cost import CostModel
 from .problem import PlanningProblem
@@ -367,7 +367,7 @@ class DStar:
 
     def _run(self, problem: PlanningProblem, termination: Termination, fresh: bool
              ) -> PlanResult:
-        t0 = time.perf_counter()
+        t0 = wall_s()
         bad = problem.validate()
         if bad is not None:
             return invalid_result(problem, self.name, bad)
@@ -387,14 +387,14 @@ class DStar:
                     self.install_costs(new_cost)
                 self._picture_key = key
                 self._problem = problem
-        stats["pricing_s"] = time.perf_counter() - t0
+        stats["pricing_s"] = wall_s() - t0
         start = self.grid.nearest(problem.start_km)
         expansions = self.settle(start, termination) if priced else 0
         self.total_expansions += expansions
         stats["expansions"] = expansions
         stats["total_expansions"] = self.total_expansions
         stats["open_size"] = sum(1 for _, s in self.open if self.t[s] == OPEN)
-        stats["elapsed_s"] = time.perf_counter() - t0
+        stats["elapsed_s"] = wall_s() - t0
         if not priced or self._cost is None:
             stats["stopped"] = termination.reason
             msg = "stopped while pricing the new threat picture"

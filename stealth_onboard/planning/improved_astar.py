@@ -28,11 +28,11 @@ an APPROXIMATE (budget-limited) trial resumes where it stopped. See docs/planner
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..clock import wall_s
 from ..physics.kinematics import wrap_pi
 from ..physics.turns import start_arc, turn_fits
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
@@ -334,7 +334,7 @@ class ImprovedAStar:
         anything else forgets). Same picture and start as an unfinished (APPROXIMATE) trial:
         that trial continues."""
         termination = Never() if termination is None else termination
-        t0 = time.perf_counter()
+        t0 = wall_s()
         bad = problem.validate()
         if bad is not None:
             return invalid_result(problem, self.name, bad)
@@ -386,9 +386,9 @@ class ImprovedAStar:
                         else float(self.peak_weight))
         self._problem = problem
         self._size_steps(problem)
-        t = time.perf_counter()
+        t = wall_s()
         self._h_grid = self._grid(problem) if self.initial_h != "admissible" else None
-        self._h_init_s = time.perf_counter() - t  # 0 when the cached field was reused
+        self._h_init_s = wall_s() - t  # 0 when the cached field was reused
 
     def _size_steps(self, problem) -> None:
         """Step, turns and goal closure for ``problem`` where they are "auto": from its r_min
@@ -586,7 +586,7 @@ class ImprovedAStar:
 
     def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
         s = dict(stats, expansions=expansions, edges_evaluated=edges,
-                 elapsed_s=time.perf_counter() - t0, variant=self.variant,
+                 elapsed_s=wall_s() - t0, variant=self.variant,
                  h_init_s=getattr(self, "_h_init_s", 0.0),
                  learned_states=int(np.isfinite(self.table.values).sum()))
         return make_result(problem, self.name, status, wp, s, message)

@@ -30,10 +30,10 @@ from __future__ import annotations
 
 import heapq
 import math
-import time
 
 import numpy as np
 
+from ..clock import wall_s
 from ..physics.limits import check_route
 from ..physics.turns import is_straight_on, lead_km, start_arc, turn_fits
 from .base import invalid_result, make_result
@@ -147,7 +147,7 @@ class ReferencePlanner:
     def plan(self, problem: PlanningProblem, termination: Termination | None = None
              ) -> PlanResult:
         termination = Never() if termination is None else termination
-        t_start = time.perf_counter()
+        t_start = wall_s()
         bad = problem.validate()
         if bad is not None:
             return invalid_result(problem, self.name, bad)
@@ -284,7 +284,7 @@ class ReferencePlanner:
         stats = {"expansions": expanded, "nodes": len(pos), "step_km": step, "cell_km": cell,
                  "heading_step_deg": math.degrees(self.heading_step),
                  "levels_km": [float(z) for z in levels], "lattice_peak": float(lattice_peak),
-                 "elapsed_s": time.perf_counter() - t_start}
+                 "elapsed_s": wall_s() - t_start}
         message = termination.reason if status is PlannerStatus.APPROXIMATE else ""
         if len(wp) >= 2:
             stats["flown_peak"] = route_peak_p_net(problem, wp)

@@ -37,18 +37,18 @@ remaining time. Choices and measurements: docs/planners.md (Route refinement).
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 
 import numpy as np
 
+from ..clock import wall_s
 from ..physics.limits import check_route
 from ..physics.trajectory import feet_on_segments
 from .base import Planner, make_result
 from .cost import CostModel, route_cost, route_peak_p_net, start_arc
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
-from .termination import AnyOf, Deadline, Never, Termination
+from .termination import AnyOf, Deadline, Never, Termination, share
 
 __all__ = ["RefineParams", "RefineStats", "RefinedPlanner", "reanchor", "refine_route",
            "remaining_s", "route_figures"]
@@ -294,14 +294,14 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
     kept. Routes of fewer than 3 points come back unchanged. ``figures``: the input's
     :func:`route_figures` when the caller has them already.
     """
-    t0 = time.perf_counter()
+    t0 = wall_s()
     p = params or RefineParams()
     term = Never() if termination is None else termination
     wp0 = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     cost0, peak0 = route_figures(problem, wp0) if figures is None else figures
     if len(wp0) < 3:
         return wp0, RefineStats(0, 0, 0, peak0, peak0, cost0, cost0,
-                                time.perf_counter() - t0, True, False)
+                                wall_s() - t0, True, False)
     route = _Route(problem, wp0, p)
     step = p.step_km
     sweeps = moves = dropped = 0
@@ -340,7 +340,7 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
         better = False
         wp, cost1, peak1 = wp0, cost0, peak0
     return wp, RefineStats(sweeps, moves, dropped, peak0, peak1, cost0, cost1,
-                           time.perf_counter() - t0, not better, stopped)
+                           wall_s() - t0, not better, stopped)
 
 
 def reanchor(route_km, start_km, max_offset_km: float = 0.5) -> np.ndarray | None:
@@ -475,15 +475,15 @@ class RefinedPlanner:
 
     def _run(self, call, problem, termination) -> PlanResult:
         term = Never() if termination is None else termination
-        left = remaining_s(term)
-        inner_term = term if math.isinf(left) else term | Deadline(self.plan_share * left)
+        part = share(term, self.plan_share)  # of the time or the work left
+        inner_term = term if part is None else term | part
         search = problem
         if self._resumable(problem):
             search, call = self._search, self.inner.replan
             self._resumed += 1
-        t0 = time.perf_counter()
+        t0 = wall_s()
         result = call(search, inner_term)
-        search_s = time.perf_counter() - t0
+        search_s = wall_s() - t0
         if result.status is PlannerStatus.APPROXIMATE:
             if search is not self._search:
                 self._search, self._resumed = search, 0

@@ -30,12 +30,12 @@ was at the trigger, as in the paper (a real vehicle would have moved on by the p
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..clock import wall_s
 from ..physics.kinematics import wrap_pi
 from ..physics.limits import Violation, check_route, check_track
 from ..physics.trajectory import Track, sample_route
@@ -112,9 +112,9 @@ class FlightOutcome:
 
 
 def _timed(call, problem: PlanningProblem, termination: Termination):
-    t0 = time.perf_counter()
+    t0 = wall_s()
     res = call(problem, termination)
-    return res, time.perf_counter() - t0
+    return res, wall_s() - t0
 
 
 def _route_of(result: PlanResult, start_km) -> tuple[np.ndarray, str]:

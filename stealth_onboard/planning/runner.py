@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
+from ..clock import wall_s
 from ..evaluate import Evaluation, evaluate_route
 from ..scenario import Scenario
 from .base import Planner
@@ -63,9 +63,9 @@ def plan_scenario(scenario: Scenario, algorithm: str, *, all_threats: bool = Fal
     problem = PlanningProblem.from_scenario(scenario, all_threats=all_threats)
     if planner is None:
         planner = make_planner(algorithm, **planner_options)
-    t0 = time.perf_counter()
+    t0 = wall_s()
     result = planner.plan(problem, Never() if termination is None else termination)
-    runtime = time.perf_counter() - t0
+    runtime = wall_s() - t0
     evaluation = evaluate_route(scenario, result.waypoints_km, all_threats=all_threats,
                                 spacing_km=spacing_km,
                                 start_course_rad=problem.start_course_rad)

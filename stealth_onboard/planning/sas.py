@@ -32,10 +32,10 @@ from __future__ import annotations
 
 import heapq
 import math
-import time
 
 import numpy as np
 
+from ..clock import wall_s
 from ..physics.turns import max_turn_rad, start_arc, turn_fits
 from .base import invalid_result, make_result
 from .cost import CostModel
@@ -137,7 +137,7 @@ class SparseAStar:
     def plan(self, problem: PlanningProblem, termination: Termination | None = None
              ) -> PlanResult:
         termination = Never() if termination is None else termination
-        t0 = time.perf_counter()
+        t0 = wall_s()
         bad = problem.validate()
         if bad is not None:
             return invalid_result(problem, self.name, bad)
@@ -354,7 +354,7 @@ class SparseAStar:
         stats = {"expansions": expansions, "generated": len(px), "closed": len(closed),
                  "open": len(open_heap), "edges_evaluated": model.evaluated,
                  "pricing_batches": batches,
-                 "elapsed_s": time.perf_counter() - t0, "stopped": stopped}
+                 "elapsed_s": wall_s() - t0, "stopped": stopped}
 
         def route_to(n):
             ids = []

@@ -1,13 +1,21 @@
-"""When a planner must stop: a deadline, an expansion cap, a cancellation, or any combination.
+"""When a planner must stop: a deadline, a work budget, an expansion cap, a cancellation, or
+any combination.
 
 Planners loop ``while not termination:`` and call :meth:`Termination.count` once per
-expansion. The deadline uses the monotonic clock (``time.monotonic``), never wall time.
+expansion. The deadline reads an injected clock (``stealth_onboard.clock``; default the
+monotonic one), never wall time. A :class:`WorkBudget` counts the P_Net work the planning
+thread has done (``physics.work``: point-radar pairs priced), so where it stops a search does
+not depend on the machine's speed or load; ``stealth-onboard calibrate`` says how many units a
+millisecond is on a given machine. :func:`share` gives a part of what is left of either.
 """
 
 from __future__ import annotations
 
+import math
 import threading
-import time
+
+from ..clock import MONOTONIC, Clock
+from ..physics import work
 
 
 class Termination:
@@ -39,22 +47,50 @@ class Never(Termination):
 
 
 class Deadline(Termination):
-    """Stop ``seconds`` after creation (or after ``start``), on the monotonic clock."""
+    """Stop ``seconds`` after creation (or after ``start``), on ``clock`` (default: the
+    monotonic clock)."""
 
-    def __init__(self, seconds: float, start: float | None = None):
+    def __init__(self, seconds: float, start: float | None = None, clock: Clock = MONOTONIC):
         super().__init__()
         self.seconds = seconds
-        self.deadline = (time.monotonic() if start is None else start) + seconds
+        self.clock = clock
+        self.deadline = (clock.now() if start is None else start) + seconds
 
     def should_stop(self) -> bool:
-        return time.monotonic() >= self.deadline
+        return self.clock.now() >= self.deadline
 
     def remaining(self) -> float:
-        return self.deadline - time.monotonic()
+        return self.deadline - self.clock.now()
 
     @property
     def reason(self) -> str:
         return f"deadline of {self.seconds * 1000:.0f} ms" if self.should_stop() else ""
+
+
+class WorkBudget(Termination):
+    """Stop once this thread has priced ``units`` point-radar pairs of P_Net since creation
+    (``physics.work``). Create it in the thread that plans."""
+
+    def __init__(self, units: float):
+        super().__init__()
+        if not units > 0:
+            raise ValueError(f"a work budget must be > 0 units, got {units}")
+        self.units = float(units)
+        self._start = work.done()
+
+    @property
+    def used(self) -> int:
+        return work.done() - self._start
+
+    def should_stop(self) -> bool:
+        return self.used >= self.units
+
+    def remaining_units(self) -> float:
+        return self.units - self.used
+
+    @property
+    def reason(self) -> str:
+        return f"work budget of {self.units:.0f} units" if self.should_stop() else ""
 
 
 class ExpansionCap(Termination):
@@ -108,3 +144,42 @@ class AnyOf(Termination):
     @property
     def reason(self) -> str:
         return "; ".join(r for r in (p.reason for p in self.parts) if r)
+
+
+def share(termination: Termination | None, fraction: float) -> Termination | None:
+    """A termination that stops when ``fraction`` of what is left of ``termination``'s
+    deadlines and work budgets is used (the tightest of each kind), or None when it has
+    neither: how a planner hands part of its budget to a stage (the refinement's search)."""
+    seconds, units = _left(termination)
+    parts: list[Termination] = []
+    if math.isfinite(seconds):
+        clock = _clock_of(termination)
+        parts.append(Deadline(fraction * max(seconds, 0.0), clock=clock))
+    if math.isfinite(units):
+        parts.append(WorkBudget(max(fraction * units, 1.0)))
+    if not parts:
+        return None
+    return parts[0] if len(parts) == 1 else AnyOf(*parts)
+
+
+def _left(t: Termination | None) -> tuple[float, float]:
+    """(seconds, units) left before the earliest deadline and the smallest work budget."""
+    if isinstance(t, Deadline):
+        return t.remaining(), math.inf
+    if isinstance(t, WorkBudget):
+        return math.inf, t.remaining_units()
+    if isinstance(t, AnyOf):
+        both = [_left(p) for p in t.parts] or [(math.inf, math.inf)]
+        return min(b[0] for b in both), min(b[1] for b in both)
+    return math.inf, math.inf
+
+
+def _clock_of(t: Termination | None) -> Clock:
+    if isinstance(t, Deadline):
+        return t.clock
+    if isinstance(t, AnyOf):
+        for p in t.parts:
+            c = _clock_of(p)
+            if c is not MONOTONIC:
+                return c
+    return MONOTONIC
