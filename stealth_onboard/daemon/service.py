@@ -198,13 +198,15 @@ class Daemon:
         self.config = hs.plan_with_airframe(self.config, self.configured_limits,
                                             self.cruise_speed_m_s, self.bank_limit_deg)
         self._load_vehicle_mission()
-        self.config = hs.resolve_goal(self.config, self.mission, self.origin)
-        kernel.warm_up()  # this process prices routes too (the decision): compiled before cycles
         try:
             # before the first cycle: no compilation inside one
             self.worker.wait_ready(abort=self.stop_requested)
         except PlannerProcessError as exc:
+            if self.stop_requested.is_set():
+                return  # stopped during the start: the loop ends at once, shutdown follows
             raise StartupError(f"planner process: {exc}") from exc
+        self.config = hs.resolve_goal(self.config, self.mission, self.origin)
+        kernel.warm_up()  # this process prices routes too (the decision): compiled before cycles
 
     def main_loop(self) -> None:
         period = self.config.cycle.period_s
