@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
@@ -68,6 +69,10 @@ def _address(text: str) -> str:
     return text
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def cmd_campaign(args) -> int:
     from ..cli import out_dir
     from .store import ResultStore, StoreError
@@ -92,12 +97,15 @@ def cmd_campaign(args) -> int:
     except StoreError as exc:
         print(f"stealth-onboard: error: --out {exc}", file=sys.stderr)
         return 2
+    # SIGTERM as Ctrl-C: the rows done so far are flushed and Ray is stopped on the way out
+    old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
         from .runner import run_tasks
 
         prog = run_tasks(tasks, store, workers=args.workers, address=args.address)
         store.compact()
     finally:
+        signal.signal(signal.SIGTERM, old_term)
         store.unlock()
     keys = {t.key for t in tasks}
     rows = [r for r in store.read().to_pylist() if r["task_key"] in keys]

@@ -28,6 +28,7 @@ from .tasks import Task, base_row, run_task
 RAY_RETRIES = 3  # Ray's own retries of a task whose worker process died
 LOST_RETRIES = 2  # then this loop's resubmissions, before the task is recorded as an error
 OBJECT_STORE_BYTES = 256 * 1024**2  # local instance: rows are small
+_CLUSTERS_ENV = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"  # ray_constants.ENABLE_RAY_CLUSTERS_ENV_VAR
 
 
 @dataclass
@@ -75,18 +76,36 @@ def _lost_errors():
     return tuple(getattr(rx, n) for n in names if hasattr(rx, n))
 
 
+def _is_loopback(address: str) -> bool:
+    host = address.rpartition(":")[0].strip("[]")
+    return host in ("localhost", "::1") or host.startswith("127.")
+
+
 def start_ray(workers: int | None = None, address: str | None = None) -> None:
     """``ray.init`` for a local instance of ``workers`` CPUs (default: all cores) on
     127.0.0.1, or a connection to the cluster at ``address``."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+    loopback = not address or _is_loopback(address)
+    if loopback:
+        # Ray turns a node address of 127.0.0.1 into this machine's address unless it
+        # believes clusters are off. A local instance has no other nodes (it then binds to
+        # the loopback interface only), and a head at 127.0.0.1 is reachable only there.
+        os.environ[_CLUSTERS_ENV] = "0"
     import ray
+    from ray._private import ray_constants
+
+    if loopback:
+        ray_constants.ENABLE_RAY_CLUSTER = False  # read at call time (ray imported earlier)
 
     common = dict(logging_level=logging.WARNING, log_to_driver=False,
                   configure_logging=True)
     if address:
         ray.init(address=address, **common)
     else:
-        ray.init(num_cpus=workers or os.cpu_count() or 1, include_dashboard=False,
+        # "local": always a new instance (with no address Ray would join any instance it
+        # finds running on this machine)
+        ray.init(address="local", num_cpus=workers or os.cpu_count() or 1,
+                 include_dashboard=False,
                  _node_ip_address="127.0.0.1", object_store_memory=OBJECT_STORE_BYTES,
                  **common)
 
