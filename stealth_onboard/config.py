@@ -103,6 +103,11 @@ class CycleConfig:
     rate_hz: float = 1.0  # replanning cycles per second
     budget_ms: float = 200.0  # planning time allowed per cycle (monotonic clock), ms
     deadline_fraction: float = 0.7  # the planner is told to stop at this share of the budget
+    # a budget of work instead (units of planning.termination.WorkBudget: P_Net point-radar
+    # pairs) on a machine doing work_units_per_ms (stealth-onboard calibrate); budget_ms is
+    # then budget_work / work_units_per_ms, the time that work takes on that machine
+    budget_work: float | None = None
+    work_units_per_ms: float | None = None
 
     @property
     def period_s(self) -> float:
@@ -317,14 +322,35 @@ def _read_link(f: Fields, base: Path) -> LinkConfig:
 
 def _read_cycle(f: Fields) -> CycleConfig:
     rate = f.number("rate_hz", 1.0, positive=True, max=50.0)
-    budget = f.number("budget_ms", 200.0, positive=True)
     period_ms = 1000.0 / rate
-    if budget >= period_ms:
-        raise f.error("budget_ms", f"a number < {period_ms:g} ms (the cycle period at "
-                      f"{rate:g} Hz)", budget)
+    work = rate_ms = None
+    if f.has("budget_work") and f.raw("budget_work") is not None:
+        if f.has("budget_ms"):
+            raise f.error("budget_work", "either cycle.budget_ms or cycle.budget_work, not "
+                          "both", f.raw("budget_work"))
+        work = f.number("budget_work", positive=True)
+        if not f.has("work_units_per_ms"):
+            raise f.error("work_units_per_ms", "a positive number with cycle.budget_work (the "
+                          "work units per ms of the machine the budget is stated for: "
+                          "stealth-onboard calibrate)")
+        rate_ms = f.number("work_units_per_ms", positive=True)
+        budget = work / rate_ms
+        if budget >= period_ms:
+            raise f.error("budget_work", f"a budget below {period_ms:g} ms (the cycle period "
+                          f"at {rate:g} Hz) at {rate_ms:g} units/ms, i.e. < "
+                          f"{period_ms * rate_ms:.0f} units", work)
+    else:
+        f.raw("budget_work", None)
+        if f.has("work_units_per_ms"):
+            raise f.error("work_units_per_ms", "no value without cycle.budget_work",
+                          f.raw("work_units_per_ms"))
+        budget = f.number("budget_ms", 200.0, positive=True)
+        if budget >= period_ms:
+            raise f.error("budget_ms", f"a number < {period_ms:g} ms (the cycle period at "
+                          f"{rate:g} Hz)", budget)
     frac = f.number("deadline_fraction", 0.7, positive=True, max=1.0)
     f.reject_unknown()
-    return CycleConfig(float(rate), float(budget), float(frac))
+    return CycleConfig(float(rate), float(budget), float(frac), work, rate_ms)
 
 
 def _freeze(value: Any, f: Fields, key: str) -> Any:

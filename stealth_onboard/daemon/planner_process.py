@@ -14,8 +14,10 @@ Across the boundary:
 - a request is the frozen problem without caches: the radar net is sent as its constructor
   fields, the RCS model once per child (then by a token), and the child re-uses its previous
   net object while the picture is unchanged (planners recognise an unchanged picture by it);
-- the child builds ``Deadline(deadline_s) | Cancelled()`` itself from the budget it is given
-  (a duration; the monotonic clock is the machine's, so the times it stamps are comparable);
+- the child builds its termination itself from the budget it is given
+  (:func:`~.planner_worker.plan_termination`: ``Deadline(deadline_s)`` on the monotonic
+  clock, which is the machine's, so the times it stamps are comparable; or a
+  ``WorkBudget(work_units)``), ``| Cancelled()``;
   the cancellation is a shared integer the parent sets to the id of the request to cancel;
 - the answer is the :class:`~.planning.result.PlanResult`, the planning times, the error and
   traceback if the planner raised, and the child's peak RSS.
@@ -49,8 +51,15 @@ from dataclasses import dataclass, fields
 from types import MappingProxyType
 from typing import Any
 
-from ..planning.termination import Cancelled, Deadline
-from .planner_worker import PlannerWorker, PlanningSession, PlanOutcome, PlanRequest, _Worker
+from ..planning.termination import Cancelled
+from .planner_worker import (
+    PlannerWorker,
+    PlanningSession,
+    PlanOutcome,
+    PlanRequest,
+    _Worker,
+    plan_termination,
+)
 
 __all__ = ["ConfiguredPlanner", "PlannerProcessError", "ProcessPlannerWorker", "make_worker",
            "warm_up_kernel"]
@@ -143,9 +152,11 @@ def make_worker(config, planner=None, factory: Callable[[], Any] | None = None):
         planner = (factory or ConfiguredPlanner.of(config))()
     if planner is not None:
         warm_up_kernel()
-        return PlannerWorker(planner, cycle.budget_s, deadline_fraction=cycle.deadline_fraction)
+        return PlannerWorker(planner, cycle.budget_s, deadline_fraction=cycle.deadline_fraction,
+                             work_units=cycle.budget_work)
     return ProcessPlannerWorker(factory or ConfiguredPlanner.of(config), cycle.budget_s,
                                 deadline_fraction=cycle.deadline_fraction,
+                                work_units=cycle.budget_work,
                                 process_timeout_s=p.process_timeout_s,
                                 start_timeout_s=p.start_timeout_s)
 
@@ -288,7 +299,7 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
             return  # the parent is gone
         if message[0] == "stop":
             return
-        _, rid, packed, deadline_s, fresh = message
+        _, rid, packed, (deadline_s, work_units), fresh = message
         started = time.monotonic()
         try:
             problem, seed = unpacker.unpack(packed)
@@ -301,7 +312,7 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
                          _peak_rss_kib()))
             continue
         cancel = Cancelled(_CancelFlag(cancel_upto, rid))
-        termination = Deadline(deadline_s, start=started) | cancel
+        termination = plan_termination(deadline_s, work_units, started) | cancel
         result, error, trace = session.run(problem, seed, termination, fresh)
         finished = time.monotonic()
         _send(conn, ("done", rid, result, started, finished, error, trace,
@@ -334,9 +345,9 @@ class ProcessPlannerWorker(_Worker):
     def __init__(self, factory: Callable[[], Any], budget_s: float, *, window: int = 1000,
                  tolerance_s: float = 0.0, deadline_fraction: float = 0.85,
                  process_timeout_s: float = 5.0, start_timeout_s: float = 120.0,
-                 name: str = "planner-process"):
+                 name: str = "planner-process", work_units: float | None = None):
         super().__init__(budget_s, window=window, tolerance_s=tolerance_s,
-                         deadline_fraction=deadline_fraction)
+                         deadline_fraction=deadline_fraction, work_units=work_units)
         if not (process_timeout_s > 0 and start_timeout_s > 0):
             raise ValueError("process_timeout_s and start_timeout_s must be > 0")
         self.factory = factory
@@ -496,8 +507,8 @@ class ProcessPlannerWorker(_Worker):
         sent = time.monotonic()
         try:
             try:
-                self._conn.send(("plan", rid, self._packer.pack(request), self.deadline_s,
-                                 fresh))
+                self._conn.send(("plan", rid, self._packer.pack(request),
+                                 (self.deadline_s, self.work_units), fresh))
             except (OSError, EOFError) as exc:
                 raise _Lost(self._death()) from exc
             message = self._receive(sent + self.answer_timeout_s, "answer")

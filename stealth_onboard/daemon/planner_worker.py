@@ -29,8 +29,11 @@ request are kept for p50 / p99 / max; requests whose planning took longer than t
 counted (``over_budget``: the planner's own deadline is ``deadline_fraction`` of the budget,
 leaving room for its last expansion).
 
-Times are ``time.monotonic()`` seconds (one clock for every process of the machine): the
-caller stamps requests with the same clock.
+Times are the injected clock's seconds (``stealth_onboard.clock``; default the monotonic
+clock, one for every process of the machine): the caller stamps requests with the same clock.
+The planner stops at its deadline on that clock, or, with ``work_units``, after that much
+P_Net work (:class:`~..planning.termination.WorkBudget`, no deadline: where it stops does not
+depend on the machine's speed).
 """
 
 from __future__ import annotations
@@ -38,7 +41,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 import traceback
 from collections import deque
 from dataclasses import dataclass, replace
@@ -46,10 +48,11 @@ from enum import Enum
 
 import numpy as np
 
+from ..clock import MONOTONIC, Clock
 from ..planning.base import Planner
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlannerStatus, PlanResult
-from ..planning.termination import Cancelled, Deadline
+from ..planning.termination import Cancelled, Deadline, Termination, WorkBudget
 
 __all__ = [
     "CycleTimes",
@@ -61,9 +64,20 @@ __all__ = [
     "WorkerStats",
     "copy_problem",
     "judge",
+    "plan_termination",
 ]
 
 log = logging.getLogger(__name__)
+
+
+def plan_termination(deadline_s: float, work_units: float | None, start_s: float,
+                     clock: Clock = MONOTONIC) -> Termination:
+    """When the planner stops: after ``work_units`` of P_Net work when given (no deadline:
+    the same request then gives the same answer on any machine), else ``deadline_s`` after
+    ``start_s`` on ``clock``. Built in the thread that plans (the work is counted per thread)."""
+    if work_units is not None:
+        return WorkBudget(work_units)
+    return Deadline(deadline_s, start=start_s, clock=clock)
 
 
 def copy_problem(problem: PlanningProblem) -> PlanningProblem:
@@ -101,7 +115,7 @@ class PlanRequest:
             seed = np.array(seed_km, dtype=float).reshape(-1, 3)
             seed.setflags(write=False)
         return cls(copy_problem(problem), problem.picture_id,
-                   time.monotonic() if request_s is None else request_s, cycle, seed)
+                   MONOTONIC.now() if request_s is None else request_s, cycle, seed)
 
 
 @dataclass(frozen=True)
@@ -228,7 +242,8 @@ class _Worker:
     """
 
     def __init__(self, budget_s: float, *, window: int, tolerance_s: float,
-                 deadline_fraction: float):
+                 deadline_fraction: float, work_units: float | None = None,
+                 clock: Clock = MONOTONIC):
         if not budget_s > 0:
             raise ValueError(f"budget_s must be > 0, got {budget_s}")
         if not 0 < deadline_fraction <= 1:
@@ -239,6 +254,10 @@ class _Worker:
         # margin keeps the whole request inside the budget. Over budget means a request took
         # longer than budget + tolerance (default: no tolerance).
         self.deadline_s = self.budget_s * float(deadline_fraction)
+        if work_units is not None and not work_units > 0:
+            raise ValueError(f"work_units must be > 0, got {work_units}")
+        self.work_units = None if work_units is None else float(work_units)
+        self.clock = clock
         self.tolerance_s = float(tolerance_s)
         self._cond = threading.Condition()
         self._pending: PlanRequest | None = None
@@ -284,10 +303,10 @@ class _Worker:
 
     def wait(self, timeout_s: float) -> PlanOutcome | None:
         """Like :meth:`poll` but waits up to ``timeout_s`` for an outcome (tests, shutdown)."""
-        deadline = time.monotonic() + timeout_s
+        deadline = MONOTONIC.now() + timeout_s  # a wall wait (tests, shutdown)
         with self._cond:
             while self._outcome is None:
-                left = deadline - time.monotonic()
+                left = deadline - MONOTONIC.now()
                 if left <= 0:
                     return None
                 self._cond.wait(left)
@@ -361,9 +380,11 @@ class PlannerWorker(_Worker):
 
     def __init__(self, planner: Planner, budget_s: float, *, window: int = 1000,
                  tolerance_s: float = 0.0, deadline_fraction: float = 0.85,
-                 name: str = "planner-worker"):
+                 name: str = "planner-worker", work_units: float | None = None,
+                 clock: Clock = MONOTONIC):
         super().__init__(budget_s, window=window, tolerance_s=tolerance_s,
-                         deadline_fraction=deadline_fraction)
+                         deadline_fraction=deadline_fraction, work_units=work_units,
+                         clock=clock)
         self.planner = planner
         self._session = PlanningSession(planner)
         self._running: Cancelled | None = None
@@ -409,11 +430,12 @@ class PlannerWorker(_Worker):
                 request, fresh = self._take()
                 cancel = Cancelled()
                 self._running = cancel
-            started = time.monotonic()
-            termination = Deadline(self.deadline_s, start=started) | cancel
+            started = self.clock.now()
+            termination = plan_termination(self.deadline_s, self.work_units, started,
+                                           self.clock) | cancel
             result, error, trace = self._session.run(request.problem, request.seed_km,
                                                      termination, fresh)
-            finished = time.monotonic()
+            finished = self.clock.now()
             if error:
                 log.error("planner %s raised on picture %d\n%s",
                           getattr(self.planner, "name", "?"), request.picture_id, trace)

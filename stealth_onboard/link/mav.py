@@ -50,6 +50,8 @@ from stealth_onboard.link.messages import (
     GlobalPositionInt,
     Heartbeat,
     HomePosition,
+    LockstepDone,
+    LockstepStep,
     MavAutopilot,
     MavMissionResult,
     MavMissionType,
@@ -358,6 +360,23 @@ _TABLE: dict[type[Message], tuple[list[tuple[str, str, Codec]], dict[str, Any]]]
             ("kind", "kind", _enum(ThreatKind)),
             ("radius_m", "radius_m", F),
             ("name", "name", _text(16)),
+        ],
+        {},
+    ),
+    LockstepStep: (
+        [
+            ("time_usec", "time_usec", S),
+            ("step", "step", S),
+            ("target_system", "target_system", S),
+            ("target_component", "target_component", S),
+        ],
+        {},
+    ),
+    LockstepDone: (
+        [
+            ("step", "step", S),
+            ("target_system", "target_system", S),
+            ("target_component", "target_component", S),
         ],
         {},
     ),

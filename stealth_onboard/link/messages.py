@@ -577,6 +577,30 @@ class ThreatReport(Message):
     name: str = ""
 
 
+@dataclass(frozen=True, kw_only=True)
+class LockstepStep(Message):
+    """LOCKSTEP_STEP (private dialect, id 62010): the lock-step clock's owner is at
+    ``time_usec`` (simulation µs, negative before t = 0) and waits for LOCKSTEP_DONE."""
+
+    MAVLINK_TYPE: ClassVar[str] = "LOCKSTEP_STEP"
+
+    time_usec: int
+    step: int
+    target_system: int = 0
+    target_component: int = 0
+
+
+@dataclass(frozen=True, kw_only=True)
+class LockstepDone(Message):
+    """LOCKSTEP_DONE (private dialect, id 62011): a participant finished ``step``."""
+
+    MAVLINK_TYPE: ClassVar[str] = "LOCKSTEP_DONE"
+
+    step: int
+    target_system: int = 0
+    target_component: int = 0
+
+
 # --------------------------------------------------------------------------------------------
 # Command helpers
 # --------------------------------------------------------------------------------------------
@@ -640,5 +664,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         ParamValue,
         HomePosition,
         ThreatReport,
+        LockstepStep,
+        LockstepDone,
     )
 }

@@ -121,6 +121,14 @@ BAD = [
     ("cycle.rate_hz", ".nan", "cycle.rate_hz"),
     ("cycle.budget_ms", 1000, "cycle.budget_ms"),
     ("cycle.budget_ms", -5, "cycle.budget_ms"),
+    ("cycle", {"budget_work": 0, "work_units_per_ms": 1000}, "cycle.budget_work"),
+    ("cycle", {"budget_work": "1e5", "work_units_per_ms": 1000}, "cycle.budget_work"),
+    ("cycle", {"budget_work": 100000}, "cycle.work_units_per_ms"),
+    ("cycle", {"budget_work": 100000, "work_units_per_ms": -1}, "cycle.work_units_per_ms"),
+    ("cycle", {"budget_work": 2e6, "work_units_per_ms": 1000}, "cycle.budget_work"),
+    ("cycle", {"budget_work": 1e5, "work_units_per_ms": 1e3, "budget_ms": 100},
+     "cycle.budget_work"),
+    ("cycle", {"work_units_per_ms": 1000}, "cycle.work_units_per_ms"),
     ("planner.name", "bfs", "planner.name"),
     ("planner.options", [1], "planner.options"),
     ("planner.options", {"not an id": 1}, "planner.options"),
@@ -317,3 +325,12 @@ def test_planner_weights(tmp_path):
         load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"p_limt": 0.3})))
     with pytest.raises(ConfigError, match=r"planner\.weights\.threat: expected a number >= 0"):
         load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"threat": -1})))
+
+
+def test_a_work_budget_is_its_time_on_the_stated_machine(tmp_path):
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "cycle", {
+        "budget_work": 150000, "work_units_per_ms": 1000.0})))
+    c = cfg.cycle
+    assert c.budget_work == 150000 and c.work_units_per_ms == 1000.0
+    assert c.budget_ms == pytest.approx(150.0) and c.budget_s == pytest.approx(0.15)
+    assert load_config(write(tmp_path, MINIMAL, "plain.yaml")).cycle.budget_work is None

@@ -2,7 +2,8 @@
 <!--
   stealth-onboard private MAVLink dialect.
   Extends common.xml with THREAT_REPORT (id 62000), a radar threat observation sent from a
-  ground or airborne sensor to the companion computer. See docs/protocol.md.
+  ground or airborne sensor to the companion computer, and LOCKSTEP_STEP / LOCKSTEP_DONE
+  (62010, 62011), the lock-step replay's shared simulation clock. See docs/protocol.md.
   Python code is generated from this file at first use (stealth_onboard.link.dialect);
   never commit generated code.
 -->
@@ -39,6 +40,19 @@
       <extensions/>
       <field type="float" name="radius_m" units="m">Nominal detection range, 0 if unknown.</field>
       <field type="char[16]" name="name">Human-readable name, NUL padded.</field>
+    </message>
+    <message id="62010" name="LOCKSTEP_STEP">
+      <description>Lock-step simulation (replays only): the simulation clock's owner (the simulated vehicle) has advanced to time_usec and sent every message due up to it; the receiver handles what it has received, does its own work for this time and answers LOCKSTEP_DONE with the same step. The owner does not advance before every participant has answered. Repeated unchanged when no answer comes.</description>
+      <field type="int64_t" name="time_usec" units="us">Simulation time of this step (negative before the scenario's t = 0).</field>
+      <field type="uint32_t" name="step">Step number, +1 per step.</field>
+      <field type="uint8_t" name="target_system">System ID of the participant (0: any).</field>
+      <field type="uint8_t" name="target_component">Component ID of the participant (0: any).</field>
+    </message>
+    <message id="62011" name="LOCKSTEP_DONE">
+      <description>A participant of a lock-step simulation has finished its work for the step (everything it sends for this step was sent before this message).</description>
+      <field type="uint32_t" name="step">The step of the LOCKSTEP_STEP answered.</field>
+      <field type="uint8_t" name="target_system">System ID of the clock's owner.</field>
+      <field type="uint8_t" name="target_component">Component ID of the clock's owner.</field>
     </message>
   </messages>
 </mavlink>
