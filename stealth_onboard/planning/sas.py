@@ -68,6 +68,10 @@ class SparseAStar:
     - ``price_batch`` (16): states whose children one ``edges`` call prices: the state being
       expanded and, speculatively, the next ones on OPEN (1: one call per expansion). It
       changes the time only: costs, expansion order and routes are the same for every value.
+    - ``start_turn`` ("flown"): price the first steps from the start state as flown (the arc
+      from the start, ``CostModel.start_edges``, as the improved A* does) or, "waypoint", with
+      the shared model's waypoint turn (half of it behind the start). Either way the start
+      turn's geometry decides which first steps are flyable.
     """
 
     name = "sas"
@@ -76,7 +80,10 @@ class SparseAStar:
                  n_headings: int = 7, climb_km=(-0.5, 0.0, 0.5), cell_xy_km: float = 1.0,
                  cell_z_km: float = 0.5, course_bin_deg: float | None = None,
                  final_leg_km: float | None = None, price_batch: int = 16,
-                 step_rule: StepRule | dict | None = None):
+                 step_rule: StepRule | dict | None = None, start_turn: str = "flown"):
+        if start_turn not in ("flown", "waypoint"):
+            raise ValueError("start_turn must be 'flown' or 'waypoint'")
+        self.start_turn = start_turn
         for k, v in (("step_km", step_km), ("rho_deg", rho_deg)):
             if isinstance(v, str) and v != "auto":
                 raise ValueError(f"{k} must be a number or 'auto', not {v!r}")
@@ -236,7 +243,7 @@ class SparseAStar:
             kl = kleg[ok]
             p0 = np.column_stack([bx, by, bz])
             cost = model.edges(p0[owner], kids, bc[owner], n_samples=n_reg).cost
-            for j in roots:  # first steps priced as flown from the start state
+            for j in roots if self.start_turn == "flown" else ():  # first steps, as flown
                 at = owner == j
                 if at.any():
                     cost[at] = model.start_edges(p0[j], float(bc[j]), kids[at],
@@ -268,7 +275,7 @@ class SparseAStar:
                 c_fin = model.edges(p0[fj], np.broadcast_to(goal, (len(fin), 3)), bc[fj],
                                     n_samples=n_fin).cost
                 for i, f in enumerate(fin):
-                    if not math.isfinite(leg_in[batch[f[0]]]):  # from the start: as flown
+                    if self.start_turn == "flown" and not math.isfinite(leg_in[batch[f[0]]]):
                         c_fin[i] = model.start_edges(p0[f[0]], float(bc[f[0]]), goal[None, :],
                                                      [f[1]], n_samples=n_fin).cost[0]
                 fcost = {f[0]: (f[1], f[2], float(c)) for f, c in zip(fin, c_fin, strict=True)}

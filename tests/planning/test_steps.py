@@ -169,3 +169,16 @@ def test_fast_airframe_neither_flies_through_the_fence_nor_wanders(make):
     flown_ok(pr, res)
     assert route_peak_p_net(pr, res.waypoints_km) < 0.5
     assert res.length_km < 60.0  # straight 32 km; SAS's 3 km route was 49 km
+
+
+def test_sas_start_turn_pricing_options_keep_routes_flyable():
+    pr = PlanningProblem.from_scenario(wall_with_gap())
+    takeover = pr.moved_to([6.0, 26.0, 2.0], math.radians(70.0), picture_id=1)
+    costs = {}
+    for start_turn in ("flown", "waypoint"):
+        res = SparseAStar(start_turn=start_turn).plan(takeover)
+        flown_ok(takeover, res)
+        costs[start_turn] = res.stats["g"]
+    assert costs["flown"] != costs["waypoint"]  # the option changes the first steps' prices
+    with pytest.raises(ValueError, match="start_turn"):
+        SparseAStar(start_turn="banked")
