@@ -303,12 +303,16 @@ class GroundLink:
             self.pump(0.1)
 
     def recv_until(self, pred: Callable[[Message], bool], autopilot_s: float,
-                   what: str) -> Message:
-        """The first message of the autopilot for which ``pred`` holds."""
+                   what: str, min_wall_s: float = 1.0) -> Message:
+        """The first message of the autopilot for which ``pred`` holds, within
+        ``autopilot_s`` of its clock but never less than ``min_wall_s`` of wall time (at x10
+        two autopilot seconds are 0.2 s of wall time, which a busy machine can miss)."""
         got: list[Message] = []
-        start, wall_end = self.boot_s, time.monotonic() + 30.0 + autopilot_s
+        wall0 = time.monotonic()
+        start, wall_end = self.boot_s, wall0 + 30.0 + autopilot_s
         while not got:
-            if self.boot_s - start > autopilot_s or time.monotonic() > wall_end:
+            late = self.boot_s - start > autopilot_s and time.monotonic() - wall0 > min_wall_s
+            if late or time.monotonic() > wall_end:
                 raise ArduPilotError(f"ArduPlane: no {what} within {autopilot_s:g} s of "
                                      f"autopilot time")
             try:

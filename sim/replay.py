@@ -426,6 +426,8 @@ HANDOVER_LEAD_S = 8.0
 and the daemon are started: the daemon comes up, hears the known radars and makes its first
 upload while the plane flies the last of its approach, as the built-in replay's daemon does
 before its vehicle's clock starts."""
+MIN_STEP_KM = 0.001
+"""ArduPlane fixes closer than this to the last one kept are not part of the flown track."""
 DAEMON_READY_WALL_S = 60.0
 """Wall seconds the SITL stays at real time waiting for the daemon to take charge (its first
 upload, or the operator's mission judged safe). Its first route for scenario 3 took 18 s of
@@ -507,16 +509,22 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     py = sys.executable
     flown = _Flown()
     t0_box = [math.inf]
+    recording = [True]  # the flown track ends with the flight (not with the read-back after)
 
     def record(m) -> None:
-        if m.src_system != 1 or m.src_component != 1:
+        if m.src_system != 1 or m.src_component != 1 or not recording[0]:
             return
         if isinstance(m, GlobalPositionInt):
             t = m.time_boot_ms / 1000.0 - t0_box[0]
             if t < 0 or (flown.t_s and t <= flown.t_s[-1]):
                 return
+            p = geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, sc.origin)
+            # a fix repeating the last position (the EKF's output between GPS updates): its
+            # zero step has no heading, and eq. 3 between fixes read it as a 136 deg turn
+            if flown.xyz and math.dist(p, flown.xyz[-1]) < MIN_STEP_KM:
+                return
             flown.t_s.append(t)
-            flown.xyz.append(geodetic_to_enu_km(m.lat_deg, m.lon_deg, m.alt_m, sc.origin))
+            flown.xyz.append(p)
             flown.course.append(math.atan2(m.vx_m_s, m.vy_m_s))
         elif isinstance(m, Attitude):
             t = m.time_boot_ms / 1000.0 - t0_box[0]
@@ -594,6 +602,7 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
                 last_say = time.monotonic()
                 say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
                     f"{dist:5.2f} km to the goal")
+        recording[0] = False
         code = procs.stop("daemon", 15.0)
         if sitl.alive():  # what the daemon left on the autopilot, for the tests and a look
             on_board = _autopilot_state(link)

@@ -13,6 +13,7 @@ import threading
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sim import ardupilot as ap
@@ -22,8 +23,7 @@ from stealth_onboard.daemon.service import Daemon, DaemonOptions
 from stealth_onboard.link.mav import Connection
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from stealth_onboard.scenario import load_scenario
-
-from ._sitl_helpers import SCENARIO_YAML, CuttingRelay
+from tests.sitl._sitl_helpers import SCENARIO_YAML, CuttingRelay
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(600)]
 
@@ -52,6 +52,12 @@ class Plane:
         client = self.link.mission_client()
         client.upload(items)
         client.set_current(1)
+        self.link.wait(lambda: self.link.mission_seq == 1, 30.0, "MISSION_CURRENT 1")
+        # past the start, as the replay hands over: from the approach, 2 km from the region's
+        # corner, a first plan was once INFEASIBLE and the daemon had not uploaded 60 s later
+        start, u = np.asarray(self.sc.start_km), ap.course_unit(self.sc)
+        self.link.wait(lambda: np.dot(ap.local_km(self.sc, self.link.position) - start, u)
+                       >= 0.0, 200.0, "the plane at the start")
         return items
 
     def download(self) -> list:

@@ -14,8 +14,7 @@ from sim.replay import ReplayOptions, replay
 from stealth_onboard.link.mav import read_tlog
 from stealth_onboard.link.messages import MavMissionResult, MissionAck, MissionCount
 from stealth_onboard.mission.qgc_wpl import read_wpl
-
-from ._sitl_helpers import SCENARIO_YAML
+from tests.sitl._sitl_helpers import SCENARIO_YAML
 
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(600)]
 
