@@ -19,7 +19,8 @@ result is then judged on the flown track itself (``route_peak_p_net``, ``check_r
 
 Order: a best-first search on (peak so far, in steps of ``peak_quantum``; length so far +
 straight distance to the goal). The first route to reach the goal has the lowest quantised
-peak in the lattice; among routes with that peak the search is A* on length. Two states are
+peak in the lattice; among routes with that peak the search is A* on length. Peaks below the
+goal's own lowest P_Net (every route ends there) count as that floor. Two states are
 "the same" when they share a cell of ``cell_km``, a course bin and a level (the first one
 expanded wins). It runs until the goal is reached or ``termination`` says stop, then answers
 the best partial route (APPROXIMATE). It may take seconds to minutes: a measuring stick for
@@ -86,6 +87,7 @@ class ReferencePlanner:
         self.sample_km = float(sample_km)
         self.start_sweep = math.radians(start_sweep_deg)
         self.goal_leg_steps = float(goal_leg_steps)
+        self._floor = 0.0  # the goal's lowest P_Net, set per search
 
     def reset(self) -> None:
         """Nothing is kept between searches."""
@@ -105,7 +107,26 @@ class ReferencePlanner:
         return float(min(max(0.6 * r, 1.5), 4.0, side / 6.0))
 
     def _qpeak(self, p: float) -> int:
-        return math.floor(p / self.quantum)
+        return math.floor(max(p, self._floor) / self.quantum)
+
+    def _goal_floor(self, problem: PlanningProblem) -> float:
+        """The lowest P_Net at the goal (its centre and 8 points on its rim, every lattice
+        course, level or banked at the limit): every route ends there, so peaks below it need
+        not be told apart (without it, a goal inside the net's coverage made the search
+        exhaust the region below the goal's own P_Net before finishing)."""
+        ang = np.arange(8) * (_TWO_PI / 8)
+        rim = problem.goal_radius_km * np.column_stack([np.cos(ang), np.sin(ang),
+                                                         np.zeros(8)])
+        pts = np.vstack([problem.goal_km, problem.goal_km + rim])
+        pts = pts[problem.region.contains(pts)]
+        if len(pts) == 0:
+            return 0.0
+        courses = np.arange(self.n_headings) * self.heading_step
+        bank = problem.limits.max_roll_rad
+        p = np.repeat(pts, len(courses) * 3, axis=0)
+        c = np.tile(np.repeat(courses, 3), len(pts))
+        r = np.tile([0.0, bank, -bank], len(pts) * len(courses))
+        return float(problem.p_net(p, c, r).min())
 
     def _straight(self, a, b, course, n):
         """(E, n, 3) points on segments a -> b (exclusive of a), with their courses."""
@@ -152,6 +173,7 @@ class ReferencePlanner:
         if bad is not None:
             return invalid_result(problem, self.name, bad)
         lim, region = problem.limits, problem.region
+        self._floor = self._goal_floor(problem)
         r, bank = lim.min_turn_radius_km, lim.max_roll_rad
         phi_max = math.radians(lim.max_heading_change_deg)
         beta_max = math.radians(lim.max_pitch_deg)
@@ -284,6 +306,7 @@ class ReferencePlanner:
         stats = {"expansions": expanded, "nodes": len(pos), "step_km": step, "cell_km": cell,
                  "heading_step_deg": math.degrees(self.heading_step),
                  "levels_km": [float(z) for z in levels], "lattice_peak": float(lattice_peak),
+                 "goal_floor": self._floor,
                  "elapsed_s": wall_s() - t_start}
         message = termination.reason if status is PlannerStatus.APPROXIMATE else ""
         if len(wp) >= 2:

@@ -1,11 +1,13 @@
 """The reference search (planning/reference.py) on a small wall-with-a-gap layout."""
 
+import dataclasses
 import itertools
 
 import numpy as np
 import pytest
 
 from stealth_onboard.layouts import FUSION, ORIGIN, SCANS, generate
+from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits, check_route
 from stealth_onboard.physics.radar import c2_for_r50
 from stealth_onboard.physics.rcs import ConstantRcs
@@ -98,5 +100,24 @@ def test_replan_from_a_turning_state_on_a_generated_layout():
         np.add(sc.start_km, (1.0, 1.0, 0.0)), sc.start_course_rad + 2.0)
     res = make_planner("reference").replan(pr, ExpansionCap(200_000))
     assert res.status is PlannerStatus.EXACT
+    assert check_route(res.waypoints_km, pr.limits, pr.region,
+                       start_course_rad=pr.start_course_rad) == []
+
+
+def test_goal_inside_the_net_coverage_finishes_fast():
+    """A ring of radars around the goal: every route ends at P_Net ~1, so the search must
+    not exhaust the region below that before finishing (the goal floor)."""
+    base = wall_problem(500.0, 45.0)
+    ang = np.arange(10) * (2 * np.pi / 10)
+    ring = tuple(RadarSite(f"G{i}", min(28.0 + 2.5 * np.cos(a), 30.0),
+                           14.0 + 2.5 * np.sin(a), 0.0, 2.0, c2_for_r50(1.0, 6000.0))
+                 for i, a in enumerate(ang))
+    net = NettedRadar(base.net.sites + ring, base.net.rcs, base.net.scans, base.net.fusion)
+    pr = dataclasses.replace(base, net=net, active=np.ones(len(net), dtype=bool))
+    goal_p = float(pr.p_net(pr.goal_km[None], [0.0], [0.0])[0])
+    assert goal_p > 0.9
+    res = ReferencePlanner().plan(pr, ExpansionCap(5000))
+    assert res.status is PlannerStatus.EXACT
+    assert res.stats["goal_floor"] > 0.9
     assert check_route(res.waypoints_km, pr.limits, pr.region,
                        start_course_rad=pr.start_course_rad) == []
