@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TARGET = 1e8  # pairs/s, compiled, scenario 3's radars
 _WARM_CHILD = ("import time; t = time.perf_counter(); "
                "from stealth_onboard.physics import kernel; t1 = time.perf_counter(); "
-               "w = kernel.warm_up(); print(t1 - t, w)")
+               "w = kernel.warm_up(); print('WARM', t1 - t, w)")
 
 
 def one_core() -> str:
@@ -87,7 +87,8 @@ def warm_up_costs() -> tuple[float, float, float, float]:
         for _ in range(2):
             r = subprocess.run([sys.executable, "-c", _WARM_CHILD], env=env, cwd=ROOT,
                                capture_output=True, text=True, check=True)
-            out.extend(float(x) for x in r.stdout.split())
+            line = [x for x in r.stdout.splitlines() if x.startswith("WARM ")][-1]
+            out.extend(float(x) for x in line.split()[1:])
     return tuple(out)
 
 

@@ -613,9 +613,9 @@ def warm_up() -> float:
     for order in "CF":
         p_d_and_tails(sites, ellipsoid(0.3, 0.2, 1.0), 3, pts, 0.1, 0.2,
                       np.empty((2, 2), order=order), new_tails(3, 2))
-    t = new_tails(2, 3)
-    tails_add(t, np.full((3, 2), 0.5, order="F"))
-    tails_add(t, np.full((3, 1), 0.5))  # one column: C and F at once, typed C
+    tails = new_tails(2, 3)
+    tails_add(tails, np.full((3, 2), 0.5, order="F"))
+    tails_add(tails, np.full((3, 1), 0.5))  # one column: C and F at once, typed C
     for order in "CF":
         fuse(np.full((3, 2), 0.5, order=order), None, k0s)
         fuse(np.full((3, 2), 0.5, order=order), np.array([[True, False]] * 3), k0s)

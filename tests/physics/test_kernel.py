@@ -219,5 +219,6 @@ def test_backend_selection(monkeypatch):
 
 
 def test_warm_up_is_cheap_once_done():
-    kernel.warm_up()
+    first = kernel.warm_up()
+    assert isinstance(first, float) and first >= 0.0
     assert kernel.warm_up() == 0.0
