@@ -15,7 +15,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .turns import STRAIGHT_ON_RAD, bank_for_radius_rad, turn_radius_km  # noqa: F401
+from .turns import (  # noqa: F401 (STRAIGHT_ON_RAD, TurnToPoint, turn_to_point: their home is turns)
+    STRAIGHT_ON_RAD,
+    TurnToPoint,
+    bank_for_radius_rad,
+    turn_radius_km,
+    turn_to_point,
+)
 
 G_M_S2 = 9.80665
 """Standard gravity, m/s^2 (g of eq. 2 and 5)."""
@@ -139,52 +145,3 @@ def roll_for_turn_radius(speed_m_s, radius_m, g: float = G_M_S2):
 def min_turn_radius_m(speed_m_s, max_roll_rad, g: float = G_M_S2):
     """Minimum turn radius from the roll limit (eq. 5): r_min = v^2 / (g tan(theta_max)), m."""
     return turn_radius_km(speed_m_s, max_roll_rad, g) * 1000.0
-
-
-@dataclass(frozen=True, slots=True)
-class TurnToPoint:
-    """The arc from a point on a course to the tangent line toward a target (km, rad)."""
-
-    center: tuple[float, float]
-    radius: float
-    start_angle: float  # of the start point about the center
-    sweep: float  # signed: positive counter-clockwise (a left turn)
-    tangent: tuple[float, float]  # where the arc ends and the straight line to the target begins
-
-    @property
-    def left(self) -> bool:
-        return self.sweep > 0
-
-
-def turn_to_point(start_xy, course_rad: float, target_xy, radius: float,
-                  min_turn_rad: float = 0.0) -> TurnToPoint | None:
-    """The constant-radius turn from ``start_xy`` on ``course_rad`` until the course points at
-    ``target_xy`` (then a straight line to it), turning toward the target's side.
-
-    None when no turn is needed (the target is within ``min_turn_rad`` of straight ahead) or
-    none of this radius can reach it (the target lies inside the turn circle).
-    """
-    start = np.asarray(start_xy, dtype=float)[:2]
-    target = np.asarray(target_xy, dtype=float)[:2]
-    u0 = np.array([np.cos(course_rad), np.sin(course_rad)])
-    to = target - start
-    if np.hypot(*to) < 1e-12:
-        return None
-    cross = u0[0] * to[1] - u0[1] * to[0]
-    if abs(np.arctan2(cross, np.dot(u0, to))) <= min_turn_rad:
-        return None
-    left = cross > 0
-    normal = np.array([-u0[1], u0[0]]) if left else np.array([u0[1], -u0[0]])
-    center = start + normal * radius
-    rel = target - center
-    d = np.hypot(*rel)
-    if d <= radius * (1 + 1e-9):
-        return None
-    a_start = float(np.arctan2(start[1] - center[1], start[0] - center[0]))
-    # the tangent point T: (target - T) is perpendicular to (T - center)
-    a_t = np.arctan2(rel[1], rel[0]) + (-1.0 if left else 1.0) * np.arccos(radius / d)
-    sweep = float(np.mod(a_t - a_start, 2 * np.pi) if left
-                  else -np.mod(a_start - a_t, 2 * np.pi))
-    tangent = center + radius * np.array([np.cos(a_start + sweep), np.sin(a_start + sweep)])
-    return TurnToPoint((float(center[0]), float(center[1])), float(radius), a_start, sweep,
-                       (float(tangent[0]), float(tangent[1])))

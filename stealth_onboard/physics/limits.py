@@ -20,8 +20,15 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
-from .kinematics import G_M_S2, roll_for_turn_radius, turn_to_point, wrap_pi
-from .turns import STRAIGHT_ON_RAD, lead_km, radius_for_lead_km, turn_fits, turn_radius_km
+from .kinematics import G_M_S2, roll_for_turn_radius, wrap_pi
+from .turns import (
+    STRAIGHT_ON_RAD,
+    lead_km,
+    radius_for_lead_km,
+    turn_fits,
+    turn_radius_km,
+    turn_to_point,
+)
 
 
 @dataclass(frozen=True, slots=True)

@@ -19,9 +19,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .kinematics import roll_for_turn_radius, turn_to_point
+from .kinematics import roll_for_turn_radius
 from .limits import VehicleLimits, heading_changes_rad
-from .turns import STRAIGHT_ON_RAD, lead_km, radius_for_lead_km, turn_radius_km
+from .turns import STRAIGHT_ON_RAD, lead_km, radius_for_lead_km, turn_radius_km, turn_to_point
 
 
 @dataclass(frozen=True)

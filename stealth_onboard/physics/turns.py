@@ -9,7 +9,9 @@ A route's turn is flyable at the roll limit when the lead fits in half of each l
 (the other half belongs to the turn at the leg's other end): :func:`turn_fits` is that
 predicate, used by ``limits.check_route`` and by every planner, so a planner's judgement of a
 turn is the checker's. The first turn of a route flown from a vehicle's state (a takeover)
-starts where the vehicle is: :func:`start_arc`.
+starts where the vehicle is: :func:`start_arc` (vectorised over many legs, for the planners)
+and :func:`turn_to_point` (one leg, with the arc's geometry, for ``check_route`` and
+``sample_route``); tests/physics/test_turns.py holds them equal.
 
 Every function takes scalars or numpy arrays (broadcasting); angles in rad, lengths in km
 unless a name says otherwise.
@@ -18,6 +20,7 @@ unless a name says otherwise.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -129,3 +132,52 @@ def start_arc(p0, course0: float, courses, lengths, r_min: float, geometry: bool
     a0 = np.arctan2(-cy, -cx)
     sweep = np.where(straight | inside, 0.0, sgn * np.mod(sgn * (a_t - a0), 2 * math.pi))
     return s, c_t, cx, cy, a0, sweep
+
+
+@dataclass(frozen=True, slots=True)
+class TurnToPoint:
+    """The arc from a point on a course to the tangent line toward a target (km, rad)."""
+
+    center: tuple[float, float]
+    radius: float
+    start_angle: float  # of the start point about the center
+    sweep: float  # signed: positive counter-clockwise (a left turn)
+    tangent: tuple[float, float]  # where the arc ends and the straight line to the target begins
+
+    @property
+    def left(self) -> bool:
+        return self.sweep > 0
+
+
+def turn_to_point(start_xy, course_rad: float, target_xy, radius: float,
+                  min_turn_rad: float = 0.0) -> TurnToPoint | None:
+    """The constant-radius turn from ``start_xy`` on ``course_rad`` until the course points at
+    ``target_xy`` (then a straight line to it), turning toward the target's side.
+
+    None when no turn is needed (the target is within ``min_turn_rad`` of straight ahead) or
+    none of this radius can reach it (the target lies inside the turn circle).
+    """
+    start = np.asarray(start_xy, dtype=float)[:2]
+    target = np.asarray(target_xy, dtype=float)[:2]
+    u0 = np.array([np.cos(course_rad), np.sin(course_rad)])
+    to = target - start
+    if np.hypot(*to) < 1e-12:
+        return None
+    cross = u0[0] * to[1] - u0[1] * to[0]
+    if abs(np.arctan2(cross, np.dot(u0, to))) <= min_turn_rad:
+        return None
+    left = cross > 0
+    normal = np.array([-u0[1], u0[0]]) if left else np.array([u0[1], -u0[0]])
+    center = start + normal * radius
+    rel = target - center
+    d = np.hypot(*rel)
+    if d <= radius * (1 + 1e-9):
+        return None
+    a_start = float(np.arctan2(start[1] - center[1], start[0] - center[0]))
+    # the tangent point T: (target - T) is perpendicular to (T - center)
+    a_t = np.arctan2(rel[1], rel[0]) + (-1.0 if left else 1.0) * np.arccos(radius / d)
+    sweep = float(np.mod(a_t - a_start, 2 * np.pi) if left
+                  else -np.mod(a_start - a_t, 2 * np.pi))
+    tangent = center + radius * np.array([np.cos(a_start + sweep), np.sin(a_start + sweep)])
+    return TurnToPoint((float(center[0]), float(center[1])), float(radius), a_start, sweep,
+                       (float(tangent[0]), float(tangent[1])))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from stealth_onboard.physics import turns as T
-from stealth_onboard.physics.kinematics import G_M_S2, min_turn_radius_m, turn_to_point
+from stealth_onboard.physics.kinematics import G_M_S2, min_turn_radius_m
 from stealth_onboard.physics.limits import VehicleLimits, check_route
 
 
@@ -88,7 +88,7 @@ def test_start_arc_matches_the_scalar_turn_to_point():
     checked = 0
     for c, L, si, ci in zip(courses, lengths, s, c_t, strict=True):
         w = L * np.array([math.cos(c), math.sin(c)])
-        arc = turn_to_point((0.0, 0.0), 0.3, w, r, min_turn_rad=T.STRAIGHT_ON_RAD)
+        arc = T.turn_to_point((0.0, 0.0), 0.3, w, r, min_turn_rad=T.STRAIGHT_ON_RAD)
         if arc is None:
             assert si < 0 or abs(ci - c) < 1e-12
             continue
