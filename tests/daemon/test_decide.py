@@ -125,6 +125,44 @@ def test_the_table_covers_the_enum_and_nothing_else():
     assert set(_cases()) == set(Reason) == set(EXPECTED)
 
 
+def test_each_upload_rule_keeps_its_margin_through_decide():
+    """A near miss of each uploading rule keeps the flown mission."""
+    p, quiet, faint, side = problem(), problem(()), problem((FAINT,)), problem((SIDE,))
+
+    def reason(s, memory, cfg=None):
+        action, _ = decide(s, memory, cfg)
+        return action.act, action.assessment.reason
+
+    # unsafe: lower by less than unsafe_min_gain is noise, not safety
+    nudged = [START, (12.3, 11.7, 2.0), GOAL]  # 0.42 km off the radar's overhead
+    assert reason(situation(p, DIRECT, nudged), knowing(p)) == (Act.KEEP, Reason.NOT_SAFER)
+    assert reason(situation(p, DIRECT, nudged), knowing(p),
+                  DecisionConfig(unsafe_min_gain=0.0)) == (Act.UPLOAD, Reason.CURRENT_UNSAFE)
+    # clearly safer: a gain below min_peak_gain is no reason
+    gain = route_peak_p_net(faint, DETOUR) - route_peak_p_net(faint, WIDE)
+    # (for the picture the flown mission was chosen for: a new one would adopt WIDE)
+    assert reason(situation(faint, DETOUR, WIDE), knowing(faint, accepted=accepted(
+        faint, 1.0, 999.0)), DecisionConfig(min_improvement=0.99, min_peak_gain=gain + 0.01)) \
+        == (Act.KEEP, Reason.NOT_BETTER_ENOUGH)
+    # clearly better: 22 % cheaper is not enough at a 30 % margin
+    assert reason(situation(quiet, DETOUR, DIRECT), knowing(quiet, accepted=accepted(
+        quiet, 0.0, 99.0)), DecisionConfig(min_improvement=0.3)) \
+        == (Act.KEEP, Reason.NOT_BETTER_ENOUGH)
+    # new picture: the same route is not a new route; a costlier one is worse
+    assert reason(situation(quiet, DIRECT, DIRECT), knowing(quiet), COST_NEVER)[0] is Act.KEEP
+    assert reason(situation(quiet, DIRECT, DETOUR), knowing(quiet), COST_NEVER)[0] is Act.KEEP
+    # new radars: an unsafe flown mission is not re-sent; nor one the vehicle cannot join
+    # from where it is (its next waypoint 90 deg off the vehicle's course, eq. 3: 60 deg)
+    assert reason(situation(p, DIRECT, DIRECT), DecisionMemory(), COST_NEVER) \
+        == (Act.KEEP, Reason.NOT_SAFER)
+    aside = [(5.3, 4.7, 2.0), *DETOUR[1:]]
+    assert reason(situation(side, aside, DIRECT), DecisionMemory(), COST_NEVER) \
+        == (Act.KEEP, Reason.NOT_BETTER_ENOUGH)  # joinable (DETOUR): NEW_THREATS_FLOWN
+    # no current mission: an empty one is none
+    assert reason(situation(p, np.zeros((0, 3)), DETOUR), knowing(p)) \
+        == (Act.UPLOAD, Reason.NO_CURRENT_MISSION)
+
+
 # -- what is uploaded, and what the memory keeps of it ----------------------------------------
 
 def test_an_upload_sends_the_candidate_and_is_remembered_once_on_the_vehicle():
