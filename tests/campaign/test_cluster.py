@@ -1,6 +1,7 @@
 """A campaign on a two-node Ray cluster on 127.0.0.1 with a worker killed mid-task: every task
 has exactly one result, and the results equal a local run's (all but the machine columns)."""
 
+import contextlib
 import os
 import signal
 import socket
@@ -50,16 +51,12 @@ def _ours(tmp: str) -> list[psutil.Process]:
 def _stop(tmp: str) -> None:
     procs = _ours(tmp)
     for p in procs:
-        try:
+        with contextlib.suppress(psutil.NoSuchProcess):
             p.terminate()
-        except psutil.NoSuchProcess:
-            pass
     _, alive = psutil.wait_procs(procs, timeout=10)
     for p in alive:
-        try:
+        with contextlib.suppress(psutil.NoSuchProcess):
             p.kill()
-        except psutil.NoSuchProcess:
-            pass
     psutil.wait_procs(alive, timeout=5)
 
 
@@ -112,7 +109,7 @@ def test_cluster_run_with_a_killed_worker_equals_a_local_run(tmp_path, cluster):
                 w.send_signal(signal.SIGKILL)
                 killed = w.pid
             time.sleep(0.05)
-        stdout, stderr = run.communicate(timeout=240)
+        _, stderr = run.communicate(timeout=240)
     finally:
         if run.poll() is None:
             run.kill()

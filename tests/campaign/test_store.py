@@ -100,7 +100,8 @@ def test_resume_runs_nothing_when_every_task_is_stored(tmp_path, monkeypatch):
         raise AssertionError("Ray was started although every task was stored")
 
     monkeypatch.setattr(runner, "start_ray", no_ray)
-    prog = runner.run_tasks(tasks, st, out=open(os.devnull, "w"))
+    with open(os.devnull, "w") as devnull:
+        prog = runner.run_tasks(tasks, st, out=devnull)
     assert (prog.total, prog.skipped, prog.done) == (4, 4, 0)
 
 
@@ -116,7 +117,8 @@ def test_resume_runs_only_the_missing_tasks(tmp_path, monkeypatch):
     monkeypatch.setattr(runner, "start_ray", lambda *a, **k: None)
     monkeypatch.setitem(sys.modules, "ray", _FakeRay(ran))
     monkeypatch.setattr(runner, "_lost_errors", lambda: ())
-    prog = runner.run_tasks(tasks, st, out=open(os.devnull, "w"))
+    with open(os.devnull, "w") as devnull:
+        prog = runner.run_tasks(tasks, st, out=devnull)
     assert sorted(ran) == sorted([tasks[1].key, tasks[3].key])
     assert (prog.skipped, prog.done) == (2, 2)
     keys = pq.read_table(st.path).column("task_key").to_pylist()
@@ -131,7 +133,7 @@ class _Ref:
 class _FakeRay:
     """Just enough of the ``ray`` module for :func:`runner.run_tasks`: tasks run at once."""
 
-    class exceptions:  # noqa: N801
+    class exceptions:
         class RayError(Exception):
             pass
 
