@@ -123,7 +123,8 @@ def run_tasks(tasks: list[Task], store: ResultStore, *, workers: int | None = No
     todo = deque(t for t in tasks if t.key not in done_keys)
     prog = Progress(total=len(tasks), skipped=len(tasks) - len(todo))
     if not todo:
-        print(prog.line(), file=out, flush=True)
+        print(f"campaign: {prog.total}/{prog.total} done ({prog.skipped} from before): "
+              "nothing left to run", file=out, flush=True)
         return prog
 
     def show(final=False):
