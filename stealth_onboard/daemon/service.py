@@ -15,8 +15,9 @@ Each cycle: snapshot the vehicle state and the threat picture; collect the worke
 result (dropped if stale, approximate or failed); hand a usable one to
 :func:`.decision.decide`, which returns the action (upload, keep, hold, wait) and the
 decision's memory, one value; carry out an upload (:mod:`.mission_swap`); then submit the
-next request, from the vehicle's state predicted to when a swap would take effect. Errors are states: counted, logged, told to
-the ground station by rate-limited STATUSTEXT (:mod:`.status`), never a crash of the loop.
+next request, from the vehicle's state predicted to when a swap would take effect. Errors
+are states: counted, logged, told to the ground station by rate-limited STATUSTEXT
+(:mod:`.status`), never a crash of the loop.
 Signal handlers only set a flag; shutdown is bounded.
 """
 
