@@ -1,70 +1,40 @@
 """Whether a freshly planned route should replace the mission being flown.
 
-Uploading a mission in flight is not free (ArduPilot's upload is not atomic; every swap is a
-chance of a hybrid mission), so a candidate replaces the flown mission only when it is valid
-and there is a reason:
+:func:`decide` is the decision: a pure function of the :class:`Situation` (the candidate, the
+problem it answers, the flown mission) and a :class:`DecisionMemory` (one frozen value),
+returning an :class:`Action` (upload, keep, hold, wait) and the memory after it. Uploading in
+flight is not free (not atomic on ArduPilot; each swap banks the vehicle), so a candidate
+replaces the flown mission only when it is valid and there is a reason (:func:`assess`):
 
-1. the candidate is a **complete** route (PlannerStatus EXACT) of finite points that starts at
-   the vehicle (``problem.start_km``) and ends within the goal radius;
+1. it is **complete** (PlannerStatus EXACT), finite, starts at the vehicle and ends within
+   the goal radius;
 2. it passes :func:`~stealth_onboard.physics.limits.check_route` (eq. 3-5, from the vehicle's
    course) and stays in the region;
-3. and either there is no flown mission, or the flown mission has become **unsafe** under the
-   new picture (its peak P_net, eq. 12, above ``unsafe_p_net``) and the candidate's peak is
-   lower by ``unsafe_min_gain`` at least (a smaller gain is within what judging the same
-   route from a new start moves it by, and a swap for it anchors the hysteresis below at an
-   unsafe peak: in a replay a 0.613 route replaced a 0.614 one, and the hold then kept out a
-   0.555 route), or the candidate is **clearly safer**: its peak P_net lower by at least
-   ``min_peak_gain`` (absolute), or it is **clearly better**: its cost (eq. 18) lower by
-   ``min_improvement`` of the flown mission's cost, its peak no higher than the flown
-   mission's (cost is never bought with risk in flight) and not unsafe itself;
-   or, with ``adopt_new_picture``, the flown mission was chosen without the threat picture
-   the candidate was planned for (a radar appeared, moved or went) and the candidate is **no
-   worse**: its peak no higher, and cost + ``peak_weight`` x peak (the trade-off the route
-   refinement optimises, planning/refine.py) no higher, and it differs from the flown mission
-   by more than ``on_route_km`` somewhere: the vehicle then flies the route planned with
-   everything now known, once per picture;
-4. or, with ``answer_new_threats``, the picture holds radars the flown mission was not chosen
-   with (a pop-up) and none of the rules above uploads while the flown mission is safe: the
-   vehicle is sent the route chosen for the new radars -- the candidate when it is no worse
-   (as for ``adopt_new_picture``, however close to the flown route), else the flown route
-   itself, from the vehicle on (``Assessment.route_km``; it must pass the checks of 2). Every
-   pop-up is so answered by an upload (the issue's must-show), at most once per new radar
-   set; the vehicle flies no worse for it, and the mission on it, the ground station's view
-   and the records say that the radar was taken into account. An unsafe flown mission is
-   not re-sent: the daemon goes on planning until a candidate beats it (rule 3).
+3. and there is no flown mission; or the flown mission is **unsafe** (peak P_net, eq. 12,
+   above ``unsafe_p_net``) and the candidate's peak is ``unsafe_min_gain`` lower; or the
+   candidate is **clearly safer** (peak ``min_peak_gain`` lower), or **clearly better** (cost,
+   eq. 18, ``min_improvement`` lower, at no higher peak and not unsafe); or, with
+   ``adopt_new_picture``, the flown mission was chosen without the candidate's threat picture
+   and the candidate is **no worse** (peak, and cost + ``peak_weight`` x peak, no higher) and
+   differs from it by more than ``on_route_km``: once per picture;
+4. or, with ``answer_new_threats``, radars the flown mission was not chosen with (a pop-up)
+   while it is safe and rules 1-3 keep it: the candidate if no worse, else the flown route
+   from the vehicle on (:attr:`Assessment.route_km`, checked as in 2), once per new radar
+   set. An unsafe flown mission is never re-sent.
 
-Safety comes first because the peak P_net is what decides detection (P_h), and because the
-margin below the unsafe level is what absorbs the radars nobody has reported yet: a route kept
-at 0.35 because it is "safe enough" is one pop-up away from detection, one at 0.15 is not.
+Then, with the memory: **hysteresis** (:func:`held`) for the picture the flown mission was
+chosen for, which a swap must beat by the figures it was accepted with; **waiting**
+(:func:`waits_for_search`) once per picture for an unsafe answer to an unfinished search;
+**settling** (``settle_s`` vehicle seconds after a swap, until the vehicle joins one of the
+new legs or a new picture comes) judges the mission by its accepted figures, for safety only:
+they include the stretch flown since, so any candidate from further on would look better.
 
-Hysteresis (:func:`held`): a swap for the picture the flown mission was itself chosen for must
-also beat the figures it was accepted with.
-
-Waiting for the search (:func:`waits_for_search`): a candidate that is itself unsafe and
-answers a search still under way (``PlanResult.interim``) is not uploaded the first time in a
-picture; the daemon plans again at once and takes the next answer. In a replay of scenario 2
-the interim answer to T7, 0.88 (the flown route refined, the search unfinished in its 140 ms),
-turned the vehicle east; the search, resumed, found 0.345 a call later from the same state,
-by then behind the vehicle's turn, and the flight met 0.60.
-
-Settling: for ``settle_s`` vehicle seconds after a swap, while the vehicle has not yet
-joined one of the new mission's legs (it is turning onto the route from where the upload
-found it), the mission is judged by the figures it was accepted with, and only for safety
-(unsafe or not): those figures include the stretch flown since, so a candidate priced from
-further on would look cheaper or safer than the same route. Judged from a
-position predicted straight on from mid-turn, the same route looked 0.4 of P_net worse one
-cycle after its upload, and was replaced three times in 8 s by routes worse than itself, each
-swap adding a banked turn next to the radar. A new picture ends the settling.
-
-Both routes are judged under the same (new) picture and from the vehicle's position. The flown
-mission is judged as the vehicle flies it: when the vehicle is on the leg it is flying (within
-``on_route_km`` of it, course within 10 deg of the leg's), from the vehicle's foot point on
-that leg at the leg's course, so the figures are those the mission was accepted with, less what
-has been flown (its peak sampled from the leg's start, so that the turn at the leg's end keeps
-the lead the autopilot gives it: :meth:`_Flown.peak_p_net`); otherwise the remaining waypoints
-get ``problem.start_km`` put in front (the vehicle has to turn onto them). P_net is sampled
-along each leg at the attitude flown there (the cost model's turn-then-level legs),
-``samples_per_km`` per km. Pure functions, no I/O.
+Both routes are judged under the same picture from the vehicle's state. The flown mission is
+judged as the vehicle flies it: on its leg (within ``on_route_km``, course within 10 deg),
+from the foot point at the leg's course, its peak sampled from the leg's start
+(:meth:`_Flown.peak_p_net`); otherwise from the vehicle with its turn onto the remaining
+waypoints. P_net is sampled ``samples_per_km`` per km at the attitude flown. No I/O.
+The flights behind each rule: docs/operations.md, "Why these rules".
 """
 
 from __future__ import annotations
@@ -169,11 +139,9 @@ class _Flown(NamedTuple):
 
     def peak_p_net(self, samples_per_km: float) -> float:
         """The route's peak P_net ahead of the judged state. On a leg it is sampled from the
-        leg's start, without the stretch already flown: the turn at the leg's end then has
-        the lead the autopilot gives it (r_min tan(theta / 2), at most half of the whole leg,
-        not of what is left of it; sim/guidance.py). Sampled from the foot point, the lead
-        shrank with the leg left and the turn came out sharper than flown: a route accepted
-        at 0.49 was judged 0.67 a second later."""
+        leg's start, without the stretch already flown, so the turn at the leg's end has the
+        lead the autopilot gives it (r_min tan(theta / 2), at most half of the whole leg, not
+        of what is left of it; sim/guidance.py)."""
         if not self.on_leg:
             return route_peak_p_net(self.problem, self.route, samples_per_km)
         start = self.problem.moved_to(self.leg_from_km, self.problem.start_course_rad)
@@ -377,11 +345,9 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
     """Whether an upload that :func:`assess` allowed is held back by hysteresis.
 
     Only for the picture the flown mission was chosen for (a new picture always allows the
-    swap). That mission was the best answer then, with its risk and cost known. Judged again
-    from where the vehicle is now, the same mission can look up to about a tenth of P_net worse
-    or better (the lattice route moves with its start, the turn onto it changes), so a swap
-    must beat what the mission was accepted with, not only its re-judged figures -- else the
-    vehicle is sent the same route again and again, and every swap adds turns:
+    swap). That mission was the best answer then, with its risk and cost known; re-judged
+    from a new start the same mission looks somewhat worse or better, so a swap must beat
+    what it was accepted with, not only its re-judged figures:
 
     - unsafe: only if its peak grew by more than ``hold_slack_p_net`` since, or the candidate
       is ``min_peak_gain`` below the accepted peak;

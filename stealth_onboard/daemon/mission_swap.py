@@ -6,7 +6,10 @@ mission while the vehicle is still well short of its current target, wait for AC
 current item to the first new waypoint, confirm it (MISSION_CURRENT), and download the mission
 back to check it is the one sent. Any failure raises :class:`SwapError`; the daemon keeps
 flying what it believes is on the vehicle and retries on a later cycle (re-uploading a whole
-mission, so a half-written one never stays).
+mission, so a half-written one never stays). The first waypoint uploaded is placed so that
+the vehicle flies the start turn the route was priced with (:func:`entry_corner`), and the
+one set current is the first still ahead (:func:`first_ahead`). The flights behind these
+choices: docs/operations.md, "Why these rules".
 """
 
 from __future__ import annotations
@@ -108,10 +111,10 @@ def entry_corner(route_km, here_km, course_rad: float, limits) -> np.ndarray:
     The route's first edge was priced as flown from its start P on ``course_rad``: an arc at
     the bank limit from P, then straight to the second point W (``cost.start_arc``). A
     waypoint is flown with turn anticipation instead: the turn begins r_min tan(theta / 2)
-    before it (sim/guidance.py; ArduPilot and PX4 anticipate turns too). Uploading P made the
-    vehicle turn that much earlier than planned: one route accepted at P_net 0.42 was flown
-    at 0.72. The corner C = P + r_min tan(theta / 2) on the course line is where the arc's
-    two tangents meet, so the turn anticipated at C is the planned arc from P. When that lead
+    before it (sim/guidance.py; ArduPilot and PX4 anticipate turns too), so uploading P
+    makes the vehicle turn that much earlier than planned. The corner
+    C = P + r_min tan(theta / 2) on the course line is where the arc's two tangents meet, so
+    the turn anticipated at C is the planned arc from P. When that lead
     does not fit (more than half the leg from the vehicle to C or from C to W, where the
     autopilot shortens it), or there is no turn, P itself is returned. C's altitude is P's
     and W's interpolated by distance."""
@@ -170,11 +173,10 @@ def first_ahead(waypoints_km, here_km, course_rad: float) -> int:
     """Index of the waypoint the vehicle should fly to first: past the leading waypoints that
     now lie behind it (along its course), never past the last one.
 
-    An upload on a lossy link can take many seconds (5-13 s with a fifth of the packets
-    lost), and the vehicle flies on meanwhile: a route's first waypoint can be behind it by
-    the time the mission is set current, and flying back to it is a U-turn (a replay flew 93
-    km for a 30 km route). A planned first waypoint is never behind (eq. 3 bounds the start
-    turn at phi_max), so one behind is one that was passed."""
+    An upload on a lossy link can take seconds while the vehicle flies on: a route's first
+    waypoint can be behind it by the time the mission is set current, and flying back to it
+    is a U-turn. A planned first waypoint is never behind (eq. 3 bounds the start turn at
+    phi_max), so one behind is one that was passed."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     i = 0
     while i < len(wp) - 1 and along_course(wp[i], here_km, course_rad)[0] <= 0.0:
