@@ -59,7 +59,9 @@ class ReferencePlanner:
       smaller side): horizontal length of every leg but the last;
     - ``heading_step_deg`` (5): the course lattice;
     - ``cell_km`` (None: step_km / 2): duplicate detection cell;
-    - ``altitudes_km`` (None: the start's altitude only): the altitude levels legs fly at;
+    - ``altitudes_km`` (None: every ``level_km`` = 0.5 km above the region's floor): the
+      altitude levels legs fly at (the start's and the goal's are always added);
+    - ``climb_km`` (1.0): the largest altitude change over one leg (and beta_max);
     - ``peak_quantum`` (0.01): peaks closer than this count as equal, so length decides;
     - ``sample_km`` (0.25): P_Net sample spacing on straight pieces and arcs;
     - ``start_sweep_deg`` (150): the largest start turn tried;
@@ -72,7 +74,7 @@ class ReferencePlanner:
     def __init__(self, step_km: float | None = None, heading_step_deg: float = 5.0,
                  cell_km: float | None = None, altitudes_km=None, peak_quantum: float = 0.01,
                  sample_km: float = 0.25, start_sweep_deg: float = 150.0,
-                 goal_leg_steps: float = 4.0):
+                 goal_leg_steps: float = 4.0, climb_km: float = 1.0, level_km: float = 0.5):
         if step_km is not None and step_km <= 0:
             raise ValueError("step_km must be positive")
         if not 0 < heading_step_deg <= 90 or peak_quantum <= 0 or sample_km <= 0:
@@ -87,6 +89,10 @@ class ReferencePlanner:
         self.sample_km = float(sample_km)
         self.start_sweep = math.radians(start_sweep_deg)
         self.goal_leg_steps = float(goal_leg_steps)
+        self.climb_km = float(climb_km)
+        self.level_km = float(level_km)
+        if self.climb_km < 0 or self.level_km <= 0:
+            raise ValueError("climb_km must be >= 0 and level_km > 0")
         self._floor = 0.0  # the goal's lowest P_Net, set per search
 
     def reset(self) -> None:
@@ -180,10 +186,13 @@ class ReferencePlanner:
         step = self._step_for(problem)
         cell = self.cell_km or step / 2.0
         start, goal = problem.start_km, problem.goal_km
-        levels = np.unique(self.altitudes_km if self.altitudes_km is not None else (start[2],))
+        if self.altitudes_km is not None:
+            levels = np.array(self.altitudes_km, dtype=float)
+        else:  # every level_km above the floor of the region, and the start's and goal's
+            levels = np.arange(region.z_km[0] + self.level_km, region.z_km[1] + 1e-9,
+                               self.level_km)
+        levels = np.unique(np.concatenate([levels, [start[2], goal[2]]]))
         levels = levels[(levels >= region.z_km[0]) & (levels <= region.z_km[1])]
-        if levels.size == 0:
-            levels = np.array([start[2]])
         n_straight = max(1, math.ceil(step / self.sample_km))
         max_turn = min(phi_max, math.pi - 1e-6)
         n_arc = max(2, math.ceil(r * max_turn / self.sample_km))
@@ -366,7 +375,8 @@ class ReferencePlanner:
         tangent = centre + r * np.column_stack([np.cos(a0 + sweep), np.sin(a0 + sweep)])
         tangent[0] = p0[:2]  # straight on: no arc
         for z in levels:
-            if abs(math.atan2(z - p0[2], step)) > beta_max:
+            if (abs(z - p0[2]) > self.climb_km + 1e-9
+                    or abs(math.atan2(z - p0[2], step)) > beta_max):
                 continue
             wp1 = np.column_stack([tangent + step * np.column_stack([np.cos(courses),
                                                                       np.sin(courses)]),
@@ -388,35 +398,35 @@ class ReferencePlanner:
 
     def _expand(self, problem, node, step, levels, headings, r, bank, phi_max, beta_max, n_arc,
                 n_straight, pos, crs, leg_in, length, peak, add, push, inside, seen, key):
+        """Children of ``node``: every fitting turn onto a lattice course, one step, at each
+        level within ``climb_km`` (and beta_max); all priced in one P_Net call."""
         p, c = pos[node], crs[node]
         turn = _wrap(headings - c)
         ok = (np.abs(turn) <= phi_max + 1e-9) & turn_fits(r, turn, leg_in[node], step)
-        if not ok.any():
+        zs = [z for z in levels if abs(z - p[2]) <= self.climb_km + 1e-9
+              and abs(math.atan2(z - p[2], step)) <= beta_max]
+        if not ok.any() or not zs:
             return
         turn, course = turn[ok], headings[ok]
+        n_t = len(turn)
         arcs = self._corner_arcs(p, p[2], c, turn, r, bank, n_arc)
         lead = arcs[3]
         u = np.column_stack([np.cos(course), np.sin(course)])
-        for z in levels:
-            dz = z - p[2]
-            if abs(math.atan2(dz, step)) > beta_max:
-                continue
-            if len(levels) > 1 and abs(np.searchsorted(levels, z) -
-                                       np.searchsorted(levels, p[2])) > 1:
-                continue  # one level per leg
-            end = np.column_stack([p[None, :2] + step * u, np.full(len(course), z)])
-            room = inside(end[:, None, :])
-            if not room.any():
-                continue
-            fresh = np.array([room[i] and key(end[i], course[i]) not in seen
-                              for i in range(len(course))])
-            if not fresh.any():
-                continue
-            a = np.column_stack([p[None, :2] + lead[:, None] * u,
-                                 p[2] + dz * lead / step])
-            spts, scrs = self._straight(a[fresh], end[fresh], course[fresh], n_straight)
-            pk = self._price(problem, [tuple(x[fresh] for x in arcs[:3]), (spts, scrs, 0.0)])
-            g0 = length[node] + math.hypot(step, dz)
-            for j, i in enumerate(np.flatnonzero(fresh)):
-                child = add(end[i], course[i], step, node, g0, max(peak[node], float(pk[j])))
-                push(child)
+        z_end = np.repeat(zs, n_t)
+        ti = np.tile(np.arange(n_t), len(zs))
+        end = np.column_stack([p[None, :2] + step * u[ti], z_end])
+        room = inside(end[:, None, :])
+        fresh = np.array([bool(room[i]) and key(end[i], course[ti[i]]) not in seen
+                          for i in range(len(end))], dtype=bool)
+        if not fresh.any():
+            return
+        dz = z_end - p[2]
+        a = np.column_stack([p[None, :2] + lead[ti, None] * u[ti], p[2] + dz * lead[ti] / step])
+        f_ti = ti[fresh]
+        spts, scrs = self._straight(a[fresh], end[fresh], course[f_ti], n_straight)
+        pk = self._price(problem, [tuple(x[f_ti] for x in arcs[:3]), (spts, scrs, 0.0)])
+        for j, i in enumerate(np.flatnonzero(fresh)):
+            child = add(end[i], course[ti[i]], step, node,
+                        length[node] + math.hypot(step, float(dz[i])),
+                        max(peak[node], float(pk[j])))
+            push(child)
