@@ -44,6 +44,15 @@ def _parser() -> argparse.ArgumentParser:
                    help="waypoints of the straight initial mission (default 4)")
     v.add_argument("--mission-file", default=None,
                    help="pre-load a QGC WPL 110 mission file (items as in the file)")
+    v.add_argument("--lockstep", type=int, action="append", default=[], metavar="LINK",
+                   help="lock-step: step the peer of the LINK-th --connect (0-based) and wait "
+                   "for its LOCKSTEP_DONE at every step; repeat, in stepping order "
+                   "(docs/sim.md, 'Lock-step replay')")
+    v.add_argument("--lockstep-start", type=float, default=0.0, metavar="SIM_S",
+                   help="lock-step: sim time of the first step (negative: frozen at the "
+                   "start until t = 0)")
+    v.add_argument("--lockstep-step", type=float, default=0.05, metavar="SIM_S",
+                   help="lock-step: sim seconds per step (default 0.05)")
     v.add_argument("--mission-log", default=None, metavar="FILE",
                    help="append every accepted mission to FILE (JSON lines: sim time, items)")
 
@@ -59,6 +68,13 @@ def _parser() -> argparse.ArgumentParser:
     t.add_argument("--t0-boot-s", type=float, default=0.0,
                    help="following the vehicle's clock: its time_boot (s) of sim t = 0; "
                         "known threats are sent every wall second before it")
+    t.add_argument("--lockstep", action="store_true",
+                   help="take the clock from the vehicle's LOCKSTEP_STEP on --vehicle and "
+                   "answer each step once its reports are sent")
+    t.add_argument("--position-noise-m", type=float, default=0.0, metavar="M",
+                   help="sensor noise: each threat reported off its position by a fixed "
+                   "offset, N(0, M) east and north, drawn per threat from --seed")
+    t.add_argument("--seed", type=int, default=0, help="seed of the sensor noise")
     t.add_argument("--known-period", type=float, default=10.0,
                    help="restate every threat every this many sim seconds (default 10)")
     t.add_argument("--known-repeats", type=int, default=None,
@@ -111,7 +127,10 @@ def main(argv: list[str] | None = None) -> int:
                                    speedup=args.speedup, flavour=flavour, system_id=args.sysid,
                                    component_id=args.compid, t0_unix=args.t0_unix,
                                    initial_mission=tuple(items), duration_s=args.duration,
-                                   mission_log=args.mission_log, signing=signing)
+                                   mission_log=args.mission_log, signing=signing,
+                                   lockstep=tuple(args.lockstep),
+                                   lockstep_start_s=args.lockstep_start,
+                                   lockstep_step_s=args.lockstep_step)
         except (ValueError, OSError) as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
@@ -123,8 +142,13 @@ def main(argv: list[str] | None = None) -> int:
                            component_id=args.compid, vehicle_system_id=args.vehicle_sysid,
                            known_period_s=args.known_period, known_repeats=args.known_repeats,
                            duration_s=args.duration, signing=signing,
-                           t0_boot_s=args.t0_boot_s)
-    return run_emitter(config)
+                           t0_boot_s=args.t0_boot_s, lockstep=args.lockstep,
+                           position_noise_m=args.position_noise_m, seed=args.seed)
+    try:
+        return run_emitter(config)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

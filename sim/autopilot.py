@@ -34,7 +34,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from sim.clock import Clock, SimClock
+from sim.clock import Clock, ManualClock, SimClock
 from sim.guidance import Guidance, Mode, NavItem
 from sim.vehicle import AirframeLimits, AirState, FixedWing
 from stealth_onboard.geo import enu_km_to_geodetic, geodetic_to_enu_km
@@ -703,6 +703,12 @@ class VehicleConfig:
     signing: object | None = None  # link.signing.SigningConfig: every link signed
     params: tuple[ParamSpec, ...] | None = None  # the parameters answered; None: the flavour's
     airframe: AirframeLimits | None = None  # what it flies by; None: the scenario's vehicle
+    # lock-step (docs/sim.md, "Lock-step replay"): the links whose peers take part, in the
+    # order they are stepped; the first step's sim time (negative: frozen at the start
+    # before t = 0) and the step, s. Empty: the vehicle runs on the SimClock (real time)
+    lockstep: tuple[int, ...] = ()
+    lockstep_start_s: float = 0.0
+    lockstep_step_s: float = 0.05
 
     def __post_init__(self) -> None:
         if not self.connect:
@@ -711,6 +717,11 @@ class VehicleConfig:
             raise ValueError("--speedup must be > 0")
         if not 1 <= self.system_id <= 255:
             raise ValueError("--sysid must be 1..255")
+        if any(not 0 <= i < len(self.connect) for i in self.lockstep):
+            raise ValueError(f"--lockstep: a link index 0..{len(self.connect) - 1} (the "
+                             f"--connect URLs, in order)")
+        if not self.lockstep_step_s > 0:
+            raise ValueError("--lockstep-step must be > 0")
 
 
 def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> int:
@@ -721,7 +732,10 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
     if threading.current_thread() is threading.main_thread():
         for sig in (signal.SIGTERM, signal.SIGINT):
             signal.signal(sig, lambda *_: stop.set())
-    clock = SimClock(config.speedup, config.t0_unix)
+    lockstep_clock = None
+    if config.lockstep:  # sim time is the steps': a manual clock the loop moves on
+        lockstep_clock = ManualClock(config.lockstep_start_s, 1.0, config.t0_unix or 0.0)
+    clock = lockstep_clock or SimClock(config.speedup, config.t0_unix)
     ap = SimAutopilot(config.scenario, flavour=config.flavour, system_id=config.system_id,
                       component_id=config.component_id, clock=clock, params=config.params,
                       airframe=config.airframe)
@@ -751,6 +765,14 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
                 except OSError as exc:  # an udpout peer not there yet
                     log.debug("send on %s failed: %s", c.url, exc)
 
+    if config.lockstep:
+        try:
+            return _lockstep_loop(config, stop, ap, lockstep_clock, conns, send)
+        finally:
+            for c in conns:
+                c.close()
+            if mission_log is not None:
+                mission_log.close()
     next_beat = 0.0
     try:
         while not stop.is_set():
@@ -762,18 +784,77 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
                 # Before sim t = 0 (a future --t0-unix): frozen at the start state; answers
                 # every request, and sends its heartbeat and where it is at 1 Hz wall time
                 # (a companion can plan before the clock starts).
-                if time.monotonic() >= next_beat:
+                if time.monotonic() >= next_beat:  # wall: a companion not up yet
                     send([(None, m) for m in (ap.heartbeat(), *ap.position_report())])
-                    next_beat = time.monotonic() + 1.0
+                    next_beat = time.monotonic() + 1.0  # wall: (see above)
             else:
                 send(ap.advance_to(now))
             send(ap.tick())
             if config.duration_s is not None and now >= config.duration_s:
                 break
-            time.sleep(config.idle_wall_s)
+            time.sleep(config.idle_wall_s)  # wall: the loop's pause between polls
     finally:
         for c in conns:
             c.close()
         if mission_log is not None:
             mission_log.close()
+    return 0
+
+
+LOCKSTEP_RESEND_WALL_S = 0.5
+"""Wall seconds without LOCKSTEP_DONE after which a LOCKSTEP_STEP is sent again (a lost
+datagram); the participant answers a repeated step again."""
+
+
+def _lockstep_loop(config: VehicleConfig, stop: threading.Event, ap: SimAutopilot,
+                   clock: ManualClock, conns, send) -> int:
+    """The vehicle as the owner of the lock-step clock: at each step it flies to the step's
+    time (frozen at the start before t = 0, sending its heartbeat and position every sim
+    second), sends the telemetry due, then LOCKSTEP_STEP to each participant in
+    ``config.lockstep`` order, answering every request (mission protocol, parameters,
+    commands) while it waits for that participant's LOCKSTEP_DONE."""
+    from stealth_onboard.clock import MONOTONIC
+    from stealth_onboard.link.errors import LinkTimeout
+    from stealth_onboard.link.messages import LockstepDone, LockstepStep
+
+    t0, dt = config.lockstep_start_s, config.lockstep_step_s
+    k = 0
+    next_beat = -math.inf
+    joined: set[int] = set()  # participants that have answered a step
+    while not stop.is_set():
+        t = t0 + k * dt
+        clock.set(max(t, clock.now()))
+        if t < 0.0:
+            if t >= next_beat - 1e-9:
+                send([(None, m) for m in (ap.heartbeat(), *ap.position_report())])
+                next_beat = t + 1.0
+        else:
+            send(ap.advance_to(t))
+        send(ap.tick())
+        for link in config.lockstep:
+            step = LockstepStep(time_usec=round(t * 1e6), step=k)
+            conns[link].send(step)
+            sent = MONOTONIC.now()  # wall: the re-send timer of a link
+            done = False
+            while not done and not stop.is_set():
+                try:
+                    first = [conns[link].recv(0.01)]
+                except LinkTimeout:
+                    first = []
+                for i, c in enumerate(conns):
+                    for m in (first if i == link else []) + c.poll():
+                        if isinstance(m, LockstepDone):
+                            done = done or (i == link and m.step == k)
+                            continue
+                        send(ap.handle(m, i))
+                send(ap.tick())
+                if not done and MONOTONIC.now() - sent > LOCKSTEP_RESEND_WALL_S:
+                    conns[link].send(step)
+                    if link not in joined:  # still starting: it looks for the vehicle
+                        send([(None, m) for m in (ap.heartbeat(), *ap.position_report())])
+                    sent = MONOTONIC.now()
+            joined.add(link)
+        if config.duration_s is not None and t >= config.duration_s:
+            break
+        k += 1
     return 0

@@ -11,6 +11,19 @@ Optionally a :mod:`sim.relay` sits between the vehicle and the daemon (lossy lin
 link is signed. The vehicle starts airborne at the scenario's start holding the operator's
 mission (a straight line from start to goal); the daemon takes its goal from that mission.
 The flown track is the monitor's GLOBAL_POSITION_INT and ATTITUDE, on the vehicle's clock.
+
+Two clocks (``ReplayOptions.clock``, docs/sim.md "Lock-step replay"):
+
+- ``lockstep`` (the default): the vehicle owns the simulation clock and advances it in
+  steps of ``lockstep_step_s``; at each step the daemon, the emitter and the monitor answer
+  LOCKSTEP_STEP with LOCKSTEP_DONE before it moves on (the daemon once its planner has
+  answered; a plan comes due its budget of simulation time after its request, its planner
+  stopped by a work budget). The replay runs as fast as the machine allows and gives the
+  same report on any machine, at any load and speed-up, for one seed.
+- ``realtime``: every process runs on wall time x ``speedup`` (ArduPlane SITL always).
+
+Wall-time figures (the cycles' planning times, the speed-up asked, the files) are under
+``"wall"`` in the report's JSON: they are what may differ between two runs of one seed.
 """
 
 from __future__ import annotations
@@ -33,6 +46,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from stealth_onboard.clock import MONOTONIC, unix_s, wall_s
 from stealth_onboard.evaluate import evaluate_track
 from stealth_onboard.geo import geodetic_to_enu_km
 from stealth_onboard.link.errors import LinkTimeout
@@ -49,6 +63,17 @@ TELEMETRY_TOL_DEG = 0.01
 TELEMETRY_TOL_KM = 0.055
 """... and the region's bounds on the flown positions: the guidance's documented tracking bound
 on a straight leg (55 m, docs/sim.md), since a route may run along the region's edge."""
+
+
+REFERENCE_WORK_UNITS_PER_MS = 2500.0
+"""Work units (P_Net point-radar pairs) per ms of planning the lock-step replay's work budget
+is stated for: ``stealth-onboard calibrate`` on the 2-core machine these replays were
+measured on gave 2000-2800 (median, under other sessions' load)."""
+LOCKSTEP_DEADLINE_FRACTION = 0.7
+"""The share of ``budget_ms`` the lock-step planner's work budget is (the daemon's default
+``cycle.deadline_fraction``): the same work as the real-time planner does on that machine."""
+WALL_KEYS = ("cycle_ms", "over_budget_cycles", "speedup", "tlog", "workdir", "elapsed_s")
+"""Report fields that are wall time by nature: under ``"wall"`` in :meth:`ReplayReport.to_dict`."""
 
 
 def free_udp_port() -> int:
@@ -76,6 +101,11 @@ class ReplayOptions:
     ardupilot_bin: Path | None = None  # None: sim.ardupilot.resolve_binary's default
     airframe: str | None = None  # ArduPlane model; None: chosen for the scenario's speed
     roll_margin_deg: float | None = None  # ArduPlane's bank limit below the scenario's
+    clock: str = "lockstep"  # lockstep | realtime (ArduPlane: realtime always)
+    work_units_per_ms: float = REFERENCE_WORK_UNITS_PER_MS  # the stated machine's rate
+    budget_work: float | None = None  # None: deadline_fraction x budget_ms x units/ms
+    lockstep_step_s: float = 0.05  # simulation seconds per lock-step step
+    noise_m: float = 0.0  # sensor noise of the threat reports (sim.threats), m, seeded
 
 
 @dataclass
@@ -102,10 +132,27 @@ class ReplayReport:
     autopilot: str = "sim"
     max_roll_deg: float = 0.0  # the largest |roll| in ATTITUDE from t = 0 on
     airframe: dict | None = None  # ArduPlane: model, speeds, limits, time scale, speed-up
+    clock: str = "realtime"  # lockstep | realtime: which ran
+    seed: int = 0
+    budget_work: float | None = None  # the planner's work budget per cycle (lock-step)
+    work_units_per_ms: float | None = None  # ... stated for a machine of this rate
+    lockstep_steps: int | None = None  # steps the daemon answered
+    elapsed_s: float = 0.0  # wall seconds the replay took
     track: Track | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
-        return {k: v for k, v in self.__dict__.items() if k != "track"}
+        """The report as JSON: wall-time fields (:data:`WALL_KEYS`) under ``"wall"``."""
+        d = {k: v for k, v in self.__dict__.items() if k != "track"}
+        d["wall"] = {k: d.pop(k) for k in WALL_KEYS}
+        return d
+
+
+def lockstep_work(opts: ReplayOptions) -> float:
+    """The lock-step planner's work budget per cycle: the given one, else what the real-time
+    planner does in its deadline on the machine of ``work_units_per_ms``."""
+    if opts.budget_work is not None:
+        return float(opts.budget_work)
+    return float(round(LOCKSTEP_DEADLINE_FRACTION * opts.budget_ms * opts.work_units_per_ms))
 
 
 def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path,
@@ -122,7 +169,9 @@ def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Pat
     fusion = sc.fusion.describe()
     cfg = {
         "link": {"url": f"udpin:127.0.0.1:{port}", "sysid": 1, "compid": 195},
-        "cycle": {"rate_hz": 1.0, "budget_ms": opts.budget_ms},
+        "cycle": ({"rate_hz": 1.0, "budget_work": lockstep_work(opts),
+                   "work_units_per_ms": opts.work_units_per_ms} if opts.clock == "lockstep"
+                  else {"rate_hz": 1.0, "budget_ms": opts.budget_ms}),
         "vehicle": {"speed_km_h": lim.speed_m_s * 3.6,
                     "max_heading_change_deg": lim.max_heading_change_deg,
                     "max_pitch_deg": lim.max_pitch_deg,
@@ -157,7 +206,8 @@ class _Procs:
 
     def start(self, name: str, argv: list[str], log_path: Path) -> subprocess.Popen:
         fh = open(log_path, "w")  # noqa: SIM115 - closed with the process
-        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        # one hash seed: nothing in a replay may depend on the order of a set of strings
+        env = dict(os.environ, PYTHONUNBUFFERED="1", PYTHONHASHSEED="0")
         p = subprocess.Popen(argv, stdout=fh, stderr=subprocess.STDOUT, env=env,
                              start_new_session=True)
         p._log_fh = fh  # type: ignore[attr-defined]
@@ -216,12 +266,16 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
 
     opts = options or ReplayOptions()
     say = progress or (lambda _msg: None)
-    if opts.autopilot == "ardupilot":
-        return _replay_ardupilot(scenario_path, opts, say)
+    if opts.clock not in ("lockstep", "realtime"):
+        raise ValueError(f"unknown clock {opts.clock!r}: lockstep or realtime")
+    if opts.autopilot == "ardupilot":  # ArduPlane SITL keeps its own (real-time) clock
+        return _replay_ardupilot(scenario_path, replace(opts, clock="realtime"), say)
     if opts.autopilot != "sim":
         raise ValueError(f"unknown autopilot {opts.autopilot!r}: sim or ardupilot")
     if opts.speedup is None:
         opts = replace(opts, speedup=4.0)
+    lockstep = opts.clock == "lockstep"
+    started = wall_s()
     sc = load_scenario(scenario_path)
     workdir = Path(opts.workdir or tempfile.mkdtemp(prefix="stealth-replay-"))
     workdir.mkdir(parents=True, exist_ok=True)
@@ -229,15 +283,21 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
     p_vehicle_side = p_daemon
     procs = _Procs()
     py = sys.executable
-    t0_unix = time.time() + opts.startup_s
+    t0_unix = unix_s() + opts.startup_s  # stamps only (HOME_POSITION, THREAT_REPORT)
     straight_s = float(np.linalg.norm(np.subtract(sc.goal_km, sc.start_km))) * 1000.0 / \
         sc.limits.speed_m_s
     limit_s = opts.time_limit_factor * straight_s + 60.0
     cfg_path = daemon_config_for(sc, p_daemon, opts, workdir)
     summary_path = workdir / "daemon-summary.json"
     mission_log = workdir / "vehicle-missions.jsonl"
-    common = ["--scenario", str(scenario_path), "--speedup", f"{opts.speedup:g}",
-              "--t0-unix", f"{t0_unix:.6f}"]
+    common = ["--scenario", str(scenario_path), "--speedup",
+              "1" if lockstep else f"{opts.speedup:g}", "--t0-unix", f"{t0_unix:.6f}"]
+    # lock-step: the vehicle steps the daemon (its link 0), the emitter (2), the monitor (1),
+    # from startup_s before t = 0 (frozen at the start while the daemon plans its first route)
+    vehicle_lockstep = (["--lockstep", "0", "--lockstep", "2", "--lockstep", "1",
+                         "--lockstep-start", f"{-opts.startup_s:g}",
+                         "--lockstep-step", f"{opts.lockstep_step_s:g}"] if lockstep else [])
+    noise = ["--seed", str(opts.seed), "--position-noise-m", f"{opts.noise_m:g}"]
     previous = _sigterm_raises()  # the children run in their own sessions: a SIGTERM to us
     try:                          # must still reach the finally that stops them
         if opts.loss > 0:
@@ -251,27 +311,33 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
                                 "--connect", f"udpout:127.0.0.1:{p_monitor}",
                                 "--connect", f"udpout:127.0.0.1:{p_emit_vehicle}",
                                 "--initial-mission", "straight", "--mission-log",
-                                str(mission_log), *signing_args], workdir / "vehicle.log")
+                                str(mission_log), *signing_args, *vehicle_lockstep],
+                    workdir / "vehicle.log")
         procs.start("threats", [py, "-m", "sim", "threats", *common,
                                 "--connect", f"udpout:127.0.0.1:{p_daemon}",
                                 "--vehicle", f"udpin:127.0.0.1:{p_emit_vehicle}",
-                                *signing_args], workdir / "threats.log")
+                                *signing_args, *noise, *(["--lockstep"] if lockstep else [])],
+                    workdir / "threats.log")
         procs.start("daemon", [py, "-m", "stealth_onboard.cli", "-v", "run", "--config",
-                               str(cfg_path), "--summary", str(summary_path)],
+                               str(cfg_path), "--summary", str(summary_path),
+                               *(["--lockstep"] if lockstep else [])],
                     workdir / "daemon.log")
-        say(f"replay {sc.name}: x{opts.speedup:g}, {opts.flavour}, logs in {workdir}")
+        say(f"replay {sc.name}: {'lock-step' if lockstep else f'x{opts.speedup:g}'}, "
+            f"{opts.flavour}, logs in {workdir}")
         signing = (SigningConfig.from_key_file(opts.signing_key, link_id=9)
                    if opts.signing_key else None)
         track = _monitor(sc, Connection(f"udpin:127.0.0.1:{p_monitor}", source_system=250,
                                         source_component=190, signing=signing),
-                         limit_s, procs, say)
+                         limit_s, procs, say, lockstep)
         code = procs.stop("daemon", 15.0)
     finally:
         procs.stop_all()
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
-    return _report(sc, track, summary, code, opts, workdir)
+    report = _report(sc, track, summary, code, opts, workdir)
+    report.elapsed_s = wall_s() - started
+    return report
 
 
 @dataclass
@@ -285,13 +351,22 @@ class _Flown:
     reached_goal: bool = False
 
 
-def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say) -> _Flown:
+def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say,
+             lockstep: bool = False) -> _Flown:
+    """The flown track from the vehicle's telemetry until the goal or the time limit; in
+    lock-step a participant (every step's telemetry is read before the step is answered)."""
+    from stealth_onboard.clock import SteppedClock
+    from stealth_onboard.link.lockstep import LockstepParticipant
+    from stealth_onboard.link.messages import LockstepStep
+
     flown = _Flown()
     goal = np.asarray(sc.goal_km)
-    last_say = time.monotonic()
-    wall_limit = time.monotonic() + limit_s + 60.0
+    step = LockstepParticipant(SteppedClock(), conn.send) if lockstep else None
+    last_say = MONOTONIC.now()  # wall: progress messages
+    # wall: a bound on a replay that hangs (lock-step: the planning takes wall time too)
+    wall_limit = MONOTONIC.now() + (4.0 if lockstep else 1.0) * limit_s + 60.0
     try:
-        while time.monotonic() < wall_limit:
+        while MONOTONIC.now() < wall_limit:
             try:
                 msg = conn.recv(0.5)
             except LinkTimeout:
@@ -300,6 +375,11 @@ def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say) -> _Flown:
                     break
                 continue
             if msg.src_system != 1 or msg.src_component != 1:
+                continue
+            if isinstance(msg, LockstepStep):
+                if step is not None:
+                    step.on_step(msg)
+                    step.finish()  # everything sent before the step has been read
                 continue
             if isinstance(msg, GlobalPositionInt):
                 t = msg.time_boot_ms / 1000.0
@@ -316,8 +396,8 @@ def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say) -> _Flown:
                 if t > limit_s:
                     say(f"time limit {limit_s:.0f} s of flight reached")
                     break
-                if time.monotonic() - last_say > 2.0:
-                    last_say = time.monotonic()
+                if MONOTONIC.now() - last_say > 2.0:
+                    last_say = MONOTONIC.now()
                     say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
                         f"{dist:5.2f} km to the goal")
             elif isinstance(msg, Attitude):
@@ -416,7 +496,10 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
         tlog=str(opts.tlog) if opts.tlog else None,
         reports_rejected=int(summary.get("reports_rejected", 0)), workdir=str(workdir),
         max_roll_deg=float(np.degrees(np.max(np.abs(flown.roll)))) if flown.roll else 0.0,
-        track=track)
+        clock=opts.clock, seed=opts.seed,
+        budget_work=lockstep_work(opts) if opts.clock == "lockstep" else None,
+        work_units_per_ms=opts.work_units_per_ms if opts.clock == "lockstep" else None,
+        lockstep_steps=summary.get("lockstep_steps"), track=track)
 
 
 # -- ArduPlane SITL in the loop ---------------------------------------------------------------

@@ -41,6 +41,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from sim.clock import Clock, FollowClock, SimClock
 from stealth_onboard.geo import enu_km_to_geodetic, geodetic_to_enu_km
 from stealth_onboard.link.messages import (
@@ -74,6 +76,11 @@ class ThreatEmitter:
     known_period_s: float = 10.0
     known_repeats: int | None = None  # restatements after the first report, None: forever
     first_seq: int = 1
+    # sensor noise: each threat's reported position is off its true one by a fixed
+    # horizontal offset drawn once per threat, N(0, position_noise_m) east and north, from
+    # ``seed`` (restatements repeat it: the picture does not churn)
+    position_noise_m: float = 0.0
+    seed: int = 0
     _threats: list[_ThreatState] = field(init=False)
     _seq: int = field(init=False)
     vehicle_km: tuple[float, float, float] | None = field(init=False, default=None)
@@ -82,6 +89,9 @@ class ThreatEmitter:
         self._threats = [_ThreatState(t, i + 1, None if t.popup else 0.0)
                          for i, t in enumerate(self.scenario.threats)]
         self._seq = self.first_seq
+        rng = np.random.default_rng(self.seed)
+        self._offset_km = rng.normal(0.0, self.position_noise_m / 1000.0,
+                                     (len(self._threats), 2))
 
     def observe_vehicle_km(self, xyz_km: tuple[float, float, float]) -> None:
         self.vehicle_km = tuple(float(v) for v in xyz_km)
@@ -131,7 +141,9 @@ class ThreatEmitter:
 
     def _report(self, s: _ThreatState, t_s: float) -> ThreatReport:
         th = s.threat
-        lat, lon, alt = enu_km_to_geodetic(th.x_km, th.y_km, th.z_km, self.scenario.origin)
+        dx, dy = self._offset_km[s.threat_id - 1]
+        lat, lon, alt = enu_km_to_geodetic(th.x_km + dx, th.y_km + dy, th.z_km,
+                                           self.scenario.origin)
         seq, self._seq = self._seq, self._seq + 1
         s.sent += 1
         s.last_sent_s = t_s
@@ -163,6 +175,9 @@ class EmitterConfig:
     duration_s: float | None = None
     signing: object | None = None  # link.signing.SigningConfig: sign every report
     t0_boot_s: float = 0.0  # following the vehicle: its time_boot of sim t = 0 (s)
+    lockstep: bool = False  # the clock is the vehicle's LOCKSTEP_STEP on --vehicle
+    position_noise_m: float = 0.0  # ThreatEmitter.position_noise_m
+    seed: int = 0  # of every random choice (the sensor noise)
 
 
 def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> int:
@@ -177,7 +192,8 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                                                                          config.t0_unix)
     emitter = ThreatEmitter(config.scenario, unix_of=clock.unix_s,
                             known_period_s=config.known_period_s,
-                            known_repeats=config.known_repeats)
+                            known_repeats=config.known_repeats,
+                            position_noise_m=config.position_noise_m, seed=config.seed)
     out = Connection(config.connect, source_system=config.system_id,
                      source_component=config.component_id, signing=config.signing)
     links = [out]
@@ -190,6 +206,14 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                  system_status=MavState.ACTIVE)
     log.info("threat emitter: %d threats to %s, clock %s", len(config.scenario.threats),
              config.connect, "following the vehicle" if follow else f"x{config.speedup:g}")
+    if config.lockstep:
+        if config.vehicle is None:
+            raise ValueError("--lockstep needs --vehicle (the steps come from the vehicle)")
+        try:
+            return _lockstep_loop(config, stop, emitter, out, links, beats)
+        finally:
+            for c in links:
+                c.close()
     next_known = 0.0
     try:
         while not stop.is_set():
@@ -203,15 +227,15 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                         if follow:
                             clock.observe(m.time_boot_ms / 1000.0 - config.t0_boot_s)
             if follow and not clock.synced:
-                time.sleep(0.01)
+                time.sleep(0.01)  # wall: polling for the first telemetry
                 continue
             now = clock.now()
             # Known threats are known before the mission starts: before sim t = 0 they are
             # sent every wall second (a receiver may come up late); pop-ups only from their
             # triggers on.
             if now < 0:
-                if time.monotonic() >= next_known:
-                    next_known = time.monotonic() + 1.0
+                if time.monotonic() >= next_known:  # wall: a receiver not up yet
+                    next_known = time.monotonic() + 1.0  # wall: (see above)
                     for r in emitter.known_now():
                         out.send(r)
             elif now >= 0:
@@ -221,8 +245,61 @@ def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> i
                     out.send(r)
             if config.duration_s is not None and now >= config.duration_s:
                 break
-            time.sleep(0.005)
+            time.sleep(0.005)  # wall: the loop's pause between polls
     finally:
         for c in links:
             c.close()
+    return 0
+
+
+def _lockstep_loop(config: EmitterConfig, stop: threading.Event, emitter: ThreatEmitter,
+                   out, links, beats) -> int:
+    """The emitter on the vehicle's lock-step clock: at each LOCKSTEP_STEP (on the vehicle
+    link) the reports due at its time are sent, then LOCKSTEP_DONE; known threats before
+    t = 0 every simulation second. The vehicle's positions for range triggers arrive on the
+    same link before the step they belong to."""
+    from stealth_onboard.clock import SteppedClock
+    from stealth_onboard.link.errors import LinkTimeout
+    from stealth_onboard.link.lockstep import LockstepParticipant
+    from stealth_onboard.link.messages import LockstepStep
+
+    vlink = links[1]
+    clock = SteppedClock()
+    step = LockstepParticipant(clock, vlink.send)
+    next_known = -math.inf
+
+    def take(m) -> None:
+        if isinstance(m, LockstepStep):
+            if m.src_system == config.vehicle_system_id:
+                step.on_step(m)
+        elif isinstance(m, GlobalPositionInt) and m.src_system == config.vehicle_system_id:
+            emitter.observe_vehicle_geodetic(m.lat_deg, m.lon_deg, m.alt_m)
+
+    while not stop.is_set():
+        for b in beats:
+            b.tick()  # link keep-alive (udpin peers learn us), wall time
+        for m in out.poll():
+            take(m)
+        try:
+            take(vlink.recv(0.1))
+        except LinkTimeout:
+            continue
+        for m in vlink.poll():
+            take(m)
+        if step.open is None:
+            continue
+        now = clock.now()
+        if now < 0:
+            if now >= next_known:
+                next_known = now + 1.0
+                for r in emitter.known_now():
+                    out.send(r)
+        else:
+            for r in emitter.due(now):
+                log.info("THREAT_REPORT %s id %d seq %d kind %s t %.2f", r.name, r.threat_id,
+                         r.seq, r.kind.name, now)
+                out.send(r)
+        step.finish()
+        if config.duration_s is not None and now >= config.duration_s:
+            break
     return 0

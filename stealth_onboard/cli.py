@@ -168,6 +168,14 @@ def _loss(text: str) -> float:
     return _number(text, "a share of packets in [0, 1)", lambda v: 0 <= v < 1)
 
 
+def _positive(text: str) -> float:
+    return _number(text, "a positive number", lambda v: v > 0)
+
+
+def _nonneg(text: str) -> float:
+    return _number(text, "a number >= 0", lambda v: v >= 0)
+
+
 def _out_path(path: str | None, option: str) -> None:
     """A file to write: its folder must exist (checked before any work is done)."""
     if path is None:
@@ -259,7 +267,7 @@ def cmd_run(args) -> int:
     threats = load_threats_file(args.threats, cfg.region) if args.threats else ()
     daemon = Daemon(cfg, DaemonOptions(goal_lla=goal, threats=threats,
                                        summary_path=Path(args.summary) if args.summary
-                                       else None))
+                                       else None, lockstep=args.lockstep))
     signal.signal(signal.SIGTERM, daemon.request_stop)
     signal.signal(signal.SIGINT, daemon.request_stop)
     return daemon.run()
@@ -282,6 +290,10 @@ def _register_run(sub) -> None:
                    "last waypoint of the mission found on the vehicle")
     r.add_argument("--tlog", metavar="FILE", help="record the session's telemetry log here")
     r.add_argument("--summary", metavar="FILE", help="write a JSON summary at exit")
+    r.add_argument("--lockstep", action="store_true",
+                   help="simulation only: take the clock from the vehicle's LOCKSTEP_STEP "
+                   "messages and answer each with LOCKSTEP_DONE once its work for that time "
+                   "is done (docs/protocol.md, 'Lock-step'; the lock-step replay uses it)")
     r.set_defaults(func=cmd_run)
 
 
@@ -308,7 +320,11 @@ def cmd_replay(args) -> int:
                          else None, loss=args.loss,
                          workdir=Path(args.workdir).resolve() if args.workdir else None,
                          autopilot=args.autopilot, ardupilot_bin=args.ardupilot_bin,
-                         airframe=args.airframe)
+                         airframe=args.airframe,
+                         clock="realtime" if args.realtime else "lockstep", seed=args.seed,
+                         noise_m=args.noise_m, budget_work=args.budget_work,
+                         **({"work_units_per_ms": args.work_units_per_ms}
+                            if args.work_units_per_ms else {}))
     if args.autopilot == "ardupilot" and (args.loss or args.signing_key):
         raise FieldError("(command line)", "--autopilot ardupilot",
                          "no --loss or --signing-key (built-in vehicle only)", "given")
@@ -328,17 +344,19 @@ def cmd_replay(args) -> int:
         _print_json(report.to_dict())
     else:
         d = report.to_dict()
-        print(f"replay {d['scenario']} ({d['flavour']}, x{d['speedup']:g}): goal "
+        w = d["wall"]
+        pace = "lock-step" if d["clock"] == "lockstep" else f"x{w['speedup']:g}"
+        print(f"replay {d['scenario']} ({d['flavour']}, {pace}, seed {d['seed']}): goal "
               f"{'reached' if d['reached_goal'] else 'NOT reached'} after "
               f"{d['flight_time_s']:.0f} s, {d['flown_distance_km']:.2f} km flown, "
               f"P_h {d['p_h']:.3f}")
-        c = d["cycle_ms"]
+        c = w["cycle_ms"]
         def fmt(v):
             return ("-" if v is None else f"{v:.1f}")
         print(f"  replans {d['replans']}, uploads {d['uploads_ok']} ok / "
               f"{d['uploads_failed']} failed; planning ms p50 {fmt(c['p50'])} p99 "
               f"{fmt(c['p99'])} max {fmt(c['max'])} (budget {d['budget_ms']:.0f}), "
-              f"{d['over_budget_cycles']} over budget")
+              f"{w['over_budget_cycles']} over budget; {w['elapsed_s']:.0f} s of wall time")
         for pop in d["popups"]:
             why = ", ".join(pop["upload_reasons"]) or "no upload"
             print(f"  pop-up {pop['id']}: on at {pop['trigger_s']} s, "
@@ -360,6 +378,21 @@ def _register_replay(sub) -> None:
                    "the trainer, 5 for the jet; the daemon runs its "
                    "1 Hz cycles in wall time, so a higher speed-up makes it react later in "
                    "flight distance)")
+    r.add_argument("--realtime", action="store_true",
+                   help="every process on wall time x --speedup (the default is lock-step: "
+                   "one simulation clock, the daemon's planning charged to it, as fast as "
+                   "the machine allows, the same report on any machine; docs/sim.md)")
+    r.add_argument("--seed", type=int, default=0,
+                   help="seed of every random choice (sensor noise, the lossy relay)")
+    r.add_argument("--noise-m", type=_nonneg, default=0.0, metavar="M",
+                   help="sensor noise: each threat reported off its position by N(0, M) m "
+                   "east and north, fixed per threat (seeded)")
+    r.add_argument("--budget-work", type=_positive, default=None, metavar="UNITS",
+                   help="lock-step: the planner's work budget per cycle (default 0.7 x "
+                   "budget x --work-units-per-ms)")
+    r.add_argument("--work-units-per-ms", type=_positive, default=None, metavar="RATE",
+                   help="lock-step: the stated machine's rate (stealth-onboard calibrate; "
+                   "default sim.replay.REFERENCE_WORK_UNITS_PER_MS)")
     r.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     r.add_argument("--json", action="store_true", help="one JSON object on stdout")
     r.add_argument("--tlog", metavar="FILE", help="the daemon's telemetry log")
@@ -420,6 +453,49 @@ def _register_layouts(sub) -> None:
     r.set_defaults(func=cmd_layouts)
 
 
+def cmd_calibrate(args) -> int:
+    import json
+
+    from .calibrate import calibrate
+    from .layouts import LayoutError
+
+    try:
+        cal = calibrate(args.family, args.layouts, args.seed, args.budget_ms)
+    except LayoutError as exc:
+        print(f"stealth-onboard: error: {exc}", file=sys.stderr)
+        return 2
+    d = cal.to_dict()
+    if args.json:
+        print(json.dumps(d))
+        return 0
+    print(f"work units per ms of planning on this machine: {d['work_units_per_ms']:.0f} "
+          f"(median of {d['calls']} planning calls on {d['layouts']} {d['family']} layouts, "
+          f"seed {d['seed']}, {d['budget_ms']:g} ms each)")
+    print(f"  spread: p10 {d['p10']:.0f}, p90 {d['p90']:.0f} ({d['spread_pct']:.0f} % of the "
+          f"median), min {d['min']:.0f}, max {d['max']:.0f}")
+    print(f"  a budget of B ms on this machine: cycle.budget_work: B x "
+          f"{d['work_units_per_ms']:.0f}, cycle.work_units_per_ms: "
+          f"{d['work_units_per_ms']:.0f}")
+    return 0
+
+
+def _register_calibrate(sub) -> None:
+    from .layouts import FAMILIES
+
+    r = sub.add_parser("calibrate", help="planning work units per millisecond on this machine",
+                       description="Plan generated layouts with the daemon's default planner "
+                       "and print how many work units (P_Net point-radar pairs, what "
+                       "cycle.budget_work counts) this machine does per ms of planning: the "
+                       "median and spread over the planning calls (docs/configuration.md).")
+    r.add_argument("--family", choices=FAMILIES, default="paper")
+    r.add_argument("--layouts", type=int, default=4, help="layouts planned (default 4)")
+    r.add_argument("--seed", type=int, default=1, help="layouts' seed (default 1)")
+    r.add_argument("--budget-ms", type=float, default=140.0,
+                   help="deadline of each planning call (default 140: the daemon's 0.7 x 200)")
+    r.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    r.set_defaults(func=cmd_calibrate)
+
+
 def _register_campaign(sub) -> None:
     from .campaign.cli import register_campaign
 
@@ -427,7 +503,7 @@ def _register_campaign(sub) -> None:
 
 
 _EXTRA_COMMANDS: list = [_register_compare, _register_run, _register_replay, _register_layouts,
-                         _register_campaign]
+                         _register_calibrate, _register_campaign]
 
 
 def main(argv: list[str] | None = None) -> int:

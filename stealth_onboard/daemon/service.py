@@ -27,21 +27,23 @@ import json
 import logging
 import math
 import threading
-import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from ..clock import MONOTONIC, SteppedClock
 from ..config import DaemonConfig
 from ..link.errors import LinkError, LinkTimeout
+from ..link.lockstep import LockstepParticipant
 from ..link.mav import Connection
-from ..link.messages import MavSeverity, MavType, Message, ThreatReport
+from ..link.messages import LockstepStep, MavSeverity, MavType, Message, ThreatReport
 from ..link.mission_protocol import MissionClient, MissionTimeouts
 from ..physics import kernel
 from ..planning.result import PlannerStatus
 from .decision import Act, DecisionMemory, Situation, decide
 from .handshake import Handshake, StartupError
+from .lockstep import LockstepWorker
 from .mission_swap import (
     SwapError,
     VehicleMission,
@@ -104,16 +106,27 @@ class DaemonOptions:
     mission_timeouts: MissionTimeouts = field(default_factory=lambda: MissionTimeouts(
         response_s=1.0, item_s=1.0, max_retries=5, operation_s=15.0))
     swap_margin_s: float = 3.0  # vehicle seconds short of its target needed to swap
+    lockstep: bool = False  # --lockstep: the clock is LOCKSTEP_STEP's (replays; lockstep.py)
 
 
 class Daemon:
     """The replanning service (see the module docstring)."""
 
     def __init__(self, config: DaemonConfig, options: DaemonOptions | None = None,
-                 planner=None, clock=time.monotonic):
+                 planner=None, clock=MONOTONIC.now):
         self.config = config
         self.options = options or DaemonOptions()
-        self.clock = clock
+        self.clock = clock  # the cycle's, the decision's and the vehicle view's time
+        # the link's waits (the start-up exchange, answers from the vehicle) are wall time; in
+        # lock-step the clock is the simulation's, set by each LOCKSTEP_STEP, and does not move
+        # while the daemon waits for an answer
+        self.link_clock = clock
+        self.lockstep: LockstepParticipant | None = None
+        self._step_worked = False  # the main loop has run on the open step
+        if self.options.lockstep:
+            stepped = SteppedClock()
+            self.clock, self.link_clock = stepped.now, MONOTONIC.now
+            self.lockstep = LockstepParticipant(stepped, self._send)
         self.counters = Counters()
         self.stop_requested = threading.Event()
         self.vehicle = VehicleView(config.link.vehicle_sysid, config.link.vehicle_compid,
@@ -142,7 +155,7 @@ class Daemon:
         # are those known at the start (the threats file): the mission found on the vehicle is
         # taken to be chosen with them, so only later ones count as new (decision rule 4)
         self.memory = DecisionMemory()
-        self.handshake = Handshake(self.options, self.vehicle, clock=lambda: self.clock(),
+        self.handshake = Handshake(self.options, self.vehicle, clock=lambda: self.link_clock(),
                                    send=self._send, say=self._say, event=self._event,
                                    wait_messages=self._wait_messages,
                                    mission_client=self._mission_client)
@@ -183,6 +196,8 @@ class Daemon:
         # the planner (its process) starts and warms up while the vehicle is looked for; an
         # injected planner object plans in a thread
         self.worker = make_worker(cfg, self._planner).start(wait=False)
+        if self.lockstep is not None:  # planning is charged to simulation time: its budget
+            self.worker = LockstepWorker(self.worker, self.clock, cfg.cycle.budget_s)
         warm_up_kernel()  # the decision prices routes (P_Net) in this process too
         hs = self.handshake
         hs.wait_for_vehicle()
@@ -272,6 +287,7 @@ class Daemon:
             "threat_store": self._store_stats(),
             "goal_reached": self.goal_reached,
             "peak_rss_mb": _peak_rss_mb(),
+            "lockstep_steps": self.lockstep.steps if self.lockstep is not None else None,
             "events": self.events,
         })
         return out
@@ -312,7 +328,12 @@ class Daemon:
                 return
 
     def _pump(self, timeout_s: float) -> None:
-        """Receive and dispatch what arrives within ``timeout_s`` (then all that is queued)."""
+        """Receive and dispatch what arrives within ``timeout_s`` (then all that is queued).
+        In lock-step: answer the step just worked (once the planner has answered), then
+        dispatch everything up to the next LOCKSTEP_STEP, whose time is then the clock's."""
+        if self.lockstep is not None:
+            self._next_step()
+            return
         try:
             first = self.conn.recv(timeout_s)
         except LinkTimeout:
@@ -320,7 +341,24 @@ class Daemon:
         for msg in [first, *self.conn.poll()]:
             self._dispatch(msg)
 
+    def _next_step(self) -> None:
+        ls = self.lockstep
+        if ls.open is not None and self._step_worked:  # the loop has done this step's work
+            self.worker.settle()  # the simulation never moves on while the planner plans
+            ls.finish()
+        while ls.open is None and not self.stop_requested.is_set():
+            try:
+                self._dispatch(self.conn.recv(0.1))
+            except LinkTimeout:
+                continue
+        # a step received during the start-up exchange is worked like any other
+        self._step_worked = ls.open is not None
+
     def _dispatch(self, msg: Message) -> None:
+        if isinstance(msg, LockstepStep):
+            if self.lockstep is not None:
+                self.lockstep.on_step(msg)
+            return
         now = self.clock()
         if isinstance(msg, ThreatReport):
             self._ingest(msg, now)
@@ -347,9 +385,9 @@ class Daemon:
 
     def _wait_messages(self, until_s: float, want) -> Message | None:
         """Dispatch everything until ``want(msg)`` holds (returned) or ``until_s`` passes."""
-        while self.clock() < until_s and not self.stop_requested.is_set():
+        while self.link_clock() < until_s and not self.stop_requested.is_set():
             try:
-                msg = self.conn.recv(min(0.1, max(until_s - self.clock(), 0.0)))
+                msg = self.conn.recv(min(0.1, max(until_s - self.link_clock(), 0.0)))
             except LinkTimeout:
                 continue
             self._dispatch(msg)

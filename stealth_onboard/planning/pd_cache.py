@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..physics import kernel
+from ..physics import kernel, work
 
 
 @dataclass
@@ -134,6 +134,7 @@ class PdCache:
         entry.pd = np.empty((n, len(sites) + _HEADROOM), order="F")
         entry.tail = kernel.new_tails(k_max, n)
         sub = NettedRadar(tuple(sites), net.rcs, net.scans, net.fusion)
+        work.add(n * len(sites))  # point-radar pairs priced, as NettedRadar.p_net counts them
         kernel.p_d_and_tails(sub._ksites, sub._krcs, net.scans, pts, course_rad, roll_rad,
                              entry.pd[:, :len(sites)], entry.tail)
         entry.slots = {k: i for i, k in enumerate(keys)}
@@ -150,6 +151,7 @@ class PdCache:
             self.nbytes += grown.nbytes - entry.pd.nbytes
             entry.pd = grown
         sub = NettedRadar(tuple(sites), net.rcs, net.scans, net.fusion)
+        work.add(n * len(keys))  # point-radar pairs priced, as NettedRadar.p_net counts them
         kernel.p_d_matrix(sub._ksites, sub._krcs, net.scans, pts, course_rad, roll_rad,
                           out=entry.pd[:, used:used + len(keys)])
         for i, k in enumerate(keys):
