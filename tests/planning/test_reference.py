@@ -21,6 +21,7 @@ from stealth_onboard.scenario import Region, Scenario, Threat
 
 WALL_X_KM = 15.0
 GAP_BELOW_KM = 7.0  # the wall runs from y = 7 to 24 km; below it the way is clear
+LEVEL = (2.0,)  # one altitude level on the wall layouts: the detour is horizontal (and 6x cheaper)
 
 
 def wall_problem(speed_km_h: float, roll_deg: float) -> PlanningProblem:
@@ -51,7 +52,7 @@ def test_flyable_detour_through_the_gap(speed_km_h, roll_deg):
     pr = wall_problem(speed_km_h, roll_deg)
     straight = np.array([pr.start_km, pr.goal_km])
     assert route_peak_p_net(pr, straight) > 0.9  # the straight line flies through the wall
-    res = ReferencePlanner().plan(pr)
+    res = ReferencePlanner(altitudes_km=LEVEL).plan(pr)
     assert res.status is PlannerStatus.EXACT
     wp = res.waypoints_km
     assert np.allclose(wp[0], pr.start_km) and np.allclose(wp[-1], pr.goal_km)
@@ -68,7 +69,7 @@ def test_flyable_detour_through_the_gap(speed_km_h, roll_deg):
 @pytest.mark.parametrize("speed_km_h, roll_deg", [(500.0, 45.0), (700.0, 30.0)])
 def test_peak_no_worse_than_improved_astar(speed_km_h, roll_deg):
     pr = wall_problem(speed_km_h, roll_deg)
-    planner = ReferencePlanner()
+    planner = ReferencePlanner(altitudes_km=LEVEL)
     ref = planner.plan(pr)
     ia = make_planner("improved-astar").plan(pr)
     # peaks within one peak_quantum count as equal (then the shorter route wins)
@@ -78,13 +79,13 @@ def test_peak_no_worse_than_improved_astar(speed_km_h, roll_deg):
 
 def test_deterministic():
     pr = wall_problem(700.0, 30.0)
-    a, b = ReferencePlanner().plan(pr), ReferencePlanner().plan(pr)
+    a, b = ReferencePlanner().plan(pr), ReferencePlanner().plan(pr)  # every altitude level
     assert np.array_equal(a.waypoints_km, b.waypoints_km)
 
 
 def test_stops_on_its_termination_with_a_partial_route():
     pr = wall_problem(500.0, 45.0)
-    res = ReferencePlanner().plan(pr, ExpansionCap(40))
+    res = ReferencePlanner(altitudes_km=LEVEL).plan(pr, ExpansionCap(40))
     assert res.status is PlannerStatus.APPROXIMATE
     assert res.stats["expansions"] <= 41
     assert "expansion cap" in res.message
@@ -116,7 +117,7 @@ def test_goal_inside_the_net_coverage_finishes_fast():
     pr = dataclasses.replace(base, net=net, active=np.ones(len(net), dtype=bool))
     goal_p = float(pr.p_net(pr.goal_km[None], [0.0], [0.0])[0])
     assert goal_p > 0.9
-    res = ReferencePlanner().plan(pr, ExpansionCap(5000))
+    res = ReferencePlanner(altitudes_km=LEVEL).plan(pr, ExpansionCap(5000))
     assert res.status is PlannerStatus.EXACT
     assert res.stats["goal_floor"] > 0.9
     assert check_route(res.waypoints_km, pr.limits, pr.region,
