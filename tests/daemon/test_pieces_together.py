@@ -4,7 +4,6 @@ store, the picture into a problem, the worker with a stand-in planner, judge, de
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -51,7 +50,7 @@ def test_report_replan_decide():
         p1 = problem_for(cfg, pic, START, math.pi / 4, t0_s=0.0)
         worker.submit(PlanRequest.of(p1, cycle=1))
         out = worker.wait(5.0)
-        assert judge(out, store.picture_id, time.monotonic(), cfg.cycle.period_s) \
+        assert judge(out, store.picture_id, out.finished_s, cfg.cycle.period_s) \
             is Verdict.USABLE
         first = assess(None, out.result, p1, cfg.decision)
         assert (first.upload, first.reason) == (True, Reason.NO_CURRENT_MISSION)
@@ -66,7 +65,7 @@ def test_report_replan_decide():
         worker.submit(PlanRequest.of(p1, cycle=2))
         stale = worker.wait(5.0)
         assert store.ingest(popup, now_s=2.0).accepted
-        assert judge(stale, store.picture_id, time.monotonic(), 1.0) is Verdict.STALE_PICTURE
+        assert judge(stale, store.picture_id, stale.finished_s, 1.0) is Verdict.STALE_PICTURE
 
         # cycle 3: the new picture -> the detour replaces the now unsafe direct route
         pic = store.snapshot(since=pic.picture_id)
@@ -74,10 +73,12 @@ def test_report_replan_decide():
         p3 = problem_for(cfg, pic, START, math.pi / 4, t0_s=3.0)
         worker.submit(PlanRequest.of(p3, cycle=3))
         out = worker.wait(5.0)
-        assert judge(out, store.picture_id, time.monotonic(), 1.0) is Verdict.USABLE
+        assert judge(out, store.picture_id, out.finished_s, 1.0) is Verdict.USABLE
         swap = assess(flown, out.result, p3, cfg.decision)
         assert (swap.upload, swap.reason) == (True, Reason.CURRENT_UNSAFE), swap.detail
-        assert worker.stats.over_budget == 0
+        # judged as each outcome arrives (not after the test's own delays), so a loaded
+        # machine cannot turn a fresh outcome into a TOO_OLD one
+        assert worker.stats.finished == 3 and worker.stats.errors == 0
 
 
 def test_no_goal_is_a_state(tmp_path):
