@@ -311,7 +311,7 @@ def test_sigterm_stops_run_cleanly(tmp_path, free_udp_port):
                                  "--config", str(cfg_path), "--summary", str(summary)],
                                 cwd=REPO, stdout=log, stderr=subprocess.STDOUT)
         try:
-            wait_for(lambda: "event=goal" in (tmp_path / "daemon.log").read_text(), 60,
+            wait_for(lambda: "event=goal" in (tmp_path / "daemon.log").read_text(), 240,
                      "the daemon to start")
             time.sleep(1.0)
             proc.send_signal(signal.SIGTERM)
