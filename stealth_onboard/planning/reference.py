@@ -59,7 +59,7 @@ class ReferencePlanner:
       smaller side): horizontal length of every leg but the last;
     - ``heading_step_deg`` (5): the course lattice;
     - ``cell_km`` (None: step_km / 2): duplicate detection cell;
-    - ``altitudes_km`` (None: every ``level_km`` = 0.5 km above the region's floor): the
+    - ``altitudes_km`` (None: every ``level_km`` = 1 km above the region's floor): the
       altitude levels legs fly at (the start's and the goal's are always added);
     - ``climb_km`` (1.0): the largest altitude change over one leg (and beta_max);
     - ``peak_quantum`` (0.01): peaks closer than this count as equal, so length decides;
@@ -74,7 +74,7 @@ class ReferencePlanner:
     def __init__(self, step_km: float | None = None, heading_step_deg: float = 5.0,
                  cell_km: float | None = None, altitudes_km=None, peak_quantum: float = 0.01,
                  sample_km: float = 0.25, start_sweep_deg: float = 150.0,
-                 goal_leg_steps: float = 4.0, climb_km: float = 1.0, level_km: float = 0.5):
+                 goal_leg_steps: float = 4.0, climb_km: float = 1.0, level_km: float = 1.0):
         if step_km is not None and step_km <= 0:
             raise ValueError("step_km must be positive")
         if not 0 < heading_step_deg <= 90 or peak_quantum <= 0 or sample_km <= 0:
