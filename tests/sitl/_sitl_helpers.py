@@ -8,9 +8,10 @@ import threading
 import time
 
 # A 14 km box, the jet's cruise speed (40 m/s, so the replay's time scale is 1), a bank limit
-# of 45 deg; R1 sits on the straight line from start to goal (the operator's mission is unsafe
-# and the daemon must replace it at once), pop-up P1 appears beside the route at 90 s.
-# Radars: P_t = 0.5 at 4 km against 1 m^2 (c2 = 1 / 4000^4).
+# of 45 deg; R1-R3 sit on and beside the straight line from start to goal (the operator's
+# mission peaks at P_net 1.0: the daemon must replace it at once; a single radar does not do,
+# K0 = 2 of 1 active), pop-up P1 appears beside the route at 90 s. Planned offline the route
+# peaks at 0.24. Radars: P_t = 0.5 at 4 km against 1 m^2 (c2 = 1 / 4000^4).
 SCENARIO_YAML = """
 name: sitl_test
 origin: {lat_deg: -35.3632621, lon_deg: 149.1652374, alt_m: 584.0}
@@ -22,7 +23,8 @@ rcs: {model: ellipsoid, a_m: 0.3172, b_m: 0.1784, c_m: 1.003}
 detection: {scans: 3, fusion: {k0: auto, k0_factor: 1.5, k0_rounding: ceil}}
 threats:
   - {id: R1, x_km: 7, y_km: 7, z_km: 0, c1: 2.0, c2: 3.90625e-15}
-  - {id: R2, x_km: 3, y_km: 10, z_km: 0, c1: 2.0, c2: 3.90625e-15}
+  - {id: R2, x_km: 6, y_km: 8, z_km: 0, c1: 2.0, c2: 3.90625e-15}
+  - {id: R3, x_km: 8, y_km: 6, z_km: 0, c1: 2.0, c2: 3.90625e-15}
   - {id: P1, x_km: 10, y_km: 6.5, z_km: 0, c1: 2.0, c2: 3.90625e-15, kind: popup,
      trigger: {at_time_s: 90}}
 """

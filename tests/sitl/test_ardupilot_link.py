@@ -2,14 +2,18 @@
 read and set, and a mission upload cut in the middle of its transfer.
 
 One SITL for the module (the plane-jet, x10): airborne at the tests' scenario start, flying
-the operator's straight mission. Each test runs the daemon in a thread on SERIAL1 and stops
-it; the SITL is stopped by its PID at the end, also when a test fails. The cut test runs
+the operator's straight mission. Each test runs the daemon (`stealth-onboard run`, its own
+process, as in a replay) on SERIAL1 through a UDP relay and stops it by its PID; the SITL is
+stopped by its PID at the end, also when a test fails. The cut test runs
 first: it needs the plane on the operator's first leg, with R1 ahead.
 """
 
 from __future__ import annotations
 
-import threading
+import json
+import signal
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -18,8 +22,6 @@ import pytest
 
 from sim import ardupilot as ap
 from sim.replay import ReplayOptions, daemon_config_for, free_udp_port
-from stealth_onboard.config import load_config
-from stealth_onboard.daemon.service import Daemon, DaemonOptions
 from stealth_onboard.link.mav import Connection
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from stealth_onboard.scenario import load_scenario
@@ -28,6 +30,7 @@ from tests.sitl._sitl_helpers import SCENARIO_YAML, CuttingRelay
 pytestmark = [pytest.mark.sitl, pytest.mark.slow, pytest.mark.timeout(600)]
 
 SPEEDUP = 10.0
+REPO = Path(__file__).resolve().parents[2]
 
 
 class Plane:
@@ -71,10 +74,53 @@ class Plane:
                            max_roll_deg=max_roll_deg)
         work = self.tmp / name
         work.mkdir()
-        cfg = load_config(daemon_config_for(self.sc, companion_port, ReplayOptions(), work,
-                                            limits=limits))
-        threats = tuple(t for t in self.sc.threats if not t.popup)
-        return Daemon(cfg, DaemonOptions(threats=threats))
+        cfg = daemon_config_for(self.sc, companion_port, ReplayOptions(), work, limits=limits)
+        known = [{"id": t.id, "x_km": t.x_km, "y_km": t.y_km, "z_km": t.z_km, "c1": t.c1,
+                  "c2": t.c2} for t in self.sc.threats if not t.popup]
+        (work / "threats.yaml").write_text(json.dumps({"threats": known}))
+        return Daemon(work, [sys.executable, "-m", "stealth_onboard.cli", "-v", "run",
+                             "--config", str(cfg), "--threats", str(work / "threats.yaml"),
+                             "--summary", str(work / "summary.json")])
+
+
+class Daemon:
+    """``stealth-onboard run`` as a child process (log and summary in ``work``), stopped by
+    its PID with SIGTERM (SIGKILL after 20 s) on exit."""
+
+    def __init__(self, work: Path, argv: list[str]) -> None:
+        self.work, self.argv = work, argv
+        self.proc: subprocess.Popen | None = None
+
+    def __enter__(self) -> Daemon:
+        self._log = open(self.work / "daemon.log", "w")
+        self.proc = subprocess.Popen(self.argv, cwd=REPO, stdout=self._log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+        return self
+
+    def log_has(self, *texts: str) -> bool:
+        """Each of ``texts`` in the log, in this order."""
+        log_text, at = (self.work / "daemon.log").read_text(errors="replace"), 0
+        for t in texts:
+            at = log_text.find(t, at)
+            if at < 0:
+                return False
+        return True
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def summary(self) -> dict:
+        return json.loads((self.work / "summary.json").read_text())
+
+    def __exit__(self, *exc) -> None:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGTERM)
+            try:
+                self.proc.wait(20.0)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait(5.0)
+        self._log.close()
 
 
 @pytest.fixture(scope="module")
@@ -90,31 +136,12 @@ def plane(arduplane_bin, tmp_path_factory):
         p.conn.close()
 
 
-class Running:
-    """A daemon in a thread, stopped (bounded) on exit."""
-
-    def __init__(self, daemon: Daemon) -> None:
-        self.daemon = daemon
-        self.code: list[int] = []
-        self.thread = threading.Thread(target=lambda: self.code.append(daemon.run()),
-                                       daemon=True)
-
-    def __enter__(self) -> Daemon:
-        self.thread.start()
-        return self.daemon
-
-    def __exit__(self, *exc) -> None:
-        self.daemon.request_stop()
-        self.thread.join(20.0)
-        assert not self.thread.is_alive(), "the daemon did not stop"
-
-
 def _wait(plane: Plane, cond, autopilot_s: float, what: str) -> None:
     plane.link.wait(cond, autopilot_s, what, wall_s=autopilot_s / SPEEDUP * 4 + 60.0)
 
 
 def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
-    """The daemon's first swap (R1 lies on the operator's straight line) is cut after three
+    """The daemon's first swap (R1-R3 lie on the operator's straight line) is cut after three
     MISSION_ITEM_INTs for 2 s of wall time (20 s of autopilot time at x10: ArduPlane gives up
     on a transfer after 8). ArduPlane writes in place, so the cut leaves a mix of the two
     missions on it; once the link is back the daemon must leave a whole mission there: one of
@@ -124,17 +151,30 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     assert plane.link.mission_seq == 1  # the first test: still on the operator's first leg
     try:
         d = plane.daemon("cut", 40.0, relay.to[1])
-        with Running(d):
-            _wait(plane, lambda: relay.cut_at is not None, 600.0, "an upload to cut")
-            _wait(plane, lambda: not relay.cutting() and d.counters.uploads_failed >= 1
-                  and d.counters.uploads_ok >= 1, 900.0, "an accepted upload after the cut")
+        # real time while the daemon starts (a few wall seconds: 2 km at x10), as the replay
+        # hands over; x10 again for the cut, so ArduPlane gives up on the transfer in 0.8 s
+        plane.link.set_param("SIM_SPEEDUP", 1.0)
+        with d:
+            wall_end = time.monotonic() + 60.0
+            while not d.log_has("event=goal ") and d.alive() and time.monotonic() < wall_end:
+                plane.link.pump(0.2)
+            plane.link.set_param("SIM_SPEEDUP", SPEEDUP)
+            _wait(plane, lambda: relay.cut_at is not None or not d.alive(), 600.0,
+                  "an upload to cut")
+            assert relay.cut_at is not None, "the daemon ended before uploading"
+            _wait(plane, lambda: not relay.cutting() and (
+                d.log_has("event=upload_failed", "event=upload_ok") or not d.alive()), 900.0,
+                "an accepted upload after the cut")
             time.sleep(1.0)
         assert relay.items_before_cut == 3
+        summary = d.summary()
+        assert summary["uploads_failed"] >= 1 and summary["uploads_ok"] >= 1, summary
         got = plane.download()
     finally:
         relay.stop()
     whole = [[(m.lat_deg, m.lon_deg) for m in plane.operator_items[1:]]]
-    for rec in sorted((plane.tmp / "cut" / "missions").glob("upload-*-ok.waypoints")):
+    records = sorted((plane.tmp / "cut" / "missions").glob("upload-*-ok.waypoints"))
+    for rec in records:
         whole.append([(m.lat_deg, m.lon_deg) for m in read_wpl(rec)[1:]])
     on_board = [(m.lat_deg, m.lon_deg) for m in got[1:]]
 
@@ -143,8 +183,8 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
                                         for p, q in zip(a, b, strict=True))
 
     assert any(same(on_board, w) for w in whole), (on_board, whole)
-    # and the daemon knows what is on board
-    assert same(on_board, [(m.lat_deg, m.lon_deg) for m in d.mission.items[1:]])
+    # and it is the daemon's last accepted upload: what it flies by
+    assert same(on_board, whole[-1])
 
 
 def test_bank_limit_and_cruise_speed_read_and_set(plane):
@@ -160,11 +200,13 @@ def test_bank_limit_and_cruise_speed_read_and_set(plane):
     relay = CuttingRelay(plane.p_serial1, free_udp_port(), min_count=10 ** 6).start()
     try:
         d = plane.daemon("params", 35.0, relay.to[1])
-        with Running(d):
-            _wait(plane, lambda: d.bank_limit_deg is not None and d.mission is not None,
-                  300.0, "the daemon's start")
+        with d:
+            _wait(plane, lambda: d.log_has("event=goal ") or not d.alive(), 300.0,
+                  "the daemon's start")
             time.sleep(0.5)
-        assert d.bank_limit_deg == pytest.approx(35.0)
+        summary = d.summary()
+        assert summary["bank_limit_deg"] == pytest.approx(35.0)
+        assert summary["cruise_speed_m_s"] == pytest.approx(plane.airframe.cruise_m_s)
         assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(35.0)
     finally:
         relay.stop()
