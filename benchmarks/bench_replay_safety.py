@@ -1,13 +1,18 @@
-"""P_h of the flown track over repeated SITL replays of the paper scenarios.
+"""P_h of the flown track over SITL replays of the paper scenarios, per seed, in lock-step and
+in real time.
 
-Run: python benchmarks/bench_replay_safety.py [--runs 4] [--speedup 4] [--busy N] [SCENARIO ...]
-A replay runs the vehicle, the threat emitter and the daemon as processes on 127.0.0.1 with
-the daemon's cycles on wall time, so where the vehicle is when a pop-up appears, and how far
-it flies before the new mission takes effect, vary with the machine's load from run to run.
-This prints each run's P_h (peak P_Net of the flown track, the issue's target is < 0.5), the
-daemon's first decision, its uploads (by reason) and the flown peak after each pop-up, and a
-summary per scenario. ``--busy N`` keeps N other processes spinning on the CPU meanwhile, to
-show the figures on a loaded machine.
+Run: python benchmarks/bench_replay_safety.py [--seeds 20] [--noise-m 100] [--clock both]
+                                              [--speedup 4] [--busy N] [SCENARIO ...]
+
+Each seed is one replay (vehicle, threat emitter and daemon as processes on 127.0.0.1). The
+seed drives every random choice of the replay: here the emitter's sensor noise (each radar
+reported off its position by a fixed N(0, --noise-m) offset east and north), so the seeds give
+a distribution of flights. In lock-step (``--clock lockstep``, the replay's default) one seed
+flies the same on any machine and at any load; in real time (``--clock realtime``, the daemon's
+cycles on wall time x --speedup) it also moves with the machine's load. This prints each
+replay's P_h (the issue's target is < 0.5) with the daemon's first decision and uploads after
+each pop-up, then per scenario and clock: min, median, max of P_h and how many were below 0.5.
+``--busy N`` keeps N other processes spinning on the CPU meanwhile.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 @contextlib.contextmanager
 def busy(n: int):
-    """``n`` processes spinning on the CPU while the block runs."""
+    """``n`` processes spinning on the CPU while the block runs (stopped by their PIDs)."""
     procs = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(n)]
     try:
         yield
@@ -40,8 +45,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="*", default=[str(REPO / "missions" / "scenario2.yaml"),
                                                      str(REPO / "missions" / "scenario3.yaml")])
-    ap.add_argument("--runs", type=int, default=4)
-    ap.add_argument("--speedup", type=float, default=4.0)
+    ap.add_argument("--seeds", type=int, default=4, help="replays per scenario and clock")
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--noise-m", type=float, default=100.0,
+                    help="sensor noise of the threat reports, m (what the seed draws)")
+    ap.add_argument("--clock", choices=("lockstep", "realtime", "both"), default="both")
+    ap.add_argument("--speedup", type=float, default=4.0, help="real time: the speed-up")
     ap.add_argument("--busy", type=int, default=0, help="CPU-bound processes alongside")
     args = ap.parse_args()
     with busy(args.busy):
@@ -49,25 +58,36 @@ def main() -> None:
 
 
 def run(args) -> None:
+    clocks = ("lockstep", "realtime") if args.clock == "both" else (args.clock,)
+    table = []
     for path in args.scenario:
-        p_h = []
-        for i in range(args.runs):
-            d = replay(path, ReplayOptions(speedup=args.speedup)).to_dict()
-            p_h.append(d["p_h"])
-            pops = "; ".join(
-                f"{p['id']} at {p['trigger_s']:.0f} s: "
-                f"{(p['first_decision'] or {}).get('decision')}, uploads "
-                f"[{', '.join(p['upload_reasons'])}], flown peak "
-                f"{p['peak_p_net_before_next']:.3f}" for p in d["popups"])
-            print(f"{d['scenario']} run {i + 1}: P_h {d['p_h']:.3f}, goal "
-                  f"{'reached' if d['reached_goal'] else 'NOT reached'}, "
-                  f"{d['uploads_ok']} uploads, cycle p99 {d['cycle_ms']['p99']:.0f} ms; {pops}",
-                  flush=True)
-        below = sum(v < 0.5 for v in p_h)
-        print(f"{Path(path).stem} at x{args.speedup:g}, {args.busy} busy: P_h below 0.5 in "
-              f"{below} of {len(p_h)} runs; median {statistics.median(p_h):.3f}, "
-              f"max {max(p_h):.3f}", flush=True)
-    sys.stdout.flush()
+        for clock in clocks:
+            p_h = []
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
+                d = replay(path, ReplayOptions(speedup=args.speedup, clock=clock, seed=seed,
+                                               noise_m=args.noise_m)).to_dict()
+                p_h.append(d["p_h"])
+                pops = "; ".join(
+                    f"{p['id']} at {p['trigger_s']:.0f} s: "
+                    f"{(p['first_decision'] or {}).get('decision')}, uploads "
+                    f"[{', '.join(p['upload_reasons'])}], flown peak "
+                    f"{p['peak_p_net_before_next'] or 0.0:.3f}" for p in d["popups"])
+                w = d["wall"]
+                print(f"{d['scenario']} {clock} seed {seed}: P_h {d['p_h']:.3f}, goal "
+                      f"{'reached' if d['reached_goal'] else 'NOT reached'}, "
+                      f"{len(d['violations'])} violations, {d['uploads_ok']} uploads, cycle "
+                      f"p99 {w['cycle_ms']['p99'] or 0:.0f} ms, {w['elapsed_s']:.0f} s wall; "
+                      f"{pops}", flush=True)
+            table.append((Path(path).stem, clock, p_h))
+    print(f"\nP_h per scenario over seeds {args.first_seed}..{args.first_seed + args.seeds - 1} "
+          f"(sensor noise {args.noise_m:g} m; real time at x{args.speedup:g}; {args.busy} "
+          f"busy processes)")
+    print(f"{'scenario':<12}{'clock':<10}{'n':>3}{'min':>8}{'median':>8}{'max':>8}"
+          f"{'< 0.5':>7}")
+    for name, clock, p_h in table:
+        print(f"{name:<12}{clock:<10}{len(p_h):>3}{min(p_h):>8.3f}"
+              f"{statistics.median(p_h):>8.3f}{max(p_h):>8.3f}"
+              f"{sum(v < 0.5 for v in p_h):>7}", flush=True)
 
 
 if __name__ == "__main__":

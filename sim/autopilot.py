@@ -37,6 +37,7 @@ from pathlib import Path
 from sim.clock import Clock, ManualClock, SimClock
 from sim.guidance import Guidance, Mode, NavItem
 from sim.vehicle import AirframeLimits, AirState, FixedWing
+from stealth_onboard.clock import MONOTONIC
 from stealth_onboard.geo import enu_km_to_geodetic, geodetic_to_enu_km
 from stealth_onboard.link.messages import (
     Attitude,
@@ -246,7 +247,7 @@ class SimAutopilot:
     def __init__(self, scenario: Scenario, *, flavour: ServerFlavour | str = "ardupilot",
                  system_id: int = 1, component_id: int = MavComponent.AUTOPILOT1,
                  clock: Clock, step_s: float = 0.02, wall_clock: Callable[[], float] =
-                 time.monotonic, airframe: AirframeLimits | None = None,
+                 MONOTONIC.now, airframe: AirframeLimits | None = None,
                  record: bool = False, params: Sequence[ParamSpec] | None = None) -> None:
         self.scenario = scenario
         self.flavour = ServerFlavour(flavour)

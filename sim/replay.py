@@ -38,7 +38,6 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -104,7 +103,7 @@ class ReplayOptions:
     clock: str = "lockstep"  # lockstep | realtime (ArduPlane: realtime always)
     work_units_per_ms: float = REFERENCE_WORK_UNITS_PER_MS  # the stated machine's rate
     budget_work: float | None = None  # None: deadline_fraction x budget_ms x units/ms
-    lockstep_step_s: float = 0.05  # simulation seconds per lock-step step
+    lockstep_step_s: float = 0.1  # simulation seconds per lock-step step
     noise_m: float = 0.0  # sensor noise of the threat reports (sim.threats), m, seeded
 
 
@@ -650,10 +649,10 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
         procs.start("daemon", [py, "-m", "stealth_onboard.cli", "-v", "run", "--config",
                                str(cfg_path), "--summary", str(summary_path)],
                     workdir / "daemon.log")
-        wall_end = time.monotonic() + DAEMON_READY_WALL_S
+        wall_end = MONOTONIC.now() + DAEMON_READY_WALL_S
         n_known = sum(not th.popup for th in sc.threats)
         while not _daemon_decided(workdir / "daemon.log", n_known) and \
-                time.monotonic() < wall_end:
+                MONOTONIC.now() < wall_end:
             if procs.dead():
                 raise ap.ArduPilotError(f"process ended early: {', '.join(procs.dead())} "
                                         f"(logs in {workdir})")
@@ -664,9 +663,9 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
         say(f"ardupilot: daemon {state} at t = {link.boot_s - t0_box[0]:.1f} s; x{speedup:g} "
             f"from here")
         goal = np.asarray(sc.goal_km, dtype=float)
-        last_say = time.monotonic()
-        wall_limit = time.monotonic() + 3.0 * limit_s / speedup + 120.0
-        while time.monotonic() < wall_limit:
+        last_say = MONOTONIC.now()
+        wall_limit = MONOTONIC.now() + 3.0 * limit_s / speedup + 120.0
+        while MONOTONIC.now() < wall_limit:
             link.pump(0.2)
             if not sitl.alive() or procs.dead():
                 say(f"process ended early: {', '.join(procs.dead()) or 'arduplane'}")
@@ -681,8 +680,8 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
             if t > limit_s:
                 say(f"time limit {limit_s:.0f} s of flight reached")
                 break
-            if time.monotonic() - last_say > 5.0:
-                last_say = time.monotonic()
+            if MONOTONIC.now() - last_say > 5.0:
+                last_say = MONOTONIC.now()
                 say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
                     f"{dist:5.2f} km to the goal")
         recording[0] = False

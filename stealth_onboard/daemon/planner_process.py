@@ -45,12 +45,12 @@ import os
 import pickle
 import signal
 import threading
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from types import MappingProxyType
 from typing import Any
 
+from ..clock import MONOTONIC
 from ..planning.termination import Cancelled
 from .planner_worker import (
     PlannerWorker,
@@ -78,7 +78,7 @@ class PlannerProcessError(RuntimeError):
 def warm_up_kernel() -> float:
     """Compile or load the compiled detection kernel now (``physics.kernel.warm_up``), so
     that no cycle pays for it; seconds taken (0 when there is no such kernel)."""
-    t0 = time.monotonic()
+    t0 = MONOTONIC.now()
     try:
         from ..physics import kernel
     except ModuleNotFoundError as exc:
@@ -88,7 +88,7 @@ def warm_up_kernel() -> float:
     warm = getattr(kernel, "warm_up", None)
     if warm is not None:
         warm()
-    return time.monotonic() - t0
+    return MONOTONIC.now() - t0
 
 
 # --------------------------------------------------------------------------------------------
@@ -254,7 +254,7 @@ def _peak_rss_kib() -> int:
 
 def _watch_parent(parent_pid: int) -> None:
     while True:
-        time.sleep(_PARENT_CHECK_S)
+        MONOTONIC.sleep_until(MONOTONIC.now() + _PARENT_CHECK_S)
         if os.getppid() != parent_pid:
             os._exit(3)  # orphaned: nobody will read an answer
 
@@ -280,7 +280,7 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
                         format="planner-process %(levelname)s %(name)s: %(message)s")
     threading.Thread(target=_watch_parent, args=(parent_pid,), name="parent-watch",
                      daemon=True).start()
-    t0 = time.monotonic()
+    t0 = MONOTONIC.now()
     try:
         session = PlanningSession(factory())  # first: bad options fail at once
         warm_s = warm_up_kernel()
@@ -290,7 +290,7 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
         with contextlib.suppress(OSError):
             _send(conn, ("failed", f"{type(exc).__name__}: {exc}", traceback.format_exc()))
         return
-    _send(conn, ("ready", os.getpid(), warm_s, time.monotonic() - t0, _peak_rss_kib()))
+    _send(conn, ("ready", os.getpid(), warm_s, MONOTONIC.now() - t0, _peak_rss_kib()))
     unpacker = _Unpacker()
     while True:
         try:
@@ -300,13 +300,13 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
         if message[0] == "stop":
             return
         _, rid, packed, (deadline_s, work_units), fresh = message
-        started = time.monotonic()
+        started = MONOTONIC.now()
         try:
             problem, seed = unpacker.unpack(packed)
         except Exception as exc:
             import traceback
 
-            finished = time.monotonic()
+            finished = MONOTONIC.now()
             _send(conn, ("done", rid, None, started, finished,
                          f"{type(exc).__name__}: {exc}", traceback.format_exc(), False,
                          _peak_rss_kib()))
@@ -314,7 +314,7 @@ def _child_main(conn, cancel_upto, factory, parent_pid: int) -> None:
         cancel = Cancelled(_CancelFlag(cancel_upto, rid))
         termination = plan_termination(deadline_s, work_units, started) | cancel
         result, error, trace = session.run(problem, seed, termination, fresh)
-        finished = time.monotonic()
+        finished = MONOTONIC.now()
         _send(conn, ("done", rid, result, started, finished, error, trace,
                      cancel.should_stop(), _peak_rss_kib()))
 
@@ -384,11 +384,11 @@ class ProcessPlannerWorker(_Worker):
         not start (its error, or no "ready" within the start timeout), or if ``abort`` is
         set meanwhile (a stop asked for during the start)."""
         limit = self.start_timeout_s + 5.0 if timeout_s is None else timeout_s
-        end = time.monotonic() + limit
-        while not self._up.wait(min(0.1, max(end - time.monotonic(), 0.0))):
+        end = MONOTONIC.now() + limit
+        while not self._up.wait(min(0.1, max(end - MONOTONIC.now(), 0.0))):
             if abort is not None and abort.is_set():
                 raise PlannerProcessError("stopped while the planner process started")
-            if time.monotonic() >= end:
+            if MONOTONIC.now() >= end:
                 raise PlannerProcessError(f"the planner process was not ready within "
                                           f"{limit:g} s")
         if self._start_error:
@@ -400,7 +400,7 @@ class ProcessPlannerWorker(_Worker):
         with self._cond:
             self._stop = True
             self._pending = None
-            self._stop_by = time.monotonic() + timeout_s
+            self._stop_by = MONOTONIC.now() + timeout_s
             if self._running_rid:
                 self._cancel_upto.value = self._running_rid
             self._cond.notify_all()
@@ -478,7 +478,7 @@ class ProcessPlannerWorker(_Worker):
             child_end.close()
         self._proc, self._conn, self._packer = proc, parent_end, _Packer()
         try:
-            message = self._receive(time.monotonic() + self.start_timeout_s, "start")
+            message = self._receive(MONOTONIC.now() + self.start_timeout_s, "start")
         except _Lost:
             self._close_child(grace_s=0.0)
             raise
@@ -504,7 +504,7 @@ class ProcessPlannerWorker(_Worker):
             self._rid += 1
             rid = self._rid
             self._running_rid = rid
-        sent = time.monotonic()
+        sent = MONOTONIC.now()
         try:
             try:
                 self._conn.send(("plan", rid, self._packer.pack(request),
@@ -513,7 +513,7 @@ class ProcessPlannerWorker(_Worker):
                 raise _Lost(self._death()) from exc
             message = self._receive(sent + self.answer_timeout_s, "answer")
         except _Lost as exc:
-            now = time.monotonic()
+            now = MONOTONIC.now()
             outcome = PlanOutcome(request, None, sent, now, over_budget=self._over(sent, now),
                                   error=f"planner process {exc}", lost=True)
             with self._cond:
@@ -541,7 +541,7 @@ class ProcessPlannerWorker(_Worker):
         """The child's next message before ``until_s`` (raises _Lost, _Stopping)."""
         conn, proc = self._conn, self._proc
         while True:
-            now = time.monotonic()
+            now = MONOTONIC.now()
             if self._stop and now >= self._stop_by:
                 raise _Stopping
             left = until_s - now
@@ -583,7 +583,7 @@ class ProcessPlannerWorker(_Worker):
         if proc is None:
             return
         if grace_s is None:
-            grace_s = max(0.0, min(self._stop_by - time.monotonic(), 2.0))
+            grace_s = max(0.0, min(self._stop_by - MONOTONIC.now(), 2.0))
         if conn is not None:
             with contextlib.suppress(OSError, EOFError, ValueError):
                 if proc.is_alive() and grace_s > 0:

@@ -26,13 +26,14 @@ import logging
 import os
 import struct
 import threading
-import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, BinaryIO
+
+from stealth_onboard.clock import MONOTONIC, unix_s
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink picks its default dialect
 
@@ -644,7 +645,7 @@ class Connection:
         timeout_s: float,
         predicate: Callable[[Message], bool] | None,
     ) -> Message:
-        deadline = time.monotonic() + max(0.0, timeout_s)
+        deadline = MONOTONIC.now() + max(0.0, timeout_s)  # a wait on the socket
         while True:
             msg = self._read_one()
             if msg is not None:
@@ -654,7 +655,7 @@ class Connection:
                     return msg
                 self._stash(msg)
                 continue
-            remaining = deadline - time.monotonic()
+            remaining = deadline - MONOTONIC.now()
             if remaining <= 0:
                 what = "a message" if types is None else "/".join(t.__name__ for t in types)
                 raise LinkTimeout(f"no {what} on {self.url} within {timeout_s:.3g} s")
@@ -729,7 +730,7 @@ class Connection:
     def _log_frame(self, frame: bytes | bytearray) -> None:
         if self._tlog is None:
             return
-        usec = int(time.time() * 1e6)
+        usec = int(unix_s() * 1e6)  # the record's stamp
         with self._tlog_lock:
             if self._tlog is not None:
                 self._tlog.write(struct.pack(">Q", usec) + bytes(frame))
@@ -793,7 +794,7 @@ class HeartbeatSender:
         heartbeat: Heartbeat | None = None,
         *,
         period_s: float = 1.0,
-        clock: Callable[[], float] = time.monotonic,
+        clock: Callable[[], float] = MONOTONIC.now,
     ) -> None:
         if period_s <= 0:
             raise ValueError("period_s must be > 0")

@@ -14,7 +14,6 @@ Reference: MAVLink devguide, services/mission.md, and /work/shared/design/MAVLIN
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
@@ -44,6 +43,8 @@ from stealth_onboard.link.messages import (
     MissionRequestList,
     MissionSetCurrent,
 )
+
+from ..clock import MONOTONIC, Clock
 
 log = logging.getLogger(__name__)
 
@@ -152,11 +153,14 @@ def normalized(item: MissionItemInt) -> MissionItemInt:
 
 
 class _Deadline:
-    def __init__(self, seconds: float) -> None:
-        self._end = time.monotonic() + seconds
+    """``seconds`` from now on ``clock`` (the link's: the monotonic clock by default)."""
+
+    def __init__(self, seconds: float, clock: Clock = MONOTONIC) -> None:
+        self._clock = clock
+        self._end = clock.now() + seconds
 
     def remaining(self) -> float:
-        return max(0.0, self._end - time.monotonic())
+        return max(0.0, self._end - self._clock.now())
 
 
 # --------------------------------------------------------------------------------------------
@@ -178,11 +182,13 @@ class MissionClient:
         target_system: int,
         target_component: int = MavComponent.AUTOPILOT1,
         timeouts: MissionTimeouts | None = None,
+        clock: Clock = MONOTONIC,
     ) -> None:
         self._link = link
         self.target_system = target_system
         self.target_component = target_component
         self.timeouts = timeouts if timeouts is not None else MissionTimeouts()
+        self.clock = clock  # the operations' time limits (the link's clock: wall time)
 
     # -- helpers --------------------------------------------------------------------------
 
@@ -235,7 +241,7 @@ class MissionClient:
         transfer ends with the ACK that says ACCEPTED or another error. An empty list clears.
         """
         t = timeouts or self.timeouts
-        deadline = _Deadline(t.operation_s)
+        deadline = _Deadline(t.operation_s, self.clock)
         mt = MavMissionType(mission_type)
         prepared = [
             replace(to_item_int(it), seq=i, mission_type=mt, **self._target())
@@ -292,7 +298,7 @@ class MissionClient:
     ) -> list[MissionItemInt]:
         """Download the stored mission (items asked with MISSION_REQUEST_INT, in order)."""
         t = timeouts or self.timeouts
-        deadline = _Deadline(t.operation_s)
+        deadline = _Deadline(t.operation_s, self.clock)
         mt = MavMissionType(mission_type)
         count_msg = self._exchange(
             MissionRequestList(**self._target(), mission_type=mt),
@@ -337,7 +343,7 @@ class MissionClient:
             lambda m: m.mission_type == mt,
             t.response_s,
             t,
-            _Deadline(t.operation_s),
+            _Deadline(t.operation_s, self.clock),
             "clear",
             final_ack=True,
         )
@@ -349,7 +355,7 @@ class MissionClient:
         answer, falls back to the legacy MISSION_SET_CURRENT message.
         """
         t = timeouts or self.timeouts
-        deadline = _Deadline(t.operation_s)
+        deadline = _Deadline(t.operation_s, self.clock)
 
         def confirms(m: Message) -> bool:
             return isinstance(m, MissionCurrent) and m.seq == seq

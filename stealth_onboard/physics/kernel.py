@@ -601,7 +601,7 @@ def warm_up() -> float:
         return 0.0
     if _warm_s is not None:
         return 0.0
-    t = time.perf_counter()
+    t = time.perf_counter()  # wall: reports the warm-up's cost
     sites = Sites([[0.0, 0.0, 0.0], [1000.0, 0.0, 0.0]], [2.0, 1.5], [1e-17, 1e-17])
     k0s = np.array([0, 1, 2], dtype=np.int64)
     pts = np.array([[0.5, 0.5, 1.0], [2.0, 0.0, 1.0]])
@@ -619,5 +619,5 @@ def warm_up() -> float:
     for order in "CF":
         fuse(np.full((3, 2), 0.5, order=order), None, k0s)
         fuse(np.full((3, 2), 0.5, order=order), np.array([[True, False]] * 3), k0s)
-    _warm_s = time.perf_counter() - t
+    _warm_s = time.perf_counter() - t  # wall: (see above)
     return _warm_s

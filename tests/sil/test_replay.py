@@ -1,8 +1,9 @@
 """End-to-end: `stealth-onboard replay` flies the paper scenarios in SITL with the daemon
 replanning, everything on 127.0.0.1 (the replay starts and stops every process itself).
 
-The paper-scenario replays run at the default x4 (about 70 s of wall time each); the lossy-link
-and CLI ones at x10. Nothing here depends on timing luck: the
+The paper-scenario replays run in lock-step (the default: one simulation clock, the planner
+stopped by a work budget), so what they fly does not depend on the machine's speed or load;
+the lossy-link and CLI ones in real time at x10. Nothing here depends on timing luck: the
 assertions are on what was flown (the vehicle's own telemetry) and on the daemon's records.
 """
 
@@ -35,7 +36,7 @@ def _replay_contract(report) -> dict:
     assert d["daemon_exit_code"] == 0
     assert d["violations"] == [], d["violations"][:3]
     assert d["uploads_ok"] >= 1 and d["uploads_failed"] == 0
-    assert d["cycle_ms"]["p99"] is not None  # reported; judged by benchmarks/bench_daemon.py
+    assert d["wall"]["cycle_ms"]["p99"] is not None  # reported; judged by bench_daemon.py
     for pop in d["popups"]:
         assert pop["trigger_s"] is not None, pop
         assert pop["replans_after"] >= 1, pop
@@ -62,15 +63,39 @@ def test_replay_paper_scenario(paper_replay):
     assert len(accepted) >= d["uploads_ok"]
 
 
-@pytest.mark.xfail(strict=False, reason="not met in every replay: P_h of the flown track "
-                   "depends on where the vehicle is when each pop-up appears and on how soon "
-                   "its new mission takes effect, which vary with machine load (the daemon's "
-                   "cycles run on wall time); benchmarks/bench_replay_safety.py prints the "
-                   "figure over repeated replays (docs/sim.md)")
 def test_replay_paper_scenario_is_safe(paper_replay):
-    """The issue's target: P_h of the flown track below 0.5."""
+    """The issue's target, on a lock-step replay (the same flight on any machine): the goal
+    reached, P_h of the flown track below 0.5, no violation."""
     d = paper_replay[0].to_dict()
+    assert d["clock"] == "lockstep"
+    assert d["reached_goal"] and d["violations"] == [], d
     assert d["p_h"] < 0.5, d
+
+
+def _spin() -> subprocess.Popen:
+    """A CPU-bound process (stopped by the caller, by its PID)."""
+    return subprocess.Popen([sys.executable, "-c", "while True: pass"])
+
+
+def test_lockstep_replay_is_the_same_beside_a_busy_process(paper_replay, tmp_path):
+    """A second lock-step replay of scenario 2, beside a process spinning on a core and at
+    another speed-up (which lock-step ignores), reports the same flight: every field but
+    the wall-time ones (``"wall"``) equal."""
+    first = paper_replay[0].to_dict()
+    if first["scenario"] != "scenario2":
+        pytest.skip("one scenario is repeated (scenario 2: its pop-up T7 is where real-time "
+                    "replays differed)")
+    spin = _spin()
+    try:
+        again = replay(MISSIONS / "scenario2.yaml",
+                       ReplayOptions(speedup=20, workdir=tmp_path / "work")).to_dict()
+    finally:
+        spin.kill()
+        spin.wait(10)
+    a = {k: v for k, v in first.items() if k != "wall"}
+    b = {k: v for k, v in again.items() if k != "wall"}
+    assert a == b, {k: (a[k], b.get(k)) for k in a if a[k] != b.get(k)}
+    assert first["lockstep_steps"] > 1000  # it did run in steps
 
 
 def test_each_popup_is_answered(paper_replay):
@@ -91,8 +116,9 @@ def test_each_popup_is_answered(paper_replay):
 
 
 def test_replay_px4_flavour(tmp_path):
-    report = replay(MISSIONS / "scenario2.yaml",
-                    ReplayOptions(flavour="px4", workdir=tmp_path / "work"))
+    report = replay(MISSIONS / "scenario2.yaml",  # real time x10: the flavour, quickly
+                    ReplayOptions(flavour="px4", workdir=tmp_path / "work", clock="realtime",
+                                  speedup=10))
     _replay_contract(report)
 
 
@@ -114,7 +140,8 @@ def test_lossy_link_never_leaves_a_mixed_mission(tmp_path):
     the flight still reaches the goal."""
     work = tmp_path / "work"
     report = replay(MISSIONS / "scenario2.yaml",
-                    ReplayOptions(speedup=10, loss=0.2, seed=3, workdir=work))
+                    ReplayOptions(speedup=10, loss=0.2, seed=3, workdir=work,
+                                  clock="realtime"))
     assert report.reached_goal, report.to_dict()
     sent = _missions_sent(work)
     assert sent, "the daemon uploaded nothing"
@@ -145,16 +172,18 @@ def test_replay_plots_and_cli_json(tmp_path):
     plots = tmp_path / "plots"
     res = subprocess.run([sys.executable, "-m", "stealth_onboard.cli", "replay",
                           str(MISSIONS / "scenario1.yaml"), "--json", "--plots", str(plots),
-                          "--speedup", "10",
+                          "--speedup", "10", "--realtime",
                           "--workdir", str(tmp_path / "work")],
                          capture_output=True, text=True, timeout=240)
     assert res.returncode == 0, res.stderr[-2000:]
     d = json.loads(res.stdout)
     for key in ("reached_goal", "flown_distance_km", "p_h", "replans", "uploads_ok",
-                "uploads_failed", "cycle_ms", "budget_ms", "over_budget_cycles",
-                "violations"):
+                "uploads_failed", "budget_ms", "violations", "clock", "seed"):
         assert key in d
-    assert set(d["cycle_ms"]) == {"p50", "p99", "max"}
+    assert d["clock"] == "realtime"
+    assert set(d["wall"]) == {"cycle_ms", "over_budget_cycles", "speedup", "tlog", "workdir",
+                              "elapsed_s"}
+    assert set(d["wall"]["cycle_ms"]) == {"p50", "p99", "max"}
     assert d["reached_goal"] and np.isfinite(d["flown_distance_km"])
     assert "t = " in res.stderr  # progress while it runs
     pngs = sorted(plots.glob("*.png"))
