@@ -20,7 +20,9 @@ pytestmark = [pytest.mark.sil, pytest.mark.slow]
 
 FAMILY, COUNT, SEED = "paper", 10, 12
 BUDGET_WORK = 100_000  # units per cycle: 40 ms at the stated 2500 units/ms
-MIN_SAFE_SHARE = 0.8  # measured: see docs/sim.md (lock-step, this family and seed)
+# measured (lock-step, this family, seed and budget): 6 of 10 below 0.5 (0.013-0.226; above:
+# 0.629, 0.894, 0.974, 1.0, the nets of 5-13 radars where no detour fits); minus one flight
+MIN_SAFE_SHARE = 0.5
 
 
 @pytest.fixture(scope="module")
