@@ -151,16 +151,15 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     assert plane.link.mission_seq == 1  # the first test: still on the operator's first leg
     try:
         d = plane.daemon("cut", 40.0, relay.to[1])
-        # real time while the daemon starts (a few wall seconds: 2 km at x10), as the replay
-        # hands over; x10 again for the cut, so ArduPlane gives up on the transfer in 0.8 s
+        # real time until the daemon's first upload is cut, as the replay hands over: its
+        # start and first route take wall seconds (18 on a loaded machine), and at x10 the
+        # plane had passed the radars by then; x10 for the cut itself, so that ArduPlane
+        # gives up on the transfer within 0.8 s of wall time
         plane.link.set_param("SIM_SPEEDUP", 1.0)
         with d:
-            wall_end = time.monotonic() + 60.0
-            while not d.log_has("event=goal ") and d.alive() and time.monotonic() < wall_end:
-                plane.link.pump(0.2)
-            plane.link.set_param("SIM_SPEEDUP", SPEEDUP)
-            _wait(plane, lambda: relay.cut_at is not None or not d.alive(), 600.0,
+            _wait(plane, lambda: relay.cut_at is not None or not d.alive(), 120.0,
                   "an upload to cut")
+            plane.link.set_param("SIM_SPEEDUP", SPEEDUP)
             assert relay.cut_at is not None, "the daemon ended before uploading"
             _wait(plane, lambda: not relay.cutting() and (
                 d.log_has("event=upload_failed", "event=upload_ok") or not d.alive()), 900.0,
