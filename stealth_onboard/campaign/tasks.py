@@ -39,9 +39,9 @@ SITUATIONS = ("original", "replanning")
 
 DEFAULT_BUDGETS: dict[str, int] = {
     # Counted expansions per planner call (what each planner passes to Termination.count).
-    # Sized from dense layouts (18-30 radars, docs/campaigns.md): the improved A* used 4-15
-    # look-aheads a call (about 50 ms each), SAS 200-12 000 expansions, the reference
-    # 1400-2100; the budgets leave 10x or more of headroom.
+    # Sized on 200 dense layouts (15-38 radars, docs/campaigns.md): an original plan took the
+    # improved A* 13 look-aheads (median; 33 at most), SAS 2 000 expansions (26 000 at
+    # most), the reference about 2 000; no call of those 800 flights reached its budget.
     "improved-astar": 200,
     "improved-astar-paper": 200,
     "sas": 50_000,
