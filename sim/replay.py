@@ -71,7 +71,8 @@ measured on gave 2000-2800 (median, under other sessions' load)."""
 LOCKSTEP_DEADLINE_FRACTION = 0.7
 """The share of ``budget_ms`` the lock-step planner's work budget is (the daemon's default
 ``cycle.deadline_fraction``): the same work as the real-time planner does on that machine."""
-WALL_KEYS = ("cycle_ms", "over_budget_cycles", "speedup", "tlog", "workdir", "elapsed_s")
+WALL_KEYS = ("cycle_ms", "over_budget_cycles", "speedup", "tlog", "workdir", "elapsed_s",
+             "lockstep_steps")
 """Report fields that are wall time by nature: under ``"wall"`` in :meth:`ReplayReport.to_dict`."""
 
 
@@ -135,7 +136,8 @@ class ReplayReport:
     seed: int = 0
     budget_work: float | None = None  # the planner's work budget per cycle (lock-step)
     work_units_per_ms: float | None = None  # ... stated for a machine of this rate
-    lockstep_steps: int | None = None  # steps the daemon answered
+    lockstep_steps: int | None = None  # steps the daemon answered (the last one or two
+    # depend on when it is stopped: wall)
     elapsed_s: float = 0.0  # wall seconds the replay took
     track: Track | None = field(default=None, repr=False)
 

@@ -95,7 +95,7 @@ def test_lockstep_replay_is_the_same_beside_a_busy_process(paper_replay, tmp_pat
     a = {k: v for k, v in first.items() if k != "wall"}
     b = {k: v for k, v in again.items() if k != "wall"}
     assert a == b, {k: (a[k], b.get(k)) for k in a if a[k] != b.get(k)}
-    assert first["lockstep_steps"] > 1000  # it did run in steps
+    assert first["wall"]["lockstep_steps"] > 1000  # it did run in steps
 
 
 def test_each_popup_is_answered(paper_replay):
@@ -182,7 +182,7 @@ def test_replay_plots_and_cli_json(tmp_path):
         assert key in d
     assert d["clock"] == "realtime"
     assert set(d["wall"]) == {"cycle_ms", "over_budget_cycles", "speedup", "tlog", "workdir",
-                              "elapsed_s"}
+                              "elapsed_s", "lockstep_steps"}
     assert set(d["wall"]["cycle_ms"]) == {"p50", "p99", "max"}
     assert d["reached_goal"] and np.isfinite(d["flown_distance_km"])
     assert "t = " in res.stderr  # progress while it runs
