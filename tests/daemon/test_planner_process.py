@@ -44,6 +44,8 @@ from tests.daemon._planner_standins import (
     toy_problem,
 )
 
+pytestmark = pytest.mark.sil  # starts processes (see tests/conftest.py)
+
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "missions" / "daemon.example.yaml"
 def wait_for(cond, timeout_s: float, what: str):

@@ -30,6 +30,8 @@ from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.scenario import load_scenario
 from tests.sim._sim_helpers import SIM_SCENARIO
 
+pytestmark = pytest.mark.sil  # starts processes (see tests/conftest.py)
+
 SCENARIO = load_scenario(SIM_SCENARIO)  # 500 km/h, 45 deg bank
 VEHICLE_M_S = float(np.float32(SCENARIO.limits.speed_m_s))  # as a REAL32 parameter carries it
 

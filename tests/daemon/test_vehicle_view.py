@@ -13,9 +13,9 @@ def _feed(view: VehicleView, speedup: float, hz_vehicle: float, daemon_s: float,
     n = int(daemon_s / step)
     for i in range(1, n + 1):
         t = t_daemon0 + i * step
-        boot = t_boot0_ms + int(round(i * step * speedup * 1000))
+        boot = t_boot0_ms + round(i * step * speedup * 1000)
         view.update(GlobalPositionInt(src_system=1, src_component=1, time_boot_ms=boot), t)
-    return t_daemon0 + n * step, t_boot0_ms + int(round(n * step * speedup * 1000))
+    return t_daemon0 + n * step, t_boot0_ms + round(n * step * speedup * 1000)
 
 
 @pytest.mark.parametrize("speedup", [1.0, 4.0, 20.0, 50.0])

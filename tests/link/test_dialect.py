@@ -86,6 +86,7 @@ def test_env_var_overrides_cache_root(tmp_path, monkeypatch):
     assert dialect_cache.cache_root() == tmp_path / "c"
 
 
+@pytest.mark.sil
 def test_two_processes_generating_at_once(tmp_path):
     code = (
         "import sys; from pathlib import Path; from stealth_onboard.link import mav; "

@@ -7,11 +7,15 @@ import subprocess
 import sys
 import time
 
+import pytest
+
 from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.mav import Connection
 from stealth_onboard.link.messages import Heartbeat, ThreatKind, ThreatReport
 from stealth_onboard.link.signing import SigningConfig
 from tests._peers import executable
+
+pytestmark = pytest.mark.sil  # starts processes (see tests/conftest.py)
 
 KEY = bytes(range(1, 33))
 

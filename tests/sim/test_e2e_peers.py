@@ -47,6 +47,8 @@ from tests.sim._sim_helpers import (
     watcher,
 )
 
+pytestmark = pytest.mark.sil  # starts processes (see tests/conftest.py)
+
 SPEEDUP = 40.0
 #: A first leg of about 20 km (convergence onto it from anywhere on the loiter circle near
 #: the start, after at most a half turn), then turns of about 70, 65 and 40 deg.

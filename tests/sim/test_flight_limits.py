@@ -31,6 +31,8 @@ from tests.sim._sim_helpers import (
     write_scenario,
 )
 
+pytestmark = pytest.mark.sil  # starts processes (see tests/conftest.py)
+
 #: From scenario 1's start (5, 5, 2) km heading north-east: an immediate 90 deg right turn with
 #: a climb, then a 67 deg left turn with a descent, then a right turn.
 LIMIT_ROUTE_KM = [(8.0, 2.0, 2.3), (13.0, 4.0, 2.0), (15.0, 9.0, 2.4)]

@@ -61,6 +61,7 @@ def test_limited_repeats(scenario):
     assert n == 3 * 3  # three known threats, first report + 2 restatements
 
 
+@pytest.mark.sil
 def test_emitter_process_time_trigger(free_udp_port, tmp_path):
     port = free_udp_port()
     t0 = time.time() + 4.0  # room for the process to start (imports, dialect)
@@ -82,6 +83,7 @@ def test_emitter_process_time_trigger(free_udp_port, tmp_path):
         assert [r.seq for r in reports] == sorted(r.seq for r in reports)
 
 
+@pytest.mark.sil
 def test_range_trigger_from_the_vehicle_position(free_udp_port, tmp_path):
     """A pop-up with only a range trigger fires when the vehicle process (flying the straight
     initial mission) comes within range; the emitter follows the vehicle's clock."""
