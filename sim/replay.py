@@ -157,9 +157,10 @@ def lockstep_work(opts: ReplayOptions) -> float:
 
 
 def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Path,
-                      limits: VehicleLimits | None = None) -> Path:
+                      limits: VehicleLimits | None = None, lockstep: bool = False) -> Path:
     """Write the daemon configuration of a replay of ``sc`` (listening on ``port``), planning
-    with ``limits`` (default the scenario's)."""
+    with ``limits`` (default the scenario's); ``lockstep``: the cycle's budget is
+    :func:`lockstep_work` (else ``opts.budget_ms`` of wall time)."""
     r = sc.region
     lim = limits or sc.limits
     rcs = sc.rcs.describe()
@@ -171,7 +172,7 @@ def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Pat
     cfg = {
         "link": {"url": f"udpin:127.0.0.1:{port}", "sysid": 1, "compid": 195},
         "cycle": ({"rate_hz": 1.0, "budget_work": lockstep_work(opts),
-                   "work_units_per_ms": opts.work_units_per_ms} if opts.clock == "lockstep"
+                   "work_units_per_ms": opts.work_units_per_ms} if lockstep
                   else {"rate_hz": 1.0, "budget_ms": opts.budget_ms}),
         "vehicle": {"speed_km_h": lim.speed_m_s * 3.6,
                     "max_heading_change_deg": lim.max_heading_change_deg,
@@ -288,7 +289,7 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
     straight_s = float(np.linalg.norm(np.subtract(sc.goal_km, sc.start_km))) * 1000.0 / \
         sc.limits.speed_m_s
     limit_s = opts.time_limit_factor * straight_s + 60.0
-    cfg_path = daemon_config_for(sc, p_daemon, opts, workdir)
+    cfg_path = daemon_config_for(sc, p_daemon, opts, workdir, lockstep=lockstep)
     summary_path = workdir / "daemon-summary.json"
     mission_log = workdir / "vehicle-missions.jsonl"
     common = ["--scenario", str(scenario_path), "--speedup",
