@@ -50,7 +50,9 @@ VARIANTS = ("improved", "paper")
 _DEFAULTS = {
     "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
                   climbs_km=(0.0,), climb_depth=4, glide_deg=10.0, beam_width=None,
-                  peak_weight=0.0, peak_margin=0.0, deep_horizon=None, start_turn="waypoint",
+                  peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, deep_horizon=None,
+                  fine_step=None, keep_learned="gained",
+                  start_turn="waypoint",
                   initial_h="admissible", h_levels=0,
                   h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
                   short_step_within_km=0.0, trials=1, retry="always",
@@ -60,6 +62,7 @@ _DEFAULTS = {
                      step_rule=StepRule(),
                      climbs_km=(-0.5, 0.0, 0.5),
                      climb_depth=1, glide_deg=0.0, peak_weight=None, peak_margin=0.1,
+                     peak_rate=20.0, fine_step=0.5, keep_learned="gained",
                      deep_horizon=None, start_turn="flown",
                      beam_width=48, initial_h="lattice", h_levels=2, h_grid_km=1.0,
                      h_grid_weight=1.0,
@@ -173,6 +176,7 @@ class _Lookahead:
     child_backed: np.ndarray  # (b,) min over continuations of (J - first edge + h(leaf))
     edges: int
     peak: float = 0.0  # the chosen sequence's largest edge p_max
+    best_f: float = math.inf  # the chosen sequence's f (eq. 20 with the peak terms)
 
 
 class ImprovedAStar:
@@ -207,6 +211,9 @@ class ImprovedAStar:
     - ``peak_weight`` 0 / None (= the CostWeights' kappa) and ``peak_margin`` 0 / 0.1: the
       choice (eq. 20) and the beam see J + peak_weight max(0, P_seq - (P_c - peak_margin)),
       P_seq the sequence's largest edge p_max; learning still backs up the plain J + h.
+    - ``peak_rate`` 0 / 20: the choice and the beam also add peak_rate P_seq, so the peak
+      counts below P_c - peak_margin too, where eq. 18 sees P_Net only through its mean (20:
+      the route refinement's trade-off, 0.05 of peak per km of path; docs/planners.md).
     - ``beam_width`` None / 48: partial sequences kept per look-ahead depth (None: exhaustive);
       if the beam finds nothing feasible the step is redone exhaustively.
     - ``initial_h`` "admissible" / "lattice": the initial h; "lattice" is the straight-line
@@ -273,10 +280,19 @@ class ImprovedAStar:
         self.climb_depth = int(opt["climb_depth"])
         self.peak_weight = opt["peak_weight"]
         self.peak_margin = float(opt["peak_margin"])
+        self.peak_rate = float(opt["peak_rate"])
+        if not (self.peak_rate >= 0 and math.isfinite(self.peak_rate)):
+            raise ValueError(f"peak_rate must be a finite number >= 0, not {self.peak_rate!r}")
         self.start_turn = opt["start_turn"]
         if self.start_turn not in ("flown", "waypoint"):
             raise ValueError("start_turn must be 'flown' or 'waypoint'")
         self.deep_horizon = None if opt["deep_horizon"] is None else int(opt["deep_horizon"])
+        self.fine_step = None if opt["fine_step"] is None else float(opt["fine_step"])
+        self.keep_learned = opt["keep_learned"]
+        if self.keep_learned not in ("gained", "picture"):
+            raise ValueError("keep_learned must be 'gained' or 'picture'")
+        if self.fine_step is not None and not 0.0 < self.fine_step < 1.0:
+            raise ValueError(f"fine_step must be None or in (0, 1), not {self.fine_step!r}")
         self.glide = math.radians(float(opt["glide_deg"]))
         self.beam_width = opt["beam_width"]
         self.initial_h = opt["initial_h"]
@@ -373,6 +389,9 @@ class ImprovedAStar:
             old_act = self._active
             new_act = problem.active[:len(old_act)]
             keep = bool(np.all(new_act | ~old_act))  # nothing that was on went off
+            if keep and self.keep_learned == "picture":  # only while the picture is the same
+                keep = (problem.net is self._net and len(problem.active) == len(old_act)
+                        and bool(np.all(problem.active == old_act)))
         if not keep:
             self.reset()
             self.table = _HTable(problem.region, self.cell_km, self.cell_z_km,
@@ -592,9 +611,10 @@ class ImprovedAStar:
         return make_result(problem, self.name, status, wp, s, message)
 
     # ------------------------------------------------------------------ the look-ahead
-    def _controls(self, dist_goal_km: float):
-        """(turn, climb, length) of every control, each (b,)."""
-        lengths = [self.step_km]
+    def _controls(self, dist_goal_km: float, extra_km=()):
+        """(turn, climb, length) of every control, each (b,); ``extra_km``: further step
+        lengths offered."""
+        lengths = [self.step_km, *extra_km]
         if (self.short_step_km is not None and dist_goal_km <= self.short_step_within_km):
             lengths.append(float(self.short_step_km))
         t, c, L = np.meshgrid(self.turns, self.climbs, np.asarray(lengths), indexing="ij")
@@ -642,9 +662,23 @@ class ImprovedAStar:
             if deep.first is not None:
                 deep.edges += la.edges
                 la = deep
+        if self.fine_step is not None and (
+                la.first is None or la.peak > self._problem.weights.p_limit - self.peak_margin):
+            # no sequence, or the best meets a threat: offer steps of fine_step x the step too
+            # (room to turn near the region's edge; a gap narrower than the step's turns can
+            # thread); kept when it finds a sequence of lower f
+            extra = (self.fine_step * self.step_km,)
+            fine = self._lookahead_once(root, self.beam_width, self.horizon, extra)
+            if fine.first is None and la.first is None and self.beam_width is not None:
+                fine = self._lookahead_once(root, None, self.horizon, extra)
+            if fine.first is not None and (la.first is None or fine.best_f < la.best_f):
+                fine.edges += la.edges
+                la = fine
+            else:
+                la.edges += fine.edges
         return la
 
-    def _lookahead_once(self, root: _Node, beam, horizon: int) -> _Lookahead:
+    def _lookahead_once(self, root: _Node, beam, horizon: int, extra_km=()) -> _Lookahead:
         prob, model = self._problem, self._model
         lim, region = prob.limits, prob.region
         goal = prob.goal_km
@@ -653,7 +687,7 @@ class ImprovedAStar:
         r_min = lim.min_turn_radius_km
         w = self.omega
         turns, climbs, lengths = self._controls(
-            float(np.hypot(*(goal[:2] - root.pos[:2]))))
+            float(np.hypot(*(goal[:2] - root.pos[:2]))), extra_km)
         b = len(turns)
         level = climbs == 0.0  # controls used past ``climb_depth``
         # frontier arrays: position, planned course, course flown on arrival, leg length in
@@ -666,6 +700,7 @@ class ImprovedAStar:
         first = np.full(1, -1)
         kappa = self._peak_w
         thr = prob.weights.p_limit - self.peak_margin
+        rate = self.peak_rate
         best_f, best_first, min_total = math.inf, None, math.inf
         backed = np.full(b + 1, math.inf)  # per first move: min J + h(leaf); index b: goal
         first_cost = np.zeros(b)
@@ -697,7 +732,7 @@ class ImprovedAStar:
                 n_edges += len(idx)
                 tot = J[idx] + e.cost
                 pk = np.maximum(Pk[idx], e.p_max)
-                f = (1.0 - w) * (tot + kappa * np.maximum(pk - thr, 0.0))
+                f = (1.0 - w) * (tot + kappa * np.maximum(pk - thr, 0.0) + rate * pk)
                 k = int(np.argmin(f))
                 fid = first[idx] if depth > 1 else np.full(len(idx), _GOAL)
                 if f[k] < best_f:
@@ -746,7 +781,7 @@ class ImprovedAStar:
             n_edges += len(idx)
             Jc = J[par] + ec
             Pc = np.maximum(Pk[par], e.p_max)
-            Jf = Jc + kappa * np.maximum(Pc - thr, 0.0)  # what the choice sees
+            Jf = Jc + kappa * np.maximum(Pc - thr, 0.0) + rate * Pc  # what the choice sees
             if depth == 1:
                 fc = cid  # control index (n == 1 at the root)
                 root_ok[cid] = True
@@ -777,7 +812,7 @@ class ImprovedAStar:
         ok_first = root_ok & np.isfinite(backed[:b])
         child_backed = np.where(ok_first, backed[:b] - first_cost, math.inf)
         return _Lookahead(best_first, min_total, root_pos, root_course, root_leg, root_flown,
-                          ok_first, child_backed, n_edges, best_peak)
+                          ok_first, child_backed, n_edges, best_peak, best_f)
 
 
 def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.ndarray:

@@ -290,3 +290,40 @@ def test_the_lattice_field_takes_each_place_at_its_best_altitude():
     assert np.all(band.values <= goal_only.values + 1e-9)
     here = np.array([[8.0, 10.0, 1.0]])
     assert band(here, [0.0])[0] < goal_only(here, [0.0])[0] - 1.0
+
+
+def test_the_choice_prices_the_sequence_peak_below_the_soft_limit():
+    # a generated dense net (layouts.generate("dense", 3, 11)[2], 22 radars): eq. 18 prices
+    # P_Net below P_c only through its mean, so two routes within 0.5 of each other in cost
+    # peak at 0.28 and 0.05; the choice's peak_rate (20 per unit of the sequence's peak, the
+    # refinement's trade-off) takes the low one, for 0.4 of cost
+    from stealth_onboard.layouts import generate
+    from stealth_onboard.planning.cost import route_peak_p_net
+
+    pr = PlanningProblem.from_scenario(generate("dense", 3, 11)[2])
+    plain = ImprovedAStar(peak_rate=0.0).plan(pr)
+    priced = ImprovedAStar().plan(pr)
+    _ok(pr, plain)
+    _ok(pr, priced)
+    assert route_peak_p_net(pr, priced.waypoints_km) < 0.1
+    assert route_peak_p_net(pr, plain.waypoints_km) > 0.2
+    assert ImprovedAStar("paper").peak_rate == 0.0  # the paper's rule: eq. 20 as written
+    with pytest.raises(ValueError, match="peak_rate"):
+        ImprovedAStar(peak_rate=-1.0)
+
+
+def test_half_steps_give_room_to_turn_at_the_region_edge():
+    # a takeover 2 km from the east edge of a generated wide region (layouts.generate("wide",
+    # 5, 11)[4], every radar on), flying -17.7 deg toward that edge: no 4-step sequence of
+    # 2.5 km steps turns back inside the region; with the fine_step (half-step) look-ahead
+    # that a dead end tries, it does, and the route is flyable from the start course
+    from stealth_onboard.layouts import generate
+
+    pr = PlanningProblem.from_scenario(generate("wide", 5, 11)[4])
+    q = pr.moved_to(np.array([39.16, 25.61, 3.0]), math.radians(-17.68), t0_s=pr.t0_s,
+                    active=np.ones(len(pr.active), bool), picture_id=1)
+    assert ImprovedAStar(fine_step=None).plan(q).status is PlannerStatus.INFEASIBLE
+    _ok(q, ImprovedAStar().plan(q))
+    assert ImprovedAStar("paper").fine_step is None
+    with pytest.raises(ValueError, match="fine_step"):
+        ImprovedAStar(fine_step=1.0)
