@@ -16,7 +16,7 @@ import pytest
 from sim.replay import ReplayOptions, replay
 from stealth_onboard.layouts import generate, scenario_yaml
 
-pytestmark = [pytest.mark.sil, pytest.mark.slow]
+pytestmark = [pytest.mark.sil, pytest.mark.slow, pytest.mark.timeout(1800)]  # 10 replays
 
 FAMILY, COUNT, SEED = "paper", 10, 12
 BUDGET_WORK = 100_000  # units per cycle: 40 ms at the stated 2500 units/ms
