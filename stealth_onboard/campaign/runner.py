@@ -86,16 +86,30 @@ def start_ray(workers: int | None = None, address: str | None = None) -> None:
     127.0.0.1, or a connection to the cluster at ``address``."""
     os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
     loopback = not address or _is_loopback(address)
+    saved = os.environ.get(_CLUSTERS_ENV)
     if loopback:
         # Ray turns a node address of 127.0.0.1 into this machine's address unless it
         # believes clusters are off. A local instance has no other nodes (it then binds to
         # the loopback interface only), and a head at 127.0.0.1 is reachable only there.
+        # Set for the processes ray.init starts, then restored for anything started later.
         os.environ[_CLUSTERS_ENV] = "0"
-    import ray
     from ray._private import ray_constants
 
-    if loopback:
-        ray_constants.ENABLE_RAY_CLUSTER = False  # read at call time (ray imported earlier)
+    clusters = ray_constants.ENABLE_RAY_CLUSTER
+    try:
+        if loopback:
+            ray_constants.ENABLE_RAY_CLUSTER = False  # read at call time (ray imported before)
+        _init(address, workers)
+    finally:
+        ray_constants.ENABLE_RAY_CLUSTER = clusters  # once up, the node's address is known
+        if saved is None:
+            os.environ.pop(_CLUSTERS_ENV, None)
+        else:
+            os.environ[_CLUSTERS_ENV] = saved
+
+
+def _init(address, workers) -> None:
+    import ray
 
     common = dict(logging_level=logging.WARNING, log_to_driver=False,
                   configure_logging=True)

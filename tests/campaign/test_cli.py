@@ -76,8 +76,10 @@ def test_local_run_summary_reference_and_report(layouts, tmp_path, capsys):
         ("improved-astar", "paper", 2), ("sas", "paper", 2), ("reference", "paper", 2)}
     gaps = {g["algorithm"]: g for g in s["reference"]["gaps"]}
     assert set(gaps) == {"improved-astar", "sas"}
-    for g in gaps.values():
-        assert g["pairs"] == 2 and g["matched"] + g["longer"] + g["behind"] + g["failed"] == 2
+    ref_ok = s["groups"][[g["algorithm"] for g in s["groups"]].index("reference")]["success"]
+    for g in gaps.values():  # a pair per layout where the reference flew a successful route
+        assert g["pairs"] == round(2 * ref_ok)
+        assert g["matched"] + g["longer"] + g["behind"] + g["failed"] == g["pairs"]
     assert "6/6 done" in cap.err and "tasks/min" in cap.err
     assert sorted(p.name for p in rep.iterdir()) == [
         "p_h_ecdf.png", "plan_time_vs_radars.png", "success_vs_radars.png"]

@@ -76,6 +76,7 @@ def _task_worker(tmp: str) -> psutil.Process | None:
 def cluster():
     tmp = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # Ray's socket paths must stay short
     env = dict(os.environ, RAY_TMPDIR=tmp, RAY_USAGE_STATS_ENABLED="0")
+    env.pop("RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER", None)  # a worker node needs clusters on
     port = _free_port()
     try:
         subprocess.run([sys.executable, str(NODES), "start", "--head",
