@@ -439,6 +439,8 @@ class Daemon:
         if not self._was_alive:
             log.info("event=vehicle_back")
             self._was_alive = True
+        if self.config.goal is None and self.mission is None:
+            self._goal_from_a_new_download()
         if self.config.goal is None or not self.vehicle.has_position:
             return
         if self.mission is None or self.mission_dirty:
@@ -448,6 +450,18 @@ class Daemon:
         if self._at_goal():
             return
         self._submit(now)
+
+    def _goal_from_a_new_download(self) -> None:
+        """No goal and no mission: the start-up download was lost (a lossy link). Download
+        again, each cycle until it arrives, and take the goal from its last waypoint."""
+        self._load_vehicle_mission()
+        if self.mission is None:
+            return
+        try:
+            self.config = self.handshake.resolve_goal(self.config, self.mission, self.origin)
+        except StartupError as exc:  # a goal outside the region: told, and still no goal
+            log.error("event=goal_rejected detail=%r", str(exc))
+            self._say(f"no goal: {exc}"[:50], MavSeverity.ERROR)
 
     def _can_act(self, now: float) -> bool:
         """A plan result may be judged and uploaded now (what a cycle checks first)."""
