@@ -378,6 +378,10 @@ class ProcessPlannerWorker(_Worker):
             self.wait_ready()
         return self
 
+    def ready_now(self) -> bool:
+        """The first child said ready, or could not start (:meth:`wait_ready` says which)."""
+        return self._up.is_set()
+
     def wait_ready(self, timeout_s: float | None = None,
                    abort: threading.Event | None = None) -> None:
         """Block until the first child said ready; :class:`PlannerProcessError` if it could

@@ -328,6 +328,10 @@ class _Worker:
         """Block until the worker can plan (a process worker's child is up). Nothing to wait
         for in a thread."""
 
+    def ready_now(self) -> bool:
+        """Whether :meth:`wait_ready` would return at once (never blocks)."""
+        return True
+
     @property
     def busy(self) -> bool:
         with self._cond:

@@ -214,8 +214,14 @@ class Daemon:
         self.config = hs.plan_with_airframe(self.config, self.configured_limits,
                                             self.cruise_speed_m_s, self.bank_limit_deg)
         self._load_vehicle_mission()
+        # the planner process is ready before the first cycle (no compilation inside one);
+        # meanwhile the link is read, so what the vehicle and the emitters send during the
+        # warm-up is taken in (in lock-step the simulation waits for the daemon instead)
+        until = MONOTONIC.now() + cfg.planner.start_timeout_s
+        while (self.lockstep is None and not self.worker.ready_now()
+               and not self.stop_requested.is_set() and MONOTONIC.now() < until):
+            self._pump(0.05)
         try:
-            # before the first cycle: no compilation inside one
             self.worker.wait_ready(abort=self.stop_requested)
         except PlannerProcessError as exc:
             if self.stop_requested.is_set():
