@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -77,18 +78,29 @@ def cmd_campaign(args) -> int:
     from ..cli import out_dir
     from .store import ResultStore, StoreError
 
+    workers = args.workers
     if args.replay:
-        print("stealth-onboard: error: --replay: lock-step replays are not yet available "
-              "(they come with reproducible flights); campaigns fly compare's flights",
-              file=sys.stderr)
-        return 2
+        clash = [o for o, v in (("--situations", args.situations), ("--budget", args.budget),
+                                ("--reference", args.reference)) if v]
+        if clash:
+            print(f"stealth-onboard: error: --replay: {', '.join(clash)} apply to compare's "
+                  "flights only (a replay's situation is the replay, its budget the replay's "
+                  "work budget)", file=sys.stderr)
+            return 2
+        if workers is None and args.address is None:  # a replay is 3 processes itself
+            workers = max(1, (os.cpu_count() or 1) // 2)
     try:
         store = ResultStore(args.out)
         out_dir(args.report, "--report")
-        from .tasks import make_tasks
+        from .tasks import REPLAY_ALGORITHMS, make_replay_tasks, make_tasks
 
-        tasks = make_tasks(args.layouts, args.algorithms, args.situations, args.seeds,
-                           args.budget, args.deadline, args.reference)
+        if args.replay:
+            tasks = make_replay_tasks(args.layouts, args.algorithms or REPLAY_ALGORITHMS,
+                                      args.seeds, args.deadline)
+        else:
+            tasks = make_tasks(args.layouts, args.algorithms or ALGORITHMS,
+                               args.situations or SITUATIONS, args.seeds, args.budget,
+                               args.deadline, args.reference)
     except (TaskError, StoreError) as exc:
         print(f"stealth-onboard: error: {exc}", file=sys.stderr)
         return 2
@@ -102,7 +114,7 @@ def cmd_campaign(args) -> int:
     try:
         from .runner import run_tasks
 
-        prog = run_tasks(tasks, store, workers=args.workers, address=args.address)
+        prog = run_tasks(tasks, store, workers=workers, address=args.address)
         store.compact()
     finally:
         signal.signal(signal.SIGTERM, old_term)
@@ -140,14 +152,16 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
     c.add_argument("layouts", nargs="+", metavar="LAYOUT_OR_DIR",
                    help="scenario files, or folders of them (*.yaml)")
     c.add_argument("--algorithms", type=lambda t: _names(t, ALGORITHMS, "algorithms"),
-                   default=list(ALGORITHMS), metavar="A,B",
-                   help=f"comma-separated subset of {', '.join(ALGORITHMS)} (default: all)")
+                   default=None, metavar="A,B",
+                   help=f"comma-separated subset of {', '.join(ALGORITHMS)} (default: all; "
+                   "--replay: improved-astar, the only one a replay's daemon runs)")
     c.add_argument("--situations", type=lambda t: _names(t, SITUATIONS, "situations"),
-                   default=list(SITUATIONS), metavar="S,T",
-                   help="original and/or replanning (default: both)")
+                   default=None, metavar="S,T",
+                   help="original and/or replanning (default: both; not with --replay)")
     c.add_argument("--seeds", type=_positive_int, default=1, metavar="K",
                    help="seeds 0..K-1 per task: seed 0 flies the layout as written, seed k >= "
-                   "1 a variant (start course and pop-up times drawn from k; default 1)")
+                   "1 a variant (start course and pop-up times drawn from k; default 1); --replay: "
+                   "the replay's --seed k, the layout as written")
     c.add_argument("--budget", type=_budgets, default=None, metavar="N|A=N,...",
                    help=f"counted expansions per planner call: what decides the results "
                    f"(default {budgets})")
@@ -156,7 +170,8 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
                    f"with status deadline (default {DEFAULT_DEADLINE_S:g} s)")
     where = c.add_mutually_exclusive_group()
     where.add_argument("--workers", type=_positive_int, default=None, metavar="N",
-                       help="a local Ray instance of N workers (default: all cores)")
+                       help="a local Ray instance of N workers (default: all cores; "
+                       "--replay: half of them, at least 1)")
     where.add_argument("--address", type=_address, default=None, metavar="HOST:PORT",
                        help="run on the Ray cluster whose head is at HOST:PORT")
     c.add_argument("--out", required=True, type=Path, metavar="RESULTS.parquet",
@@ -166,7 +181,9 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
                    help="also fly the reference search per layout and report each planner's "
                    "gap to it and the layouts flown through the net")
     c.add_argument("--replay", action="store_true",
-                   help="lock-step replays instead of compare's flights: not yet available")
+                   help="one lock-step SITL replay per (layout, seed) instead of compare's "
+                   "flights, as 'stealth-onboard replay LAYOUT --seed S' runs it (situation "
+                   "replay; docs/campaigns.md)")
     c.add_argument("--json", action="store_true", help="the summary as one JSON object")
     c.set_defaults(func=cmd_campaign)
     return c

@@ -36,6 +36,11 @@ from ..planning.termination import AnyOf, Deadline, ExpansionCap
 from ..scenario import Scenario, load_scenario
 
 SITUATIONS = ("original", "replanning")
+REPLAY = "replay"
+"""The situation of a lock-step SITL replay task (``campaign --replay``)."""
+REPLAY_ALGORITHMS = ("improved-astar",)
+"""What a replay task's daemon can plan with: sim.replay.ReplayOptions has no planner choice,
+so its daemon runs the configuration's default planner (docs/campaigns.md, "--replay")."""
 
 DEFAULT_BUDGETS: dict[str, int] = {
     # Counted expansions per planner call (what each planner passes to Termination.count).
@@ -54,7 +59,8 @@ SEED_COURSE_DEG = 30.0  # seed >= 1: the start course turned by up to this, eith
 SEED_TRIGGER_SCALE = (0.8, 1.2)  # seed >= 1: each pop-up's time trigger scaled within this
 
 WALL_COLUMNS = ("runtime_s", "replan_s", "wall_s", "host", "pid", "finished_at",
-                "lost_workers")
+                "lost_workers", "cycle_p50_ms", "cycle_p99_ms", "cycle_max_ms",
+                "over_budget_cycles", "lockstep_steps")
 """Columns that measure the machine, not the flight: they differ between runs and workers.
 Every other column of a row with status ok is the same on every worker and machine."""
 
@@ -141,6 +147,36 @@ def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
                 for seed in range(seeds):
                     tasks.append(Task(sc.name, str(path), sha, text, a, s, seed, b,
                                       float(deadline_s)))
+    unique: dict[str, Task] = {}
+    for t in tasks:
+        unique.setdefault(t.key, t)
+    return list(unique.values())
+
+
+def make_replay_tasks(paths, algorithms=REPLAY_ALGORITHMS, seeds: int = 1,
+                      deadline_s: float = DEFAULT_DEADLINE_S) -> list[Task]:
+    """One lock-step replay task per (layout, algorithm, seed), situation :data:`REPLAY`. The
+    budget is the replay's work budget per planning cycle (``sim.replay.lockstep_work`` of the
+    default options: what ``stealth-onboard replay`` uses), so it is part of the key."""
+    from sim.replay import ReplayOptions, lockstep_work
+
+    for a in algorithms:
+        if a not in REPLAY_ALGORITHMS:
+            raise TaskError(f"--replay: the replay's daemon plans with "
+                            f"{', '.join(REPLAY_ALGORITHMS)} only (the replay has no planner "
+                            f"option), got {a!r}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise TaskError(f"seeds must be a positive integer, got {seeds!r}")
+    budget = int(lockstep_work(ReplayOptions()))
+    tasks = []
+    for path in layout_files(paths):
+        raw = path.read_bytes()
+        sc = load_scenario(path)
+        sha = hashlib.sha256(raw).hexdigest()
+        for a in algorithms:
+            for seed in range(seeds):
+                tasks.append(Task(sc.name, str(path), sha, raw.decode("utf-8"), a, REPLAY, seed,
+                                  budget, float(deadline_s)))
     unique: dict[str, Task] = {}
     for t in tasks:
         unique.setdefault(t.key, t)
@@ -238,6 +274,8 @@ def base_row(task: Task) -> dict:
 def run_task(task: Task) -> dict:
     """Fly ``task``; one flat row. Never raises for the task's own failures: an exception is
     the row's ``status="error"`` with its text in ``error``."""
+    if task.situation == REPLAY:
+        return run_replay_task(task)
     t0 = time.perf_counter()
     row = base_row(task)
     try:
@@ -266,6 +304,71 @@ def run_task(task: Task) -> dict:
     row["wall_s"] = time.perf_counter() - t0
     row["finished_at"] = time.time()
     return row
+
+
+def run_replay_task(task: Task) -> dict:
+    """Replay ``task``'s layout in lock-step SITL as ``stealth-onboard replay LAYOUT --seed
+    SEED`` does (vehicle, emitter and daemon as processes on free 127.0.0.1 ports); one flat
+    row. The processes' files go to a temporary folder, removed afterwards. Errors are the
+    row's ``status="error"``, as in :func:`run_task`."""
+    t0 = time.perf_counter()  # wall: the row's wall_s, reported only
+    row = base_row(task)
+    try:
+        from sim.replay import ReplayOptions, replay
+
+        with tempfile.TemporaryDirectory(prefix="campaign-replay-") as d:
+            p = Path(task.layout_file)
+            try:
+                same = p.is_file() and hashlib.sha256(p.read_bytes()).hexdigest() == \
+                    task.layout_sha256
+            except OSError:
+                same = False
+            if not same:  # another machine: the text the task carries, under its file name
+                p = Path(d) / p.name
+                p.write_text(task.layout_text, encoding="utf-8")
+            row.update(features(load_scenario(p)))
+            rep = replay(p, ReplayOptions(seed=task.seed, budget_work=float(task.budget),
+                                          workdir=Path(d) / "run"))
+        row.update(replay_figures(rep))
+        row["status"] = "ok"
+        row["error"] = None
+    except Exception as exc:
+        tb = traceback.format_exception(type(exc), exc, exc.__traceback__)
+        row["status"] = "error"
+        row["error"] = f"{type(exc).__name__}: {exc}\n{''.join(tb[-3:])}"[:4000]
+    row["success"] = bool(row["status"] != "error" and row.get("reached_goal")
+                          and row.get("n_violations") == 0)
+    row["wall_s"] = time.perf_counter() - t0  # wall: reported only
+    row["finished_at"] = time.time()  # wall: the record's stamp
+    return row
+
+
+def replay_figures(rep) -> dict:
+    """A :class:`~sim.replay.ReplayReport`'s figures, flat: the deterministic ones and (in
+    :data:`WALL_COLUMNS`) its wall-time cycle figures."""
+    d = rep.to_dict()
+    wall = d["wall"]
+    cyc = wall.get("cycle_ms") or {}
+    return {
+        "distance_km": float(rep.flown_distance_km),
+        "p_h": float(rep.p_h),
+        "reached_goal": bool(rep.reached_goal),
+        "n_violations": len(rep.violations),
+        "violations": json.dumps(d["violations"], allow_nan=False, default=str),
+        "n_replans": int(rep.replans),
+        "uploads_ok": int(rep.uploads_ok),
+        "uploads_failed": int(rep.uploads_failed),
+        "flight_time_s": float(rep.flight_time_s),
+        "max_roll_deg": float(rep.max_roll_deg),
+        "reports_rejected": int(rep.reports_rejected),
+        "daemon_exit_code": rep.daemon_exit_code,
+        "popups": json.dumps(d["popups"], default=str),
+        "cycle_p50_ms": cyc.get("p50"),
+        "cycle_p99_ms": cyc.get("p99"),
+        "cycle_max_ms": cyc.get("max"),
+        "over_budget_cycles": wall.get("over_budget_cycles"),
+        "lockstep_steps": wall.get("lockstep_steps"),
+    }
 
 
 def figures(r) -> dict:
