@@ -15,7 +15,7 @@ from stealth_onboard.planning.improved_astar import ImprovedAStar
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.refine import RefinedPlanner
 from stealth_onboard.planning.result import PlannerStatus
-from stealth_onboard.planning.termination import AnyOf, Deadline, WorkBudget, share
+from stealth_onboard.planning.termination import AnyOf, Deadline, ExpansionCap, WorkBudget, share
 from stealth_onboard.scenario import load_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -90,5 +90,9 @@ def test_a_work_budget_gives_the_same_route_twice(scen3):
     assert s1 == s2 and s1 in (PlannerStatus.EXACT, PlannerStatus.APPROXIMATE)
     np.testing.assert_array_equal(w1, w2)
     assert u1 == u2
-    # the budget bounds the work, up to the last evaluation before the check
-    assert 400_000 <= u1 < 400_000 * 1.5, u1
+    # the budget bounds the work, up to what runs between two checks: at most the search's
+    # first step (the picture's initial h and one look-ahead, which no check interrupts)
+    before = work.done()
+    ImprovedAStar().plan(_problem(scen3), ExpansionCap(1))
+    first_step = work.done() - before
+    assert 400_000 <= u1 < 400_000 + first_step, (u1, first_step)
