@@ -7,7 +7,10 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
+import signal
 import sys
+import threading
 
 from stealth_onboard.link.mission_protocol import ServerFlavour
 from stealth_onboard.scenario import ScenarioError, load_scenario
@@ -89,8 +92,26 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _exit_with_parent() -> None:
+    """End this process (SIGTERM to itself, then a hard exit) once the process that started
+    it is gone, as ArduPlane SITL does: a test runner killed before its clean-up must not
+    leave a vehicle or an emitter running to skew every later timing."""
+    parent = os.getppid()
+
+    def watch() -> None:
+        tick = threading.Event()
+        while os.getppid() == parent:
+            tick.wait(0.5)
+        os.kill(os.getpid(), signal.SIGTERM)
+        tick.wait(5.0)
+        os._exit(3)
+
+    threading.Thread(target=watch, name="parent-watch", daemon=True).start()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    _exit_with_parent()
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2),
                         format="%(asctime)s %(name)s %(levelname)s %(message)s")
     if args.command == "relay":
