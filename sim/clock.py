@@ -17,9 +17,10 @@ of these, never from ``time.time()`` directly.
 from __future__ import annotations
 
 import math
-import threading
 import time
 from typing import Protocol
+
+from stealth_onboard.clock import ManualClock as _ManualClock
 
 
 class Clock(Protocol):
@@ -82,38 +83,18 @@ class SimClock:
         return self.t0_unix + (self.now() if t_sim_s is None else t_sim_s)
 
 
-class ManualClock:
-    """A clock that moves only when told: ``advance(dt)``, ``set(t)`` or ``sleep_until(t)``."""
+class ManualClock(_ManualClock):
+    """The project's :class:`stealth_onboard.clock.ManualClock` (moves only when told) with
+    the sim clocks' ``speedup`` and UNIX epoch, for the vehicle and the emitter in tests."""
 
     def __init__(self, t0_s: float = 0.0, speedup: float = 1.0, t0_unix: float = 0.0) -> None:
-        self._t = float(t0_s)
+        super().__init__(t0_s)
         self._speedup = float(speedup)
         self.t0_unix = float(t0_unix)
-        self._lock = threading.Lock()
 
     @property
     def speedup(self) -> float:
         return self._speedup
-
-    def now(self) -> float:
-        return self._t
-
-    def advance(self, dt_s: float) -> float:
-        if dt_s < 0:
-            raise ValueError("a clock does not run backwards")
-        with self._lock:
-            self._t += dt_s
-            return self._t
-
-    def set(self, t_s: float) -> None:
-        with self._lock:
-            if t_s < self._t:
-                raise ValueError("a clock does not run backwards")
-            self._t = float(t_s)
-
-    def sleep_until(self, t_sim_s: float) -> None:
-        with self._lock:
-            self._t = max(self._t, float(t_sim_s))
 
     def unix_s(self, t_sim_s: float | None = None) -> float:
         return self.t0_unix + (self._t if t_sim_s is None else t_sim_s)
