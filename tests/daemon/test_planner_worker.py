@@ -49,6 +49,7 @@ class StandIn:
         self.calls: list[str] = []
         self.seen: list[PlanningProblem] = []
         self.started = threading.Event()
+        self.stopped_by = ""  # the termination's reason when it stopped the search
 
     def _solve(self, kind, problem, termination):
         self.calls.append(kind)
@@ -64,6 +65,7 @@ class StandIn:
                 return make_result(problem, self.name, PlannerStatus.EXACT,
                                    [problem.start_km, problem.goal_km])
             time.sleep(0.001)
+        self.stopped_by = termination.reason
         time.sleep(self.overrun_s)
         return make_result(problem, self.name, PlannerStatus.APPROXIMATE, [problem.start_km])
 
@@ -245,9 +247,8 @@ def test_stop_is_bounded_and_cancels():
     w = PlannerWorker(planner, budget_s=30.0).start()
     w.submit(PlanRequest.of(problem()))
     assert planner.started.wait(5.0)
-    t0 = time.monotonic()
-    assert w.stop(timeout_s=2.0)
-    assert time.monotonic() - t0 < 1.0
+    assert w.stop(timeout_s=2.0)  # joined within its bound: the planner was stopped, not waited
+    assert planner.stopped_by == "cancelled"  # by the cancel (its budget is 30 s)
     with pytest.raises(RuntimeError, match="stopped"):
         w.submit(PlanRequest.of(problem()))
 
