@@ -283,11 +283,7 @@ class GroundLink:
 
     def pump(self, timeout_s: float = 0.2) -> None:
         """Take what arrives within ``timeout_s`` (then everything queued)."""
-        try:
-            first = self.conn.recv(timeout_s)
-        except LinkTimeout:
-            return
-        for m in [first, *self.conn.poll()]:
+        for m in self.conn.recv_all(timeout_s):
             self._take(m)
 
     def wait(self, cond: Callable[[], bool], autopilot_s: float, what: str,

@@ -340,11 +340,7 @@ class Daemon:
         if self.lockstep is not None:
             self._next_step()
             return
-        try:
-            first = self.conn.recv(timeout_s)
-        except LinkTimeout:
-            return
-        for msg in [first, *self.conn.poll()]:
+        for msg in self.conn.recv_all(timeout_s):
             self._dispatch(msg)
 
     def _next_step(self) -> None:

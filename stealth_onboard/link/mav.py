@@ -623,6 +623,15 @@ class Connection:
                 return self._backlog.popleft()
             return self._wait(None, timeout_s, None)
 
+    def recv_all(self, timeout_s: float) -> list[Message]:
+        """What arrives within ``timeout_s``, then everything queued behind it; empty if
+        nothing came (a loop's pump: wait a little, then take the whole batch)."""
+        try:
+            first = self.recv(timeout_s)
+        except LinkTimeout:
+            return []
+        return [first, *self.poll()]
+
     def recv_match(
         self,
         types: MessageTypes,

@@ -283,3 +283,14 @@ def test_tlog_is_readable_by_pymavlink(tmp_path, free_udp_port):
         capture_output=True, text=True, timeout=60, check=True,
     ).stdout
     assert dump.count("HEARTBEAT") == 2 and "MISSION_CURRENT" in dump
+
+
+def test_recv_all_takes_the_batch_or_nothing(pair):
+    vehicle, companion, _ = pair
+    assert vehicle.recv_all(0.05) == []  # nothing sent: empty after the wait, no raise
+    for status in (3, 4, 5):
+        companion.send(Heartbeat(system_status=status))
+    got = vehicle.recv_all(5.0)
+    while len(got) < 3:  # the last datagrams may still be in flight after the first
+        got += vehicle.recv_all(5.0)
+    assert [m.system_status for m in got] == [3, 4, 5]
