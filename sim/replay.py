@@ -76,6 +76,25 @@ WALL_KEYS = ("cycle_ms", "over_budget_cycles", "speedup", "tlog", "workdir", "el
 """Report fields that are wall time by nature: under ``"wall"`` in :meth:`ReplayReport.to_dict`."""
 
 
+def _flight_over(flown, p_km, t_s: float, goal_km, radius_km: float, limit_s: float,
+                 say) -> bool:
+    """The flight is over at this fix: the goal reached (marked on ``flown``), or the time
+    limit passed (told)."""
+    if float(np.linalg.norm(np.asarray(p_km) - goal_km)) <= radius_km:
+        flown.reached_goal = True
+        return True
+    if t_s > limit_s:
+        say(f"time limit {limit_s:.0f} s of flight reached")
+        return True
+    return False
+
+
+def _progress(t_s: float, p_km, goal_km) -> str:
+    dist = float(np.linalg.norm(np.asarray(p_km) - goal_km))
+    return (f"  t = {t_s:6.1f} s  at ({p_km[0]:6.2f}, {p_km[1]:6.2f}, {p_km[2]:5.2f}) km, "
+            f"{dist:5.2f} km to the goal")
+
+
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -391,17 +410,11 @@ def _monitor(sc: Scenario, conn, limit_s: float, procs: _Procs, say,
                 flown.t_s.append(t)
                 flown.xyz.append(p)
                 flown.course.append(math.atan2(msg.vx_m_s, msg.vy_m_s))
-                dist = float(np.linalg.norm(np.asarray(p) - goal))
-                if dist <= sc.goal_radius_km:
-                    flown.reached_goal = True
-                    break
-                if t > limit_s:
-                    say(f"time limit {limit_s:.0f} s of flight reached")
+                if _flight_over(flown, p, t, goal, sc.goal_radius_km, limit_s, say):
                     break
                 if MONOTONIC.now() - last_say > 2.0:
                     last_say = MONOTONIC.now()
-                    say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
-                        f"{dist:5.2f} km to the goal")
+                    say(_progress(t, p, goal))
             elif isinstance(msg, Attitude):
                 flown.att_t.append(msg.time_boot_ms / 1000.0)
                 flown.roll.append(msg.roll_rad)
@@ -675,18 +688,12 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
                 break
             if not flown.t_s:
                 continue
-            p, t = np.asarray(flown.xyz[-1]), flown.t_s[-1]
-            dist = float(np.linalg.norm(p - goal))
-            if dist <= sc.goal_radius_km:
-                flown.reached_goal = True
-                break
-            if t > limit_s:
-                say(f"time limit {limit_s:.0f} s of flight reached")
+            p, t = flown.xyz[-1], flown.t_s[-1]
+            if _flight_over(flown, p, t, goal, sc.goal_radius_km, limit_s, say):
                 break
             if MONOTONIC.now() - last_say > 5.0:
                 last_say = MONOTONIC.now()
-                say(f"  t = {t:6.1f} s  at ({p[0]:6.2f}, {p[1]:6.2f}, {p[2]:5.2f}) km, "
-                    f"{dist:5.2f} km to the goal")
+                say(_progress(t, p, goal))
         recording[0] = False
         code = procs.stop("daemon", 15.0)
         if sitl.alive():  # what the daemon left on the autopilot, for the tests and a look
