@@ -288,7 +288,7 @@ def _seconds_or_zero(text: str) -> float:
 
 def cmd_compare(args) -> int:
     scenarios = [load_scenario(p) for p in args.scenario]  # FieldError -> exit 2 in the CLI
-    from .cli import out_dir
+    from .cli.args import out_dir
 
     out_dir(args.plots, "--plots")
     termination = Never if args.deadline is None else (lambda: Deadline(args.deadline))

@@ -75,7 +75,7 @@ def _interrupt(signum, frame):
 
 
 def cmd_campaign(args) -> int:
-    from ..cli import out_dir
+    from ..cli.args import out_dir
     from .store import ResultStore, StoreError
 
     workers = args.workers

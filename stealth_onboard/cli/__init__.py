@@ -8,21 +8,23 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import logging
-import math
 import os
 import sys
-from pathlib import Path
 
-from .validation import FieldError
+from ..validation import FieldError
+from .args import (
+    budget_ms,
+    loss,
+    nonneg,
+    out_dir,
+    out_path,
+    positive,
+    print_json,
+    speedup,
+)
 
 log = logging.getLogger("stealth_onboard")
-
-
-def _print_json(obj) -> None:
-    json.dump(obj, sys.stdout, indent=None, separators=(",", ":"), allow_nan=False)
-    sys.stdout.write("\n")
 
 
 def _fmt_violations(violations) -> list[str]:
@@ -54,29 +56,29 @@ def print_evaluation_table(ev, out=sys.stdout, max_rows: int | None = None) -> N
 
 
 def cmd_evaluate(args) -> int:
-    from .evaluate import evaluate_points, read_route_csv
-    from .scenario import load_scenario
+    from ..evaluate import evaluate_points, read_route_csv
+    from ..scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     xyz, heading, roll = read_route_csv(args.route)
     ev = evaluate_points(scenario, xyz, heading, roll, all_threats=args.all_threats)
     if args.json:
-        _print_json(ev.to_dict())
+        print_json(ev.to_dict())
     else:
         print_evaluation_table(ev)
     return 0
 
 
 def cmd_plan(args) -> int:
-    from .evaluate import write_route_csv
-    from .planning.runner import plan_scenario
-    from .scenario import load_scenario
+    from ..evaluate import write_route_csv
+    from ..planning.runner import plan_scenario
+    from ..scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    _out_path(args.out, "--out")
-    _out_path(args.export, "--export")
+    out_path(args.out, "--out")
+    out_path(args.export, "--export")
     if args.export:
-        from .mission.export import UnknownMissionFormat, mission_format
+        from ..mission.export import UnknownMissionFormat, mission_format
 
         try:  # a bad file name fails before any planning
             mission_format(args.export)
@@ -91,12 +93,12 @@ def cmd_plan(args) -> int:
         write_route_csv(args.out, ev.xyz_km, ev.course_rad, ev.roll_rad)
     exported = None
     if args.export:
-        from .mission.export import export_mission
+        from ..mission.export import export_mission
 
         threats = scenario.threats if args.all_threats else None
         exported = export_mission(args.export, result.waypoints_km, scenario, threats=threats)
     if args.json:
-        _print_json(planned.to_dict())
+        print_json(planned.to_dict())
     else:
         print(f"{planned.algorithm}: {result.status.value} in {planned.runtime_s * 1000:.1f} "
               f"ms, {len(result.waypoints_km)} waypoints, cost {result.cost:.2f}")
@@ -116,9 +118,9 @@ def _plan_planner(args):
     as the daemon builds it (config.refined_planner, the default ``planner.refine``) unless
     --no-refine; with --budget-ms the daemon worker's deadline, ``cycle.deadline_fraction``
     of the budget (the search gets ``plan_share`` of it, the refinement the rest)."""
-    from .config import CycleConfig, refined_planner
-    from .planning.registry import make_planner
-    from .planning.termination import Deadline
+    from ..daemon.config import CycleConfig, refined_planner
+    from ..planning.registry import make_planner
+    from ..planning.termination import Deadline
 
     planner = make_planner(args.algorithm)
     if not args.no_refine:
@@ -144,64 +146,6 @@ def _refined_line(planned, args) -> str:
             f"{info['elapsed_s'] * 1000:.0f} ms; {what})")
 
 
-def _number(text: str, what: str, ok) -> float:
-    """``text`` as a finite number that ``ok`` accepts, else an argparse error saying
-    ``what`` was expected (argparse names the option and exits with code 2)."""
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and ok(value)):
-        raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
-    return value
-
-
-def _budget_ms(text: str) -> float:
-    return _number(text, "milliseconds > 0", lambda v: v > 0)
-
-
-def _speedup(text: str) -> float:
-    return _number(text, "a speed-up > 0 (simulated seconds per wall second)", lambda v: v > 0)
-
-
-def _loss(text: str) -> float:
-    return _number(text, "a share of packets in [0, 1)", lambda v: 0 <= v < 1)
-
-
-def _positive(text: str) -> float:
-    return _number(text, "a positive number", lambda v: v > 0)
-
-
-def _nonneg(text: str) -> float:
-    return _number(text, "a number >= 0", lambda v: v >= 0)
-
-
-def _out_path(path: str | None, option: str) -> None:
-    """A file to write: its folder must exist (checked before any work is done)."""
-    if path is None:
-        return
-    if Path(path).is_dir():
-        raise FieldError("(command line)", option, "a file path (this is a folder)", path)
-    if not Path(path).resolve().parent.is_dir():
-        raise FieldError("(command line)", option, "a file in an existing folder", path)
-
-
-def out_dir(path, option: str) -> None:
-    """A folder to write into, made if missing (``--plots``): checked before any work is
-    done. What exists of it must be a writable folder."""
-    if path is None:
-        return
-    p = Path(path).resolve()
-    while not p.exists():
-        p = p.parent
-    if not p.is_dir():
-        raise FieldError("(command line)", option, "a folder (or one that can be made)",
-                         str(path), detail=f"{p} is a file")
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise FieldError("(command line)", option, "a folder we may write in", str(path),
-                         detail=f"{p} is not writable")
-
-
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="stealth-onboard",
@@ -219,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--json", action="store_true", help="one JSON object on stdout")
     e.set_defaults(func=cmd_evaluate)
 
-    from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
+    from ..planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
 
     pl = sub.add_parser("plan", help="plan a route through a scenario and evaluate it",
                         description="Plan from the scenario's start to its goal against the "
@@ -237,7 +181,7 @@ def build_parser() -> argparse.ArgumentParser:
     pl.add_argument("--no-refine", action="store_true",
                     help="the bare search's route (default: refined as the daemon refines "
                     "every route, docs/planners.md 'Route refinement')")
-    pl.add_argument("--budget-ms", type=_budget_ms, metavar="MS",
+    pl.add_argument("--budget-ms", type=budget_ms, metavar="MS",
                     help="plan within one daemon cycle's budget (the search and refinement "
                     "stop at cycle.deadline_fraction of MS, as in the daemon); default: no "
                     "limit, the search to its end, then refinement until it converges")
@@ -257,12 +201,12 @@ def cmd_run(args) -> int:
     import signal
     from pathlib import Path
 
-    from .config import load_threats_file
-    from .daemon.cli_support import config_for_run, parse_goal
-    from .daemon.service import Daemon, DaemonOptions
+    from ..daemon.config import load_threats_file
+    from ..daemon.cli_support import config_for_run, parse_goal
+    from ..daemon.service import Daemon, DaemonOptions
 
     cfg = config_for_run(args.config, args.connect, args.tlog)
-    _out_path(args.summary, "--summary")
+    out_path(args.summary, "--summary")
     goal = parse_goal(args.goal) if args.goal else None
     threats = load_threats_file(args.threats, cfg.region) if args.threats else ()
     daemon = Daemon(cfg, DaemonOptions(goal_lla=goal, threats=threats,
@@ -302,11 +246,11 @@ def cmd_replay(args) -> int:
 
     from sim.replay import ReplayOptions, replay
 
-    _out_path(args.tlog, "--tlog")
+    out_path(args.tlog, "--tlog")
     out_dir(args.plots, "--plots")
     if args.signing_key:
-        from .link.errors import KeyFileError
-        from .link.signing import load_key_file
+        from ..link.errors import KeyFileError
+        from ..link.signing import load_key_file
 
         try:
             load_key_file(args.signing_key)
@@ -337,11 +281,11 @@ def cmd_replay(args) -> int:
         print(f"stealth-onboard: error: {exc}", file=sys.stderr)
         return 2 if "binary" in str(exc) else 1
     if args.plots:
-        from .plots import write_replay_plots
+        from ..plots import write_replay_plots
 
         write_replay_plots(report, args.scenario, args.plots)
     if args.json:
-        _print_json(report.to_dict())
+        print_json(report.to_dict())
     else:
         d = report.to_dict()
         w = d["wall"]
@@ -373,7 +317,7 @@ def _register_replay(sub) -> None:
                        "start to goal), the threat emitter and the daemon as separate "
                        "processes on 127.0.0.1, fly the scenario to its end and report.")
     r.add_argument("scenario", help="scenario YAML file")
-    r.add_argument("--speedup", type=_speedup, default=None,
+    r.add_argument("--speedup", type=speedup, default=None,
                    help="simulated seconds per wall second (default 4; with ArduPlane 20 for "
                    "the trainer, 5 for the jet; the daemon runs its "
                    "1 Hz cycles in wall time, so a higher speed-up makes it react later in "
@@ -384,20 +328,20 @@ def _register_replay(sub) -> None:
                    "the machine allows, the same report on any machine; docs/sim.md)")
     r.add_argument("--seed", type=int, default=0,
                    help="seed of every random choice (sensor noise, the lossy relay)")
-    r.add_argument("--noise-m", type=_nonneg, default=0.0, metavar="M",
+    r.add_argument("--noise-m", type=nonneg, default=0.0, metavar="M",
                    help="sensor noise: each threat reported off its position by N(0, M) m "
                    "east and north, fixed per threat (seeded)")
-    r.add_argument("--budget-work", type=_positive, default=None, metavar="UNITS",
+    r.add_argument("--budget-work", type=positive, default=None, metavar="UNITS",
                    help="lock-step: the planner's work budget per cycle (default 0.7 x "
                    "budget x --work-units-per-ms)")
-    r.add_argument("--work-units-per-ms", type=_positive, default=None, metavar="RATE",
+    r.add_argument("--work-units-per-ms", type=positive, default=None, metavar="RATE",
                    help="lock-step: the stated machine's rate (stealth-onboard calibrate; "
                    "default sim.replay.REFERENCE_WORK_UNITS_PER_MS)")
     r.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     r.add_argument("--json", action="store_true", help="one JSON object on stdout")
     r.add_argument("--tlog", metavar="FILE", help="the daemon's telemetry log")
     r.add_argument("--plots", metavar="DIR", help="write PNG figures of the flight")
-    r.add_argument("--loss", type=_loss, default=0.0,
+    r.add_argument("--loss", type=loss, default=0.0,
                    help="relay the vehicle-daemon link dropping, duplicating and reordering "
                    "this share of packets")
     r.add_argument("--signing-key", metavar="FILE", help="sign every link with this key")
@@ -414,13 +358,13 @@ def _register_replay(sub) -> None:
 
 
 def _register_compare(sub) -> None:
-    from .compare import register_compare
+    from ..compare import register_compare
 
     register_compare(sub)
 
 
 def cmd_layouts(args) -> int:
-    from .layouts import LayoutError, generate, write_layouts
+    from ..layouts import LayoutError, generate, write_layouts
 
     try:
         scenarios = generate(args.family, args.count, args.seed)
@@ -440,7 +384,7 @@ def cmd_layouts(args) -> int:
 
 
 def _register_layouts(sub) -> None:
-    from .layouts import FAMILIES
+    from ..layouts import FAMILIES
 
     r = sub.add_parser("layouts", help="write random threat layouts as scenario files",
                        description="Generate scenario files of one layout family "
@@ -456,8 +400,8 @@ def _register_layouts(sub) -> None:
 def cmd_calibrate(args) -> int:
     import json
 
-    from .calibrate import calibrate
-    from .layouts import LayoutError
+    from ..calibrate import calibrate
+    from ..layouts import LayoutError
 
     try:
         cal = calibrate(args.family, args.layouts, args.seed, args.budget_ms)
@@ -480,7 +424,7 @@ def cmd_calibrate(args) -> int:
 
 
 def _register_calibrate(sub) -> None:
-    from .layouts import FAMILIES
+    from ..layouts import FAMILIES
 
     r = sub.add_parser("calibrate", help="planning work units per millisecond on this machine",
                        description="Plan generated layouts with the daemon's default planner "
@@ -497,7 +441,7 @@ def _register_calibrate(sub) -> None:
 
 
 def _register_campaign(sub) -> None:
-    from .campaign.cli import register_campaign
+    from ..campaign.cli import register_campaign
 
     register_campaign(sub)
 
@@ -515,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
         format="%(asctime)s %(levelname)s %(name)s %(message)s", stream=sys.stderr)
     try:
         if args.command in ("plan", "compare", "evaluate"):  # P_Net compiled before timings
-            from .physics import kernel
+            from ..physics import kernel
 
             kernel.warm_up()
         return int(args.func(args) or 0)

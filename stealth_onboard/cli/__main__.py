@@ -1,0 +1,8 @@
+"""``python -m stealth_onboard.cli``: the ``stealth-onboard`` command."""
+
+import sys
+
+from . import main
+
+if __name__ == "__main__":
+    sys.exit(main())
