@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stealth_onboard.config import load_config
+from stealth_onboard.daemon.config import load_config
 from stealth_onboard.daemon.planner_process import (
     ConfiguredPlanner,
     ProcessPlannerWorker,

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .clock import wall_s
-from .config import refined_planner
+from .daemon.config import refined_planner
 from .layouts import generate
 from .physics import kernel, work
 from .planning.improved_astar import ImprovedAStar

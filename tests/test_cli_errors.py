@@ -35,7 +35,7 @@ def test_run_connect_is_checked_like_link_url(url, capsys, tmp_path):
     assert "--connect" in err and repr(url) in err, err
     assert "Traceback" not in err
     # the same URL in a configuration file is refused with the same words, naming link.url
-    from stealth_onboard.config import check_url
+    from stealth_onboard.daemon.config import check_url
     from stealth_onboard.validation import FieldError
 
     with pytest.raises(FieldError) as in_file:

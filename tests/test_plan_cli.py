@@ -70,7 +70,7 @@ def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
     """Default `plan` gives the route the daemon's planner gives (the search wrapped in route
     refinement exactly as config.build_planner wraps it), --no-refine the bare search's; both
     flyable, the refined one no higher in peak, and the exported mission is the refined route."""
-    from stealth_onboard.config import refined_planner
+    from stealth_onboard.daemon.config import refined_planner
     from stealth_onboard.geo import geodetic_to_enu_km
     from stealth_onboard.physics.limits import check_route
     from stealth_onboard.planning.problem import PlanningProblem

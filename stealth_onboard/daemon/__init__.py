@@ -9,5 +9,5 @@
 - :mod:`.decision` — ``should_upload`` / ``assess``: when a route replaces the flown mission.
 - :mod:`.status` — ``StatusReporter``: rate-limited STATUSTEXT.
 
-The configuration is :mod:`stealth_onboard.config` (docs/configuration.md).
+The configuration is :mod:`stealth_onboard.daemon.config` (docs/configuration.md).
 """

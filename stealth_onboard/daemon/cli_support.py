@@ -6,7 +6,7 @@ import math
 from dataclasses import replace
 from pathlib import Path
 
-from ..config import (
+from .config import (
     DaemonConfig,
     DetectionConfig,
     LinkConfig,

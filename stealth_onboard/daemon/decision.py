@@ -46,7 +46,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..config import DecisionConfig
+from .config import DecisionConfig
 from ..physics.limits import check_route
 from ..physics.trajectory import feet_on_segments, resample_polyline
 from ..planning.cost import route_cost, route_peak_p_net

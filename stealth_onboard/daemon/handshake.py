@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..config import BANK_LIMIT_PARAMS, DaemonConfig, GoalConfig
+from .config import BANK_LIMIT_PARAMS, DaemonConfig, GoalConfig
 from ..link.messages import (
     CommandLong,
     HomePosition,

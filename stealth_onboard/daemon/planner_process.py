@@ -127,7 +127,7 @@ class ConfiguredPlanner:
         return cls(config.source, config.planner)
 
     def __call__(self):
-        from ..config import build_planner
+        from .config import build_planner
 
         return build_planner(self)  # reads .source and .planner only
 
@@ -137,7 +137,7 @@ class ConfiguredPlanner:
 
 
 def _configured(source, name, options, weights, refine) -> ConfiguredPlanner:
-    from ..config import PlannerConfig
+    from .config import PlannerConfig
 
     return ConfiguredPlanner(source, PlannerConfig(name, _refreeze(options), weights, refine))
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..config import DaemonConfig
+from .config import DaemonConfig
 from ..planning.cost import CostWeights
 from ..planning.problem import PlanningProblem
 from .threat_store import ThreatPicture

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from ..clock import MONOTONIC, SteppedClock
-from ..config import DaemonConfig
+from .config import DaemonConfig
 from ..link.errors import LinkError, LinkTimeout
 from ..link.lockstep import LockstepParticipant
 from ..link.mav import Connection

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..config import StatusTextConfig
+from .config import StatusTextConfig
 from ..link.messages import MavSeverity, StatusText
 
 __all__ = ["MAX_TEXT", "StatusReporter", "StatusStats"]

@@ -45,7 +45,7 @@ from enum import Enum
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
-from ..config import ReportBounds
+from .config import ReportBounds
 from ..geo import GeodeticOrigin, enu_km_to_geodetic, geodetic_to_enu_km
 from ..link.messages import ThreatKind
 from ..physics.detection import NettedRadar, RadarSite

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 import yaml
 
-from stealth_onboard.config import (
+from stealth_onboard.daemon.config import (
     ConfigError,
     DaemonConfig,
     build_planner,
@@ -304,7 +304,7 @@ def test_build_planner_names_options_field(tmp_path):
 
 
 def test_report_bounds_made_in_code_are_checked():
-    from stealth_onboard.config import ReportBounds
+    from stealth_onboard.daemon.config import ReportBounds
 
     with pytest.raises(ValueError, match="seq_scope"):
         ReportBounds(seq_scope="global")

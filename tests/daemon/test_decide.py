@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from stealth_onboard.config import DecisionConfig
+from stealth_onboard.daemon.config import DecisionConfig
 from stealth_onboard.daemon.decision import (
     Accepted,
     Act,

@@ -9,7 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from stealth_onboard.config import load_config
+from stealth_onboard.daemon.config import load_config
 from stealth_onboard.daemon.mission_swap import VehicleMission
 from stealth_onboard.daemon.service import Daemon, DaemonOptions
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stealth_onboard.config import load_config
+from stealth_onboard.daemon.config import load_config
 from stealth_onboard.daemon.decision import Reason, assess
 from stealth_onboard.daemon.planner_worker import PlannerWorker, PlanRequest, Verdict, judge
 from stealth_onboard.daemon.problem import NoGoalError, problem_for

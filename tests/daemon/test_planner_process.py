@@ -23,7 +23,7 @@ import numpy as np
 import psutil
 import pytest
 
-from stealth_onboard.config import load_config
+from stealth_onboard.daemon.config import load_config
 from stealth_onboard.daemon.planner_process import (
     ConfiguredPlanner,
     PlannerProcessError,

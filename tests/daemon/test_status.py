@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from stealth_onboard.config import StatusTextConfig
+from stealth_onboard.daemon.config import StatusTextConfig
 from stealth_onboard.daemon.status import StatusReporter
 from stealth_onboard.link.messages import MavSeverity
 

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from stealth_onboard.config import ReportBounds
+from stealth_onboard.daemon.config import ReportBounds
 from stealth_onboard.daemon.threat_store import (
     Change,
     IngestResult,

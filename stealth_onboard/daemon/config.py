@@ -21,22 +21,22 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from .link.errors import KeyFileError
-from .link.messages import MavComponent
-from .link.signing import SigningConfig, load_key_file
-from .physics.fusion import FusionRule
-from .physics.limits import VehicleLimits
-from .physics.rcs import RcsModel
-from .planning.cost import CostWeights
-from .planning.refine import RefineParams
-from .planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
+from ..link.errors import KeyFileError
+from ..link.messages import MavComponent
+from ..link.signing import SigningConfig, load_key_file
+from ..physics.fusion import FusionRule
+from ..physics.limits import VehicleLimits
+from ..physics.rcs import RcsModel
+from ..planning.cost import CostWeights
+from ..planning.refine import RefineParams
+from ..planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
 # the scenario format (docs/scenarios.md).
-from .scenario import Origin, Region, Threat, read_detection, read_vehicle_limits
-from .scenario import read_rcs as _read_scenario_rcs
-from .scenario import read_threat as _read_scenario_threat
-from .validation import FieldError, Fields, load_yaml_mapping
+from ..scenario import Origin, Region, Threat, read_detection, read_vehicle_limits
+from ..scenario import read_rcs as _read_scenario_rcs
+from ..scenario import read_threat as _read_scenario_threat
+from ..validation import FieldError, Fields, load_yaml_mapping
 
 __all__ = [
     "BANK_LIMIT_PARAMS",
@@ -607,7 +607,7 @@ def build_planner(config: DaemonConfig, factory: Callable[..., Any] | None = Non
     :class:`ConfigError` naming ``planner.options``, so the start stops with the field's name.
     """
     if factory is None:
-        from .planning.registry import make_planner as factory
+        from ..planning.registry import make_planner as factory
     try:
         planner = factory(config.planner.name, **dict(config.planner.options))
     except (TypeError, ValueError) as exc:
@@ -624,6 +624,6 @@ def refined_planner(planner: Any, refine: RefineConfig | None = None) -> Any:
     refine = RefineConfig() if refine is None else refine
     if not refine.enabled:
         return planner
-    from .planning.refine import RefinedPlanner
+    from ..planning.refine import RefinedPlanner
 
     return RefinedPlanner(planner, refine.params, refine.plan_share)
