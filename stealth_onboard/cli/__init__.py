@@ -201,8 +201,8 @@ def cmd_run(args) -> int:
     import signal
     from pathlib import Path
 
-    from ..daemon.config import load_threats_file
     from ..daemon.cli_support import config_for_run, parse_goal
+    from ..daemon.config import load_threats_file
     from ..daemon.service import Daemon, DaemonOptions
 
     cfg = config_for_run(args.config, args.connect, args.tlog)
@@ -441,7 +441,7 @@ def _register_calibrate(sub) -> None:
 
 
 def _register_campaign(sub) -> None:
-    from ..campaign.cli import register_campaign
+    from .campaign import register_campaign
 
     register_campaign(sub)
 

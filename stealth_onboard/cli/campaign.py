@@ -1,5 +1,5 @@
-"""``stealth-onboard campaign``: argument parsing and the run; the work is in this package's
-other modules (docs/campaigns.md)."""
+"""``stealth-onboard campaign``: argument parsing and the run; the work is in the
+stealth_onboard.campaign package (docs/campaigns.md)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import signal
 import sys
 from pathlib import Path
 
+from ..campaign.tasks import DEFAULT_BUDGETS, DEFAULT_DEADLINE_S, SITUATIONS, TaskError
 from ..planning.registry import ALGORITHMS, REFERENCE
-from .tasks import DEFAULT_BUDGETS, DEFAULT_DEADLINE_S, SITUATIONS, TaskError
 
 
 def _names(text: str, allowed, what: str) -> list[str]:
@@ -75,8 +75,8 @@ def _interrupt(signum, frame):
 
 
 def cmd_campaign(args) -> int:
-    from ..cli.args import out_dir
-    from .store import ResultStore, StoreError
+    from ..campaign.store import ResultStore, StoreError
+    from .args import out_dir
 
     workers = args.workers
     if args.replay:
@@ -92,7 +92,7 @@ def cmd_campaign(args) -> int:
     try:
         store = ResultStore(args.out)
         out_dir(args.report, "--report")
-        from .tasks import REPLAY_ALGORITHMS, make_replay_tasks, make_tasks
+        from ..campaign.tasks import REPLAY_ALGORITHMS, make_replay_tasks, make_tasks
 
         if args.replay:
             tasks = make_replay_tasks(args.layouts, args.algorithms or REPLAY_ALGORITHMS,
@@ -112,7 +112,7 @@ def cmd_campaign(args) -> int:
     # SIGTERM as Ctrl-C: the rows done so far are flushed and Ray is stopped on the way out
     old_term = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        from .runner import run_tasks
+        from ..campaign.runner import run_tasks
 
         prog = run_tasks(tasks, store, workers=workers, address=args.address)
         store.compact()
@@ -124,7 +124,7 @@ def cmd_campaign(args) -> int:
     print(f"{len(rows)} of {len(tasks)} task results in {args.out} ({prog.skipped} from "
           f"before, {prog.done} now; {prog.failed} errors, {prog.deadline} past the deadline)",
           file=sys.stderr)
-    from .summary import format_summary, summarize
+    from ..campaign.summary import format_summary, summarize
 
     s = summarize(rows, total=len(tasks))
     if args.json:
@@ -133,7 +133,7 @@ def cmd_campaign(args) -> int:
     else:
         print(format_summary(s))
     if args.report:
-        from .report import write_report
+        from ..campaign.report import write_report
 
         for p in write_report(rows, args.report):
             print(f"wrote {p}", file=sys.stderr)
