@@ -45,8 +45,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from stealth_onboard.analysis.evaluate import evaluate_track
 from stealth_onboard.clock import MONOTONIC, unix_s, wall_s
-from stealth_onboard.evaluate import evaluate_track
 from stealth_onboard.geo import geodetic_to_enu_km
 from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.messages import Attitude, GlobalPositionInt

@@ -13,9 +13,10 @@ the goal was reached and the limit breaches. The two situations are the paper's:
 
 P_h is the peak P_Net (eq. 12) along the flown track, sampled at most every 0.1 km with the
 attitude flown there (turn arcs included), threats active from their triggers
-(:func:`~stealth_onboard.evaluate.evaluate_track`). Distance is the length of that track (turn
-arcs cut the corners of the waypoint polyline). Run time is planner time only (every plan and
-replan call, ``time.perf_counter``), not sampling or evaluation. Details: docs/compare.md.
+(:func:`~stealth_onboard.analysis.evaluate.evaluate_track`). Distance is the length of that
+track (turn arcs cut the corners of the waypoint polyline). Run time is planner time only
+(every plan and replan call, ``time.perf_counter``), not sampling or evaluation. Details:
+docs/compare.md.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .evaluate import Evaluation, evaluate_track
+from .analysis.evaluate import Evaluation, evaluate_track
 from .physics.limits import Violation
 from .planning.base import Planner
 from .planning.refine import RefinedPlanner

@@ -235,7 +235,7 @@ def write_replay_plots(report, scenario_path, out_dir) -> list[Path]:
     accepted upload took effect. Files ``{scenario}_replay_{figure}.png``."""
     from types import SimpleNamespace
 
-    from .evaluate import evaluate_track
+    from .analysis.evaluate import evaluate_track
     from .scenario import load_scenario
 
     sc = load_scenario(scenario_path)

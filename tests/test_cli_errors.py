@@ -111,7 +111,7 @@ def test_every_command_takes_verbose_after_it(capsys):
 
 def test_a_file_that_cannot_be_written_is_an_error_not_a_traceback(monkeypatch, capsys):
     """What no option check can foresee (a full disk): a message naming the file, exit 1."""
-    import stealth_onboard.evaluate as evaluate
+    import stealth_onboard.analysis.evaluate as evaluate
 
     def full_disk(path, *args, **kw):
         raise OSError(28, "No space left on device", str(path))

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stealth_onboard import compare as cmp
-from stealth_onboard.evaluate import evaluate_track
+from stealth_onboard.analysis.evaluate import evaluate_track
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.registry import ALGORITHMS
 from stealth_onboard.planning.result import PlannerStatus

@@ -117,7 +117,7 @@ def test_bad_route_csv_names_line_and_column(tmp_path, capsys):
 
 
 def test_route_csv_write_that_fails_leaves_no_file_behind(tmp_path):
-    from stealth_onboard.evaluate import write_route_csv
+    from stealth_onboard.analysis.evaluate import write_route_csv
 
     target = tmp_path / "route.csv"
     target.mkdir()  # a folder where the file should go: the final rename fails

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from stealth_onboard.analysis.evaluate import evaluate_points, read_route_csv
 from stealth_onboard.cli import main
-from stealth_onboard.evaluate import evaluate_points, read_route_csv
 from stealth_onboard.mission.qgc_plan import read_plan
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from stealth_onboard.scenario import load_scenario

@@ -26,7 +26,7 @@ def test_paper_scenarios_load(n, m, popups):
 
 
 def test_straight_line_is_unsafe_in_scenarios_2_and_3():
-    from stealth_onboard.evaluate import evaluate_route
+    from stealth_onboard.analysis.evaluate import evaluate_route
 
     for n in (2, 3):
         sc = load_scenario(MISSIONS / f"scenario{n}.yaml")

@@ -56,7 +56,7 @@ def print_evaluation_table(ev, out=sys.stdout, max_rows: int | None = None) -> N
 
 
 def cmd_evaluate(args) -> int:
-    from ..evaluate import evaluate_points, read_route_csv
+    from ..analysis.evaluate import evaluate_points, read_route_csv
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -70,7 +70,7 @@ def cmd_evaluate(args) -> int:
 
 
 def cmd_plan(args) -> int:
-    from ..evaluate import write_route_csv
+    from ..analysis.evaluate import write_route_csv
     from ..planning.runner import plan_scenario
     from ..scenario import load_scenario
 

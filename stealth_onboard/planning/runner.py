@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..analysis.evaluate import Evaluation, evaluate_route
 from ..clock import wall_s
-from ..evaluate import Evaluation, evaluate_route
 from ..scenario import Scenario
 from .base import Planner
 from .problem import PlanningProblem

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stealth_onboard.evaluate import evaluate_track
+from stealth_onboard.analysis.evaluate import evaluate_track
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.replan import SPACING_KM, fly_with_replanning, plan_original

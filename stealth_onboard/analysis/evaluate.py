@@ -20,11 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .physics.kinematics import G_M_S2, compass_deg_to_course, course_to_compass_deg, wrap_pi
-from .physics.limits import Violation, check_track
-from .physics.trajectory import Track, sample_route
-from .scenario import Scenario
-from .validation import FieldError
+from ..physics.kinematics import G_M_S2, compass_deg_to_course, course_to_compass_deg, wrap_pi
+from ..physics.limits import Violation, check_track
+from ..physics.trajectory import Track, sample_route
+from ..scenario import Scenario
+from ..validation import FieldError
 
 HIGH_DETECTION = 0.4
 """P_Net above which the paper calls a point a high-detection state (section V)."""
@@ -182,7 +182,7 @@ def evaluate_route(scenario: Scenario, waypoints_km, all_threats: bool = False,
     flyability, and the first turn from ``start_course_rad`` when given) plus any of the sampled
     track (roll, region). The track starts with the turn from ``start_course_rad``.
     """
-    from .physics.limits import check_route
+    from ..physics.limits import check_route
 
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     track = sample_route(wp, scenario.limits, spacing_km=spacing_km, t0_s=t0_s,
