@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from stealth_onboard.compare import run_one
+from stealth_onboard.analysis.compare import run_one
 from stealth_onboard.layouts import FAMILIES, generate
 from stealth_onboard.planning.registry import ALGORITHMS, REFERENCE
 from stealth_onboard.planning.termination import Deadline, Never

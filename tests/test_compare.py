@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from stealth_onboard import compare as cmp
+from stealth_onboard.analysis import compare as cmp
 from stealth_onboard.analysis.evaluate import evaluate_track
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.registry import ALGORITHMS
@@ -225,7 +225,7 @@ def test_bad_inputs(monkeypatch, capsys, tmp_path):
 
 
 def test_matplotlib_is_imported_only_for_plots():
-    code = ("import sys, stealth_onboard.compare; "
+    code = ("import sys, stealth_onboard.analysis.compare; "
             "print('matplotlib' in sys.modules, 'stealth_onboard.plots' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()

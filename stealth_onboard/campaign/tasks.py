@@ -2,7 +2,7 @@
 
 A :class:`Task` carries the layout's YAML text (so a worker on another machine needs no file),
 the algorithm, the situation (compare's ``original`` or ``replanning``), a seed and the work
-budget. :func:`run_task` flies it with compare's :func:`~stealth_onboard.compare.run_one` and
+budget. :func:`run_task` flies it with :func:`~stealth_onboard.analysis.compare.run_one` and
 returns one flat dict: the layout's features and every figure ``compare --json`` gives.
 
 Determinism: what decides a task's result is its work budget, an
@@ -289,7 +289,7 @@ def run_task(task: Task) -> dict:
             guards.append(g)
             return AnyOf(ExpansionCap(task.budget), g)  # the cap is asked first
 
-        from ..compare import run_one
+        from ..analysis.compare import run_one
 
         r = run_one(sc, task.situation, task.algorithm, termination=termination)
         row.update(figures(r))
@@ -372,7 +372,7 @@ def replay_figures(rep) -> dict:
 
 
 def figures(r) -> dict:
-    """Every figure of a :class:`~stealth_onboard.compare.CompareRow` (``compare --json``'s
+    """Every figure of a :class:`~stealth_onboard.analysis.compare.CompareRow` (``compare --json``'s
     and the planner answers'), flat."""
     results = r.outcome.results
     d = r.to_dict()

@@ -190,7 +190,7 @@ def test_scenarios_reach_goal_flyably(name, all_threats):
 def test_scenario_compare_peak_detection_below_half(name, situation):
     # the compare command's two situations (the paper's Tables 5/7/9): goal, eq. 3-5 clean
     # (check_route on every route given and check_track on the flown track), P_h < 0.5
-    from stealth_onboard.compare import run_one
+    from stealth_onboard.analysis.compare import run_one
 
     row = run_one(load_scenario(MISSIONS / f"{name}.yaml"), situation, "improved-astar")
     assert row.reached_goal
@@ -243,7 +243,7 @@ def _random_scenario(base, rng, name):
 def test_random_scenarios_fly_clean_in_both_situations(scen1):
     # compare's two situations on seeded random layouts: the goal, and no eq. 3-5 breach on
     # any route given (check_route) or on the flown track (check_track)
-    from stealth_onboard.compare import run_one
+    from stealth_onboard.analysis.compare import run_one
 
     rng = np.random.default_rng(4242)
     for i in range(4):

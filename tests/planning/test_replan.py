@@ -249,7 +249,7 @@ def test_violations_are_those_of_the_routes_given_where_flown(sc1):
 
 
 def test_p_h_is_the_peak_of_evaluate_track_on_the_flown_track(sc1):
-    from stealth_onboard.compare import run_one
+    from stealth_onboard.analysis.compare import run_one
 
     row = run_one(sc1, "replanning", "detour", make=lambda name: Detour())
     ev = evaluate_track(sc1, row.outcome.track)

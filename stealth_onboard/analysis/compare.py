@@ -31,14 +31,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .analysis.evaluate import Evaluation, evaluate_track
-from .physics.limits import Violation
-from .planning.base import Planner
-from .planning.refine import RefinedPlanner
-from .planning.registry import ALGORITHMS, make_planner
-from .planning.replan import FlightOutcome, fly_with_replanning, plan_original
-from .planning.termination import Deadline, Never, Termination
-from .scenario import Scenario, load_scenario
+from ..physics.limits import Violation
+from ..planning.base import Planner
+from ..planning.refine import RefinedPlanner
+from ..planning.registry import ALGORITHMS, make_planner
+from ..planning.replan import FlightOutcome, fly_with_replanning, plan_original
+from ..planning.termination import Deadline, Never, Termination
+from ..scenario import Scenario, load_scenario
+from .evaluate import Evaluation, evaluate_track
 
 SITUATIONS = ("original", "replanning")
 
@@ -289,7 +289,7 @@ def _seconds_or_zero(text: str) -> float:
 
 def cmd_compare(args) -> int:
     scenarios = [load_scenario(p) for p in args.scenario]  # FieldError -> exit 2 in the CLI
-    from .cli.args import out_dir
+    from ..cli.args import out_dir
 
     out_dir(args.plots, "--plots")
     termination = Never if args.deadline is None else (lambda: Deadline(args.deadline))
@@ -309,7 +309,7 @@ def cmd_compare(args) -> int:
     else:
         print_table(rows, {s.name: s for s in scenarios})
     if args.plots:
-        from .plots import write_plots
+        from ..plots import write_plots
 
         for path in write_plots(rows, scenarios, args.plots):
             print(f"wrote {path}", file=sys.stderr)
