@@ -194,7 +194,7 @@ def test_cli_plots_are_valid_pngs(monkeypatch, capsys, tmp_path):
                        "--plots", str(tmp_path / "figs"), "--algorithms",
                        "improved-astar,sas"], monkeypatch, capsys)
     assert rc == 0
-    from stealth_onboard.plots import FIGURES
+    from stealth_onboard.analysis.plots import FIGURES
 
     for fig in FIGURES:
         path = tmp_path / "figs" / f"scenario1_{fig}.png"
@@ -226,7 +226,7 @@ def test_bad_inputs(monkeypatch, capsys, tmp_path):
 
 def test_matplotlib_is_imported_only_for_plots():
     code = ("import sys, stealth_onboard.analysis.compare; "
-            "print('matplotlib' in sys.modules, 'stealth_onboard.plots' in sys.modules)")
+            "print('matplotlib' in sys.modules, 'stealth_onboard.analysis.plots' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     assert out == ["False", "False"]

@@ -309,7 +309,7 @@ def cmd_compare(args) -> int:
     else:
         print_table(rows, {s.name: s for s in scenarios})
     if args.plots:
-        from ..plots import write_plots
+        from .plots import write_plots
 
         for path in write_plots(rows, scenarios, args.plots):
             print(f"wrote {path}", file=sys.stderr)

@@ -281,7 +281,7 @@ def cmd_replay(args) -> int:
         print(f"stealth-onboard: error: {exc}", file=sys.stderr)
         return 2 if "binary" in str(exc) else 1
     if args.plots:
-        from ..plots import write_replay_plots
+        from ..analysis.plots import write_replay_plots
 
         write_replay_plots(report, args.scenario, args.plots)
     if args.json:

@@ -31,8 +31,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
-from .physics.radar import detection_range_m
-from .scenario import Scenario
+from ..physics.radar import detection_range_m
+from ..scenario import Scenario
 
 RANGE_ASPECT_RAD = 0.0
 """Aspect (rad, 0 = nose-on) of the RCS used for the detection-range circles."""
@@ -235,8 +235,8 @@ def write_replay_plots(report, scenario_path, out_dir) -> list[Path]:
     accepted upload took effect. Files ``{scenario}_replay_{figure}.png``."""
     from types import SimpleNamespace
 
-    from .analysis.evaluate import evaluate_track
-    from .scenario import load_scenario
+    from ..scenario import load_scenario
+    from .evaluate import evaluate_track
 
     sc = load_scenario(scenario_path)
     out = Path(out_dir)
