@@ -42,7 +42,7 @@ class _Recorder:
 
 
 def main() -> None:
-    from stealth_onboard.planning.replan import fly_with_replanning
+    from stealth_onboard.analysis.flights import fly_with_replanning
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="*", default=[str(REPO / "missions" / f"scenario{i}.yaml")

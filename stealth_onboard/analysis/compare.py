@@ -8,7 +8,7 @@ the goal was reached and the limit breaches. The two situations are the paper's:
   known ones), as the paper's "original plan" rows are. What the same route would meet if it
   were flown on without replanning, pop-ups active from their triggers, is ``p_h_unreplanned``
   (shown in the text table): the reason for the replanning situation.
-- ``replanning``: :func:`~stealth_onboard.planning.replan.fly_with_replanning` -- the original
+- ``replanning``: :func:`~stealth_onboard.analysis.flights.fly_with_replanning` -- the original
   plan, then a replan at each pop-up trigger along the way; P_h along the route actually flown.
 
 P_h is the peak P_Net (eq. 12) along the flown track, sampled at most every 0.1 km with the
@@ -35,10 +35,10 @@ from ..physics.limits import Violation
 from ..planning.base import Planner
 from ..planning.refine import RefinedPlanner
 from ..planning.registry import ALGORITHMS, make_planner
-from ..planning.replan import FlightOutcome, fly_with_replanning, plan_original
 from ..planning.termination import Deadline, Never, Termination
 from ..scenario import Scenario, load_scenario
 from .evaluate import Evaluation, evaluate_track
+from .flights import FlightOutcome, fly_with_replanning, plan_original
 
 SITUATIONS = ("original", "replanning")
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from stealth_onboard.analysis.evaluate import evaluate_track
+from stealth_onboard.analysis.flights import SPACING_KM, fly_with_replanning, plan_original
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.problem import PlanningProblem
-from stealth_onboard.planning.replan import SPACING_KM, fly_with_replanning, plan_original
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import ExpansionCap
 from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario

@@ -39,11 +39,11 @@ from ..clock import wall_s
 from ..physics.kinematics import wrap_pi
 from ..physics.limits import Violation, check_route, check_track
 from ..physics.trajectory import Track, sample_route
+from ..planning.base import Planner
+from ..planning.problem import PlanningProblem
+from ..planning.result import PlannerStatus, PlanResult
+from ..planning.termination import Never, Termination
 from ..scenario import Scenario
-from .base import Planner
-from .problem import PlanningProblem
-from .result import PlannerStatus, PlanResult
-from .termination import Never, Termination
 
 SPACING_KM = 0.1
 """Track sample spacing (km) of the flown track: at most this far apart."""
