@@ -71,7 +71,7 @@ def cmd_evaluate(args) -> int:
 
 def cmd_plan(args) -> int:
     from ..analysis.evaluate import write_route_csv
-    from ..planning.runner import plan_scenario
+    from ..analysis.planned_route import plan_scenario
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.scenario)

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..analysis.evaluate import Evaluation, evaluate_route
 from ..clock import wall_s
+from ..planning.base import Planner
+from ..planning.problem import PlanningProblem
+from ..planning.registry import make_planner
+from ..planning.result import PlanResult
+from ..planning.termination import Never, Termination
 from ..scenario import Scenario
-from .base import Planner
-from .problem import PlanningProblem
-from .registry import make_planner
-from .result import PlanResult
-from .termination import Never, Termination
+from .evaluate import Evaluation, evaluate_route
 
 
 @dataclass
