@@ -24,7 +24,7 @@ sys.path.insert(0, str(REPO))
 
 from sim import ardupilot as ap  # noqa: E402
 from sim.replay import free_udp_port  # noqa: E402
-from stealth_onboard.link.mav import Connection  # noqa: E402
+from stealth_onboard.link.connection import Connection  # noqa: E402
 from stealth_onboard.link.messages import Attitude, MavCmd  # noqa: E402
 from stealth_onboard.scenario import load_scenario  # noqa: E402
 from tests.sitl._sitl_helpers import SCENARIO_YAML  # noqa: E402

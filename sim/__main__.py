@@ -12,7 +12,7 @@ import signal
 import sys
 import threading
 
-from stealth_onboard.link.mission_protocol import ServerFlavour
+from stealth_onboard.link.mission_server import ServerFlavour
 from stealth_onboard.scenario import ScenarioError, load_scenario
 
 

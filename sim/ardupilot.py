@@ -369,7 +369,7 @@ class GroundLink:
                                             message_id=message_id, interval_s=1.0 / hz))
 
     def mission_client(self):
-        from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
+        from stealth_onboard.link.mission_client import MissionClient, MissionTimeouts
 
         # ArduPilot re-asks every 1 s and gives up 8 s after the last item, autopilot time:
         # at x20 that is 50 ms / 0.4 s of wall time, so answer fast and retry its requests

@@ -7,10 +7,10 @@ Two layers:
   (:meth:`SimAutopilot.advance_to`) and tick the mission protocol timers
   (:meth:`SimAutopilot.tick`); each returns ``(link, message)`` pairs to send (``link`` None:
   every link). Unit tests drive it with a :class:`~sim.clock.ManualClock`.
-- :func:`run_vehicle` opens the links (:class:`stealth_onboard.link.mav.Connection`, one per
+- :func:`run_vehicle` opens the links (:class:`stealth_onboard.link.connection.Connection`, one per
   ``--connect`` URL), and loops: poll, handle, advance to the sim clock, send, sleep a little.
 
-The mission protocol is :class:`stealth_onboard.link.mission_protocol.MissionServer` (flavour
+The mission protocol is :class:`stealth_onboard.link.mission_server.MissionServer` (flavour
 ardupilot or px4). Its timers run on the **wall** clock (``time.monotonic``), not on sim time:
 the peer uploading a mission is a real-time program, and at x50 a 1 s re-request timer in sim
 time would fire every 20 ms of wall time and cancel an upload after 160 ms. Everything else
@@ -72,7 +72,7 @@ from stealth_onboard.link.messages import (
     SysStatus,
     VfrHud,
 )
-from stealth_onboard.link.mission_protocol import MissionServer, ServerFlavour
+from stealth_onboard.link.mission_server import MissionServer, ServerFlavour
 from stealth_onboard.scenario import Scenario
 
 log = logging.getLogger(__name__)
@@ -727,7 +727,7 @@ class VehicleConfig:
 
 def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> int:
     """The vehicle process: returns an exit code. ``stop`` (or SIGTERM/SIGINT) ends it."""
-    from stealth_onboard.link.mav import Connection  # the pymavlink adapter
+    from stealth_onboard.link.connection import Connection  # pymavlink underneath
 
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():

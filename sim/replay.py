@@ -282,7 +282,7 @@ def _decision(event: dict | None) -> dict | None:
 def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
            progress: Callable[[str], None] | None = None) -> ReplayReport:
     """Fly ``scenario_path`` in SITL with the daemon replanning; see the module docstring."""
-    from stealth_onboard.link.mav import Connection
+    from stealth_onboard.link.connection import Connection
     from stealth_onboard.link.signing import SigningConfig
 
     opts = options or ReplayOptions()
@@ -579,7 +579,7 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     reported on that clock.
     """
     from sim import ardupilot as ap
-    from stealth_onboard.link.mav import Connection
+    from stealth_onboard.link.connection import Connection
 
     sc0 = load_scenario(scenario_path)
     airframe = ap.choose_airframe(sc0.limits.speed_m_s, opts.airframe)

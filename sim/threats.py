@@ -181,7 +181,7 @@ class EmitterConfig:
 
 
 def run_emitter(config: EmitterConfig, stop: threading.Event | None = None) -> int:
-    from stealth_onboard.link.mav import Connection, HeartbeatSender
+    from stealth_onboard.link.connection import Connection, HeartbeatSender
 
     stop = stop or threading.Event()
     if threading.current_thread() is threading.main_thread():

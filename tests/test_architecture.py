@@ -103,7 +103,7 @@ def test_no_import_cycles():
 
 def test_the_checks_see_imports():
     """Not vacuous: the scanner finds the imports it is meant to judge."""
-    link = _imports(PKG / "link" / "mav.py")
+    link = _imports(PKG / "link" / "dialect" / "__init__.py")
     assert any(n.startswith("pymavlink") for n in link)
     assert "stealth_onboard.physics.detection" in _imports(PKG / "planning" / "problem.py")
     assert len(MODULES) > 50

@@ -28,7 +28,7 @@ from ..link.messages import (
     ParamValue,
     set_message_interval,
 )
-from ..link.mission_protocol import MissionClient, MissionError
+from ..link.mission_client import MissionClient, MissionError
 from ..physics.limits import VehicleLimits
 from .mission_swap import VehicleMission, mission_from_items
 from .vehicle import VehicleView

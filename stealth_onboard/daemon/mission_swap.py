@@ -21,7 +21,8 @@ import numpy as np
 
 from ..geo import geodetic_to_enu_km
 from ..link.messages import MavCmd, MissionItemInt
-from ..link.mission_protocol import MissionClient, MissionError, MissionTimeouts, normalized
+from ..link.mission_client import MissionClient, MissionError, MissionTimeouts
+from ..link.mission_common import normalized
 from ..mission.items import to_mission_item_int, waypoints_to_items
 from ..physics.kinematics import wrap_pi
 from ..physics.turns import STRAIGHT_ON_RAD, lead_km, start_arc

@@ -36,9 +36,9 @@ from ..clock import MONOTONIC, SteppedClock
 from .config import DaemonConfig
 from ..link.errors import LinkError, LinkTimeout
 from ..link.lockstep import LockstepParticipant
-from ..link.mav import Connection
+from ..link.connection import Connection
 from ..link.messages import LockstepStep, MavSeverity, MavType, Message, ThreatReport
-from ..link.mission_protocol import MissionClient, MissionTimeouts
+from ..link.mission_client import MissionClient, MissionTimeouts
 from ..physics import kernel
 from ..planning.result import PlannerStatus
 from .decision import Act, DecisionMemory, Situation, decide

@@ -1,9 +1,5 @@
-"""The pymavlink adapter: the ONLY module of the project that imports pymavlink.
-
-It turns the project's message dataclasses (:mod:`stealth_onboard.link.messages`) into MAVLink 2
-frames and back, using the private dialect (``dialect/stealth_onboard.xml``, generated at first
-use, see :mod:`stealth_onboard.link.dialect_cache`) attached per connection, so pymavlink's
-process-global dialect switch is never used.
+"""One MAVLink 2 link in the project's own message types: :class:`Connection`, its counters
+(:class:`LinkStats`) and :class:`HeartbeatSender`.
 
 Typical use::
 
@@ -12,464 +8,45 @@ Typical use::
         conn.send(Heartbeat())
         hb = conn.recv_match(Heartbeat, timeout_s=5.0)
 
-Receiving never returns None: a timeout raises :class:`LinkTimeout`. Frames with bad CRCs,
-bad or missing signatures (when signing is on) are dropped and counted in ``conn.stats``.
-Messages without a project dataclass come back as :class:`RawMessage`.
+The link runs on a pymavlink connection opened by :mod:`stealth_onboard.link.dialect` (our
+dialect attached to it alone); frames become our dataclasses through
+:mod:`stealth_onboard.link.codec`. Receiving never returns None: a timeout raises
+:class:`LinkTimeout`. Frames with bad CRCs, bad or missing signatures (when signing is on) are
+dropped and counted in ``conn.stats``. Messages without a project dataclass come back as
+:class:`RawMessage`.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
 import logging
-import os
 import struct
 import threading
 from collections import deque
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
-from typing import Any, BinaryIO
+from typing import Any
 
-from stealth_onboard.clock import MONOTONIC, unix_s
-
-os.environ["MAVLINK20"] = "1"  # before pymavlink picks its default dialect
-
-import pymavlink
-from pymavlink import mavutil
-from pymavlink.generator import mavgen, mavparse
-
-from stealth_onboard.link import dialect_cache
-from stealth_onboard.link.errors import DialectError, LinkError, LinkTimeout
+from stealth_onboard.clock import MONOTONIC
+from stealth_onboard.link.codec import decode, encode, frame_signed
+from stealth_onboard.link.dialect import load_dialect, open_mavfile
+from stealth_onboard.link.errors import LinkError, LinkTimeout
 from stealth_onboard.link.messages import (
-    MESSAGE_TYPES,
-    Attitude,
-    CommandAck,
-    CommandLong,
-    GlobalPositionInt,
     Heartbeat,
-    HomePosition,
-    LockstepDone,
-    LockstepStep,
     MavAutopilot,
-    MavMissionResult,
-    MavMissionType,
-    MavResult,
     MavState,
     MavType,
     Message,
-    MissionAck,
-    MissionClearAll,
-    MissionCount,
-    MissionCurrent,
-    MissionItem,
-    MissionItemInt,
-    MissionItemReached,
-    MissionRequest,
-    MissionRequestInt,
-    MissionRequestList,
-    MissionSetCurrent,
-    ParamRequestList,
-    ParamRequestRead,
-    ParamSet,
-    ParamValue,
-    RawMessage,
-    StatusText,
-    SysStatus,
-    ThreatKind,
-    ThreatReport,
-    VfrHud,
 )
-from stealth_onboard.link.signing import SigningConfig, load_key_file
+from stealth_onboard.link.signing import SigningConfig
+from stealth_onboard.link.tlog import TlogWriter
 
-__all__ = [
-    "Connection",
-    "HeartbeatSender",
-    "LinkError",
-    "LinkStats",
-    "LinkTimeout",
-    "SigningConfig",
-    "decode",
-    "encode",
-    "load_dialect",
-    "load_key_file",
-    "read_tlog",
-]
+__all__ = ["Connection", "HeartbeatSender", "LinkStats", "MessageTypes"]
 
 log = logging.getLogger(__name__)
-
-# --------------------------------------------------------------------------------------------
-# The private dialect
-# --------------------------------------------------------------------------------------------
-
-_SUPPORT_XMLS = ("common.xml", "standard.xml", "minimal.xml")
-_dialect_lock = threading.Lock()
-_dialects: dict[Path, ModuleType] = {}
-
-
-def support_xmls() -> list[Path]:
-    """common.xml, standard.xml and minimal.xml as shipped in the installed pymavlink wheel."""
-    base = Path(pymavlink.__file__).parent / "dialects" / "v20"
-    paths = [base / name for name in _SUPPORT_XMLS]
-    missing = [str(p) for p in paths if not p.is_file()]
-    if missing:
-        raise DialectError(f"pymavlink ships no {', '.join(missing)}")
-    return paths
-
-
-def _mavgen(xml: Path, out_py: Path) -> None:
-    """Run pymavlink's mavgen (Python 3, MAVLink 2) on ``xml``; its chatter goes to the log."""
-    opts = mavgen.Opts(
-        str(out_py),
-        wire_protocol=mavparse.PROTOCOL_2_0,
-        language="Python3",
-        validate=True,
-        strict_units=False,
-    )
-    out = io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(out):
-        ok = mavgen.mavgen(opts, [str(xml)])
-    log.debug("mavgen output:\n%s", out.getvalue())
-    if not ok:
-        raise DialectError(f"mavgen failed on {xml}:\n{out.getvalue()[-2000:]}")
-
-
-def load_dialect(root: Path | None = None) -> ModuleType:
-    """The generated pymavlink module of our dialect (generated into the cache on first use).
-
-    ``root`` overrides the cache root (default ``$STEALTH_ONBOARD_CACHE`` or
-    ``~/.cache/stealth-onboard``).
-    """
-    with _dialect_lock:
-        py = dialect_cache.ensure_generated(_mavgen, support_xmls(), root=root)
-        if py not in _dialects:
-            _dialects[py] = dialect_cache.load_module(py)
-        return _dialects[py]
-
-
-# --------------------------------------------------------------------------------------------
-# Conversion between our dataclasses and pymavlink messages
-# --------------------------------------------------------------------------------------------
-
-Codec = tuple[Callable[[Any], Any], Callable[[Any], Any]]  # (ours -> wire, wire -> ours)
-
-
-def _same() -> Codec:
-    return (lambda v: v, lambda v: v)
-
-
-def _scaled(factor: float) -> Codec:
-    return (lambda v: round(float(v) * factor), lambda v: v / factor)
-
-
-def _float() -> Codec:
-    return (float, float)
-
-
-def _text(max_len: int) -> Codec:
-    def enc(v: str) -> bytes:
-        return str(v).encode("ascii", errors="replace")[:max_len]
-
-    def dec(v: Any) -> str:
-        if isinstance(v, bytes | bytearray):
-            return bytes(v).split(b"\x00", 1)[0].decode("ascii", errors="replace")
-        return str(v)
-
-    return (enc, dec)
-
-
-def _enum(cls: type) -> Codec:
-    def dec(v: int) -> Any:
-        try:
-            return cls(v)
-        except ValueError:
-            return v
-
-    return (int, dec)
-
-
-def _optional(codec: Codec, sentinel: int) -> Codec:
-    enc, dec = codec
-    return (
-        lambda v: sentinel if v is None else enc(v),
-        lambda v: None if v == sentinel else dec(v),
-    )
-
-
-def _tuple() -> Codec:
-    return (lambda v: [float(x) for x in v], lambda v: tuple(float(x) for x in v))
-
-
-S, E7, MM, CM = _same(), _scaled(1e7), _scaled(1e3), _scaled(1e2)
-F = _float()
-MTYPE = _enum(MavMissionType)
-
-#: our class -> (field map [(ours, wire, codec)], constant wire fields).
-_TABLE: dict[type[Message], tuple[list[tuple[str, str, Codec]], dict[str, Any]]] = {
-    Heartbeat: (
-        [(f, f, S) for f in ("type", "autopilot", "base_mode", "custom_mode",
-                            "system_status", "mavlink_version")],
-        {},
-    ),
-    SysStatus: (
-        [
-            ("sensors_present", "onboard_control_sensors_present", S),
-            ("sensors_enabled", "onboard_control_sensors_enabled", S),
-            ("sensors_health", "onboard_control_sensors_health", S),
-            ("load_pct", "load", _scaled(10.0)),
-            ("voltage_battery_v", "voltage_battery", _optional(_scaled(1e3), 0xFFFF)),
-            ("battery_remaining_pct", "battery_remaining", S),
-        ],
-        {"current_battery": -1, "drop_rate_comm": 0, "errors_comm": 0, "errors_count1": 0,
-         "errors_count2": 0, "errors_count3": 0, "errors_count4": 0},
-    ),
-    GlobalPositionInt: (
-        [
-            ("time_boot_ms", "time_boot_ms", S),
-            ("lat_deg", "lat", E7),
-            ("lon_deg", "lon", E7),
-            ("alt_m", "alt", MM),
-            ("relative_alt_m", "relative_alt", MM),
-            ("vx_m_s", "vx", CM),
-            ("vy_m_s", "vy", CM),
-            ("vz_m_s", "vz", CM),
-            ("hdg_deg", "hdg", _optional(CM, 0xFFFF)),
-        ],
-        {},
-    ),
-    Attitude: (
-        [("time_boot_ms", "time_boot_ms", S)]
-        + [(f"{a}_rad", a, F) for a in ("roll", "pitch", "yaw")]
-        + [(f"{a}_rad_s", a, F) for a in ("rollspeed", "pitchspeed", "yawspeed")],
-        {},
-    ),
-    VfrHud: (
-        [
-            ("airspeed_m_s", "airspeed", F),
-            ("groundspeed_m_s", "groundspeed", F),
-            ("heading_deg", "heading", S),
-            ("throttle_pct", "throttle", S),
-            ("alt_m", "alt", F),
-            ("climb_m_s", "climb", F),
-        ],
-        {},
-    ),
-    MissionCount: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("count", "count", S), ("mission_type", "mission_type", MTYPE)],
-        {},
-    ),
-    MissionRequest: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("seq", "seq", S), ("mission_type", "mission_type", MTYPE)],
-        {},
-    ),
-    MissionRequestInt: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("seq", "seq", S), ("mission_type", "mission_type", MTYPE)],
-        {},
-    ),
-    MissionAck: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("result", "type", _enum(MavMissionResult)), ("mission_type", "mission_type", MTYPE)],
-        {},
-    ),
-    MissionCurrent: (
-        [(f, f, S) for f in ("seq", "total", "mission_state", "mission_mode")],
-        {},
-    ),
-    MissionItemReached: ([("seq", "seq", S)], {}),
-    MissionClearAll: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("mission_type", "mission_type", MTYPE)],
-        {},
-    ),
-    MissionSetCurrent: (
-        [(f, f, S) for f in ("target_system", "target_component", "seq")],
-        {},
-    ),
-    MissionRequestList: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("mission_type", "mission_type", MTYPE)],
-        {},
-    ),
-    CommandLong: (
-        [(f, f, S) for f in ("target_system", "target_component", "command", "confirmation")]
-        + [(f"param{i}", f"param{i}", F) for i in range(1, 8)],
-        {},
-    ),
-    CommandAck: (
-        [("command", "command", S), ("result", "result", _enum(MavResult)),
-         ("progress", "progress", S), ("result_param2", "result_param2", S),
-         ("target_system", "target_system", S), ("target_component", "target_component", S)],
-        {},
-    ),
-    StatusText: (
-        [("severity", "severity", S), ("text", "text", _text(50)), ("id", "id", S),
-         ("chunk_seq", "chunk_seq", S)],
-        {},
-    ),
-    ParamRequestList: (
-        [(f, f, S) for f in ("target_system", "target_component")],
-        {},
-    ),
-    ParamRequestRead: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("param_id", "param_id", _text(16)), ("param_index", "param_index", S)],
-        {},
-    ),
-    ParamSet: (
-        [("target_system", "target_system", S), ("target_component", "target_component", S),
-         ("param_id", "param_id", _text(16)), ("param_value", "param_value", F),
-         ("param_type", "param_type", S)],
-        {},
-    ),
-    ParamValue: (
-        [("param_id", "param_id", _text(16)), ("param_value", "param_value", F),
-         ("param_type", "param_type", S), ("param_count", "param_count", S),
-         ("param_index", "param_index", S)],
-        {},
-    ),
-    HomePosition: (
-        [
-            ("lat_deg", "latitude", E7),
-            ("lon_deg", "longitude", E7),
-            ("alt_m", "altitude", MM),
-            ("x_m", "x", F),
-            ("y_m", "y", F),
-            ("z_m", "z", F),
-            ("q", "q", _tuple()),
-            ("approach_x_m", "approach_x", F),
-            ("approach_y_m", "approach_y", F),
-            ("approach_z_m", "approach_z", F),
-            ("time_usec", "time_usec", S),
-        ],
-        {},
-    ),
-    ThreatReport: (
-        [
-            ("time_observed_usec", "time_observed_usec", S),
-            ("threat_id", "threat_id", S),
-            ("seq", "seq", S),
-            ("lat_deg", "lat", E7),
-            ("lon_deg", "lon", E7),
-            ("alt_m", "alt", F),
-            ("c1", "c1", F),
-            ("c2_per_m2", "c2", F),
-            ("kind", "kind", _enum(ThreatKind)),
-            ("radius_m", "radius_m", F),
-            ("name", "name", _text(16)),
-        ],
-        {},
-    ),
-    LockstepStep: (
-        [
-            ("time_usec", "time_usec", S),
-            ("step", "step", S),
-            ("target_system", "target_system", S),
-            ("target_component", "target_component", S),
-        ],
-        {},
-    ),
-    LockstepDone: (
-        [
-            ("step", "step", S),
-            ("target_system", "target_system", S),
-            ("target_component", "target_component", S),
-        ],
-        {},
-    ),
-}
-
-_ITEM_FIELDS = [
-    ("target_system", "target_system", S),
-    ("target_component", "target_component", S),
-    ("seq", "seq", S),
-    ("frame", "frame", S),
-    ("command", "command", S),
-    ("current", "current", S),
-    ("autocontinue", "autocontinue", S),
-    ("param1", "param1", F),
-    ("param2", "param2", F),
-    ("param3", "param3", F),
-    ("param4", "param4", F),
-]
-_TABLE[MissionItemInt] = (
-    [*_ITEM_FIELDS, ("lat_deg", "x", E7), ("lon_deg", "y", E7), ("alt_m", "z", F),
-     ("mission_type", "mission_type", MTYPE)],
-    {},
-)
-_TABLE[MissionItem] = (
-    [*_ITEM_FIELDS, ("lat_deg", "x", F), ("lon_deg", "y", F), ("alt_m", "z", F),
-     ("mission_type", "mission_type", MTYPE)],
-    {},
-)
-assert set(_TABLE) == set(MESSAGE_TYPES.values()), "conversion table out of date"
-
-
-def encode(msg: Message, dialect: ModuleType) -> Any:
-    """Our dataclass -> a pymavlink message object of ``dialect``."""
-    try:
-        fields, constants = _TABLE[type(msg)]
-    except KeyError:
-        raise TypeError(f"cannot send {type(msg).__name__}: no MAVLink mapping") from None
-    kwargs = dict(constants)
-    for ours, wire, (enc, _dec) in fields:
-        kwargs[wire] = enc(getattr(msg, ours))
-    cls = getattr(dialect, f"MAVLink_{msg.MAVLINK_TYPE.lower()}_message")
-    return cls(**kwargs)
-
-
-def decode(m: Any) -> Message:
-    """A pymavlink message -> our dataclass (or :class:`RawMessage`), with the sender's ids."""
-    mtype = m.get_type()
-    src_system, src_component = m.get_srcSystem(), m.get_srcComponent()
-    cls = MESSAGE_TYPES.get(mtype)
-    if cls is None:
-        if mtype.startswith("UNKNOWN_"):
-            raw = bytes(m.get_msgbuf())
-            src_system, src_component = _frame_source(raw)
-            fields: dict[str, Any] = {"data": raw}
-        else:
-            fields = {k: getattr(m, k) for k in m.get_fieldnames()}
-        return RawMessage(
-            type=mtype,
-            msg_id=_frame_msg_id(bytes(m.get_msgbuf())) if mtype.startswith("UNKNOWN_")
-            else m.get_msgId(),
-            fields=fields,
-            src_system=src_system,
-            src_component=src_component,
-        )
-    fields_map, _constants = _TABLE[cls]
-    kwargs = {ours: dec(getattr(m, wire)) for ours, wire, (_enc, dec) in fields_map}
-    return cls(src_system=src_system, src_component=src_component, **kwargs)
-
-
-def _frame_source(frame: bytes) -> tuple[int, int]:
-    if len(frame) >= 7 and frame[0] == 0xFD:
-        return frame[5], frame[6]
-    if len(frame) >= 5 and frame[0] == 0xFE:
-        return frame[3], frame[4]
-    return 0, 0
-
-
-def _frame_msg_id(frame: bytes) -> int:
-    if len(frame) >= 10 and frame[0] == 0xFD:
-        return frame[7] | (frame[8] << 8) | (frame[9] << 16)
-    if len(frame) >= 6 and frame[0] == 0xFE:
-        return frame[5]
-    return -1
-
-
-def _frame_signed(frame: bytes) -> bool:
-    return len(frame) >= 3 and frame[0] == 0xFD and bool(frame[2] & 0x01)
-
-
-# --------------------------------------------------------------------------------------------
-# Connection
-# --------------------------------------------------------------------------------------------
 
 
 @dataclass
@@ -522,14 +99,14 @@ class Connection:
         self._dialect = load_dialect(dialect_root)
         self._send_lock = threading.Lock()
         self._recv_lock = threading.RLock()
-        self._tlog_lock = threading.Lock()
         self._backlog: deque[Message] = deque()
         self._backlog_max = backlog
         self._signing = signing
-        self._tlog: BinaryIO | None = None
+        self._tlog: TlogWriter | None = None
         try:
-            self._mf = mavutil.mavlink_connection(
+            self._mf = open_mavfile(
                 url,
+                self._dialect,
                 baud=baud,
                 source_system=source_system,
                 source_component=source_component,
@@ -537,14 +114,6 @@ class Connection:
             )
         except OSError as exc:
             raise LinkError(f"cannot open {url}: {exc}") from exc
-        # Our dialect, on this connection only.
-        self._mf.mav = self._dialect.MAVLink(
-            self._mf, srcSystem=source_system, srcComponent=source_component
-        )
-        self._mf.mav.robust_parsing = True
-        self._mf.robust_parsing = True
-        self._mf.first_byte = False  # no auto protocol switch (it would reset .mav)
-        self._mf.WIRE_PROTOCOL_VERSION = "2.0"
         if signing is not None:
             self._mf.setup_signing(
                 bytes(signing.key),
@@ -553,7 +122,7 @@ class Connection:
                 link_id=signing.link_id,
             )
         if tlog_path is not None:
-            self._tlog = open(tlog_path, "wb")  # noqa: SIM115 - closed in close()
+            self._tlog = TlogWriter(tlog_path)
 
     # -- ids ------------------------------------------------------------------------------
 
@@ -711,7 +280,7 @@ class Connection:
         if reason.startswith("invalid MAVLink CRC"):
             self.stats.bad_crc += 1
         elif reason == "Invalid signature":
-            if _frame_signed(data):
+            if frame_signed(data):
                 self.stats.bad_signature += 1
             else:
                 self.stats.unsigned_rejected += 1
@@ -725,7 +294,7 @@ class Connection:
         Only the signature itself is checked (no replay/timestamp check) for such frames.
         """
         assert self._signing is not None
-        if not _frame_signed(frame):
+        if not frame_signed(frame):
             self.stats.unsigned_rejected += 1
             return False
         digest = hashlib.sha256(bytes(self._signing.key) + frame[:-6]).digest()[:6]
@@ -737,21 +306,16 @@ class Connection:
     # -- telemetry log --------------------------------------------------------------------
 
     def _log_frame(self, frame: bytes | bytearray) -> None:
-        if self._tlog is None:
-            return
-        usec = int(unix_s() * 1e6)  # the record's stamp
-        with self._tlog_lock:
-            if self._tlog is not None:
-                self._tlog.write(struct.pack(">Q", usec) + bytes(frame))
+        if self._tlog is not None:
+            self._tlog.write(frame)
 
     # -- lifetime -------------------------------------------------------------------------
 
     def close(self) -> None:
         """Close the link and the telemetry log. Idempotent."""
-        with self._send_lock, self._tlog_lock:
+        with self._send_lock:
             if self._tlog is not None:
                 self._tlog.close()
-                self._tlog = None
             mf, self._mf = self._mf, None
         if mf is not None:
             with contextlib.suppress(OSError):
@@ -763,31 +327,6 @@ class Connection:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def read_tlog(path: str | Path) -> Iterator[tuple[float, Message]]:
-    """(unix time s, message) for every frame of a MAVProxy-style ``.tlog``, in file order.
-
-    Read with ``pymavlink.mavutil.mavlink_connection(path)``, our dialect attached.
-    """
-    mf = mavutil.mavlink_connection(str(path), robust_parsing=True)
-    try:
-        mf.mav = load_dialect().MAVLink(mf)
-        mf.mav.robust_parsing = True
-        mf.first_byte = False
-        while True:
-            m = mf.recv_msg()
-            if m is None:
-                return
-            if m.get_type() == "BAD_DATA":
-                continue
-            yield float(m._timestamp), decode(m)
-    finally:
-        mf.close()
-
-
-# --------------------------------------------------------------------------------------------
-# Heartbeats
-# --------------------------------------------------------------------------------------------
 
 
 class HeartbeatSender:

@@ -1,8 +1,8 @@
 """The project's own MAVLink message types: frozen keyword dataclasses and IntEnums.
 
-Everything outside :mod:`stealth_onboard.link.mav` speaks these types; ``mav`` converts them to
-and from pymavlink. Units are in the field names (``lat_deg``, ``alt_m``, ``vx_m_s``, ...); the
-wire encoding (degE7, mm, cm/s, cdeg) is the adapter's business.
+Everything outside :mod:`stealth_onboard.link` speaks these types; :mod:`.codec` converts them
+to and from pymavlink's. Units are in the field names (``lat_deg``, ``alt_m``, ``vx_m_s``, ...);
+the wire encoding (degE7, mm, cm/s, cdeg) is the codec's business.
 
 Every message carries ``src_system`` / ``src_component``: filled in by the connection on receipt
 (who sent it), ignored on send (a connection always sends with its own ids).
@@ -371,8 +371,12 @@ class MissionItemInt(Message):
 
 
 @dataclass(frozen=True, kw_only=True)
-class MissionItem(Message):
-    """MISSION_ITEM (legacy float x/y; some peers still send it). Same fields as the INT form."""
+class MissionItemLegacy(Message):
+    """MISSION_ITEM, the legacy form of an item (float x/y; some peers still send it).
+
+    Same fields as :class:`MissionItemInt`; the project's own item type is
+    :class:`stealth_onboard.mission.items.MissionItem`.
+    """
 
     MAVLINK_TYPE: ClassVar[str] = "MISSION_ITEM"
 
@@ -648,7 +652,7 @@ MESSAGE_TYPES: dict[str, type[Message]] = {
         MissionRequest,
         MissionRequestInt,
         MissionItemInt,
-        MissionItem,
+        MissionItemLegacy,
         MissionAck,
         MissionCurrent,
         MissionItemReached,

@@ -1,4 +1,4 @@
-"""MAVLink 2 signing configuration (pure; applied to a connection by ``mav.Connection``)."""
+"""MAVLink 2 signing configuration (pure; applied to a link by ``connection.Connection``)."""
 
 from __future__ import annotations
 

@@ -413,7 +413,7 @@ def udp_link():
     """A udpin Connection on 127.0.0.1 and a raw socket aimed at it."""
     import socket
 
-    from stealth_onboard.link.mav import Connection
+    from stealth_onboard.link.connection import Connection
 
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
         probe.bind(("127.0.0.1", 0))
@@ -455,7 +455,7 @@ def _frames(dialect):
         """A THREAT_REPORT frame as an emitter sends it: a radar within 50 km of the origin
         (``plausible``), or one as ``wild_reports`` draws it, encoded whole when its fields
         fit the wire (else garbage)."""
-        from stealth_onboard.link.mav import encode
+        from stealth_onboard.link.codec import encode
 
         if plausible:
             lat, lon, _ = enu_km_to_geodetic(draw(st.floats(-50, 50)),

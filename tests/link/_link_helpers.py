@@ -7,10 +7,10 @@ import threading
 import time
 from collections.abc import Callable
 
+from stealth_onboard.link.connection import Connection, HeartbeatSender
 from stealth_onboard.link.errors import LinkTimeout
-from stealth_onboard.link.mav import Connection, HeartbeatSender
 from stealth_onboard.link.messages import Heartbeat, MavAutopilot, MavType, Message
-from stealth_onboard.link.mission_protocol import MissionServer
+from stealth_onboard.link.mission_server import MissionServer
 
 
 class ServedMission:

@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from stealth_onboard.link.codec import encode
+from stealth_onboard.link.connection import Connection, HeartbeatSender
 from stealth_onboard.link.errors import LinkTimeout
-from stealth_onboard.link.mav import Connection, HeartbeatSender, encode, read_tlog
 from stealth_onboard.link.messages import (
     Attitude,
     CommandAck,
@@ -31,8 +32,8 @@ from stealth_onboard.link.messages import (
     MissionClearAll,
     MissionCount,
     MissionCurrent,
-    MissionItem,
     MissionItemInt,
+    MissionItemLegacy,
     MissionItemReached,
     MissionRequest,
     MissionRequestInt,
@@ -50,6 +51,7 @@ from stealth_onboard.link.messages import (
     VfrHud,
     set_message_interval,
 )
+from stealth_onboard.link.tlog import read_tlog
 
 # Values chosen to survive float32 and the wire scalings exactly.
 SAMPLES: list[Message] = [
@@ -70,8 +72,8 @@ SAMPLES: list[Message] = [
     MissionRequestInt(target_system=1, target_component=191, seq=4),
     MissionItemInt(target_system=1, target_component=1, seq=2, command=MavCmd.NAV_LOITER_UNLIM,
                    param3=80.0, lat_deg=-33.8688197, lon_deg=151.2092955, alt_m=150.0),
-    MissionItem(target_system=1, target_component=1, seq=1, lat_deg=47.25, lon_deg=8.5,
-                alt_m=100.0),
+    MissionItemLegacy(target_system=1, target_component=1, seq=1, lat_deg=47.25, lon_deg=8.5,
+                      alt_m=100.0),
     MissionAck(target_system=1, target_component=191, result=MavMissionResult.INVALID_SEQUENCE),
     MissionCurrent(seq=3, total=9),
     MissionItemReached(seq=3),

@@ -8,7 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from stealth_onboard.link import dialect_cache, mav
+from stealth_onboard.link import dialect
+from stealth_onboard.link.codec import decode, encode
+from stealth_onboard.link.dialect import cache
 from stealth_onboard.link.messages import (
     THREAT_REPORT_ID,
     MavCmd,
@@ -40,7 +42,7 @@ def report(**kw) -> ThreatReport:
 
 
 def test_generated_module_has_threat_report(tmp_path):
-    module = mav.load_dialect(tmp_path)
+    module = dialect.load_dialect(tmp_path)
     assert module.MAVLINK_MSG_ID_THREAT_REPORT == THREAT_REPORT_ID == 62000
     assert module.THREAT_KIND_WITHDRAWN == ThreatKind.WITHDRAWN
     generated = list((tmp_path / "dialects").glob("*/stealth_onboard.py"))
@@ -50,12 +52,12 @@ def test_generated_module_has_threat_report(tmp_path):
 
 
 def test_threat_report_round_trip_through_frames():
-    d = mav.load_dialect()
+    d = dialect.load_dialect()
     sender = d.MAVLink(None, srcSystem=42, srcComponent=191)
     receiver = d.MAVLink(None)
     for r in (report(), report(kind=ThreatKind.WITHDRAWN, name="", radius_m=0.0)):
-        frame = mav.encode(r, d).pack(sender)
-        back = mav.decode(receiver.parse_char(bytearray(frame)))
+        frame = encode(r, d).pack(sender)
+        back = decode(receiver.parse_char(bytearray(frame)))
         assert back == ThreatReport(**{**r.__dict__, "src_system": 42, "src_component": 191})
 
 
@@ -64,10 +66,10 @@ def test_cache_is_reused(tmp_path):
 
     def generate(xml: Path, out: Path) -> None:
         calls.append(xml)
-        mav._mavgen(xml, out)
+        dialect.mavgen_python(xml, out)
 
-    first = dialect_cache.ensure_generated(generate, mav.support_xmls(), root=tmp_path)
-    second = dialect_cache.ensure_generated(generate, mav.support_xmls(), root=tmp_path)
+    first = cache.ensure_generated(generate, dialect.support_xmls(), root=tmp_path)
+    second = cache.ensure_generated(generate, dialect.support_xmls(), root=tmp_path)
     assert first == second and len(calls) == 1
     # No temporary folders left behind.
     assert [p.name for p in (tmp_path / "dialects").iterdir()] == [first.parent.name]
@@ -75,22 +77,22 @@ def test_cache_is_reused(tmp_path):
 
 def test_key_follows_the_xml(tmp_path):
     xml = tmp_path / "stealth_onboard.xml"
-    xml.write_bytes(dialect_cache.DIALECT_XML.read_bytes())
-    k1 = dialect_cache.dialect_key(xml, mav.support_xmls())
+    xml.write_bytes(cache.DIALECT_XML.read_bytes())
+    k1 = cache.dialect_key(xml, dialect.support_xmls())
     xml.write_bytes(xml.read_bytes().replace(b"62000", b"62001"))
-    assert dialect_cache.dialect_key(xml, mav.support_xmls()) != k1
+    assert cache.dialect_key(xml, dialect.support_xmls()) != k1
 
 
 def test_env_var_overrides_cache_root(tmp_path, monkeypatch):
-    monkeypatch.setenv(dialect_cache.CACHE_ENV, str(tmp_path / "c"))
-    assert dialect_cache.cache_root() == tmp_path / "c"
+    monkeypatch.setenv(cache.CACHE_ENV, str(tmp_path / "c"))
+    assert cache.cache_root() == tmp_path / "c"
 
 
 @pytest.mark.sil
 def test_two_processes_generating_at_once(tmp_path):
     code = (
-        "import sys; from pathlib import Path; from stealth_onboard.link import mav; "
-        "m = mav.load_dialect(Path(sys.argv[1])); print(m.MAVLINK_MSG_ID_THREAT_REPORT)"
+        "import sys; from pathlib import Path; from stealth_onboard.link import dialect; "
+        "m = dialect.load_dialect(Path(sys.argv[1])); print(m.MAVLINK_MSG_ID_THREAT_REPORT)"
     )
     procs = [
         subprocess.Popen([sys.executable, "-c", code, str(tmp_path)],
@@ -108,13 +110,13 @@ def test_generation_failure_is_a_dialect_error(tmp_path):
     def broken(xml: Path, out: Path) -> None:
         raise RuntimeError("boom")
 
-    with pytest.raises(dialect_cache.DialectError, match="boom"):
-        dialect_cache.ensure_generated(broken, mav.support_xmls(), root=tmp_path)
+    with pytest.raises(cache.DialectError, match="boom"):
+        cache.ensure_generated(broken, dialect.support_xmls(), root=tmp_path)
     assert list((tmp_path / "dialects").iterdir()) == []
 
 
 def test_enum_values_match_the_dialect():
-    d = mav.load_dialect()
+    d = dialect.load_dialect()
     for enum, prefix in ((MavMissionResult, "MAV_MISSION_"), (MavMissionType, "MAV_MISSION_TYPE_"),
                          (MavResult, "MAV_RESULT_"), (MavType, "MAV_TYPE_"),
                          (MavCmd, "MAV_CMD_"), (MavComponent, "MAV_COMP_ID_")):

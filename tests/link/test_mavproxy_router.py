@@ -9,8 +9,8 @@ import time
 
 import pytest
 
+from stealth_onboard.link.connection import Connection
 from stealth_onboard.link.errors import LinkTimeout
-from stealth_onboard.link.mav import Connection
 from stealth_onboard.link.messages import Heartbeat, ThreatKind, ThreatReport
 from stealth_onboard.link.signing import SigningConfig
 from tests._peers import executable

@@ -5,8 +5,8 @@ from __future__ import annotations
 import threading
 import time
 
+from stealth_onboard.link.connection import Connection, HeartbeatSender
 from stealth_onboard.link.errors import LinkTimeout
-from stealth_onboard.link.mav import Connection, HeartbeatSender
 from stealth_onboard.link.messages import (
     Heartbeat,
     MavCmd,
@@ -15,7 +15,7 @@ from stealth_onboard.link.messages import (
     MavMissionType,
     MissionItemInt,
 )
-from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
+from stealth_onboard.link.mission_client import MissionClient, MissionTimeouts
 from tests._peers import module
 
 mavsdk = module("mavsdk", module_level=True)

@@ -7,7 +7,7 @@ from dataclasses import replace
 import pytest
 from _link_helpers import ServedMission
 
-from stealth_onboard.link.mav import Connection
+from stealth_onboard.link.connection import Connection
 from stealth_onboard.link.messages import (
     CommandLong,
     MavCmd,
@@ -17,14 +17,9 @@ from stealth_onboard.link.messages import (
     MavMissionType,
     MissionItemInt,
 )
-from stealth_onboard.link.mission_protocol import (
-    MissionClient,
-    MissionError,
-    MissionServer,
-    MissionTimeouts,
-    ServerFlavour,
-    normalized,
-)
+from stealth_onboard.link.mission_client import MissionClient, MissionError, MissionTimeouts
+from stealth_onboard.link.mission_common import normalized
+from stealth_onboard.link.mission_server import MissionServer, ServerFlavour
 
 FAST = MissionTimeouts(response_s=0.5, item_s=0.5, max_retries=5, operation_s=30.0)
 

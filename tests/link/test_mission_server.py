@@ -11,8 +11,8 @@ from dataclasses import replace
 import pytest
 from _link_helpers import ServedMission
 
+from stealth_onboard.link.connection import Connection
 from stealth_onboard.link.errors import LinkTimeout
-from stealth_onboard.link.mav import Connection
 from stealth_onboard.link.messages import (
     CommandAck,
     CommandLong,
@@ -24,18 +24,14 @@ from stealth_onboard.link.messages import (
     MissionAck,
     MissionCount,
     MissionCurrent,
-    MissionItem,
     MissionItemInt,
+    MissionItemLegacy,
     MissionRequest,
     MissionRequestInt,
     MissionSetCurrent,
 )
-from stealth_onboard.link.mission_protocol import (
-    MissionServer,
-    ServerFlavour,
-    ServerTimings,
-    normalized,
-)
+from stealth_onboard.link.mission_common import normalized
+from stealth_onboard.link.mission_server import MissionServer, ServerFlavour, ServerTimings
 
 GCS = {"src_system": 255, "src_component": 190}
 OTHER = {"src_system": 254, "src_component": 191}
@@ -173,8 +169,8 @@ def test_cancel_by_uploader_keeps_old_mission(server):
 
 def test_legacy_mission_item_accepted(server):
     server.handle(MissionCount(**GCS, **TO_VEHICLE, count=1), 0.0)
-    legacy = MissionItem(**GCS, **TO_VEHICLE, seq=0, frame=MavFrame.GLOBAL_RELATIVE_ALT,
-                         lat_deg=47.25, lon_deg=8.5, alt_m=50.0)
+    legacy = MissionItemLegacy(**GCS, **TO_VEHICLE, seq=0, frame=MavFrame.GLOBAL_RELATIVE_ALT,
+                               lat_deg=47.25, lon_deg=8.5, alt_m=50.0)
     assert acks(server.handle(legacy, 0.0)) == [MavMissionResult.ACCEPTED]
     stored = server.mission()[0]
     assert stored.frame == MavFrame.GLOBAL_RELATIVE_ALT_INT

@@ -6,8 +6,8 @@ import socket
 
 import pytest
 
+from stealth_onboard.link.connection import Connection
 from stealth_onboard.link.errors import KeyFileError, LinkTimeout
-from stealth_onboard.link.mav import Connection
 from stealth_onboard.link.messages import Heartbeat, MavType, StatusText, ThreatReport
 from stealth_onboard.link.signing import SigningConfig, key_from_passphrase, load_key_file
 

@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 from sim.replay import ReplayOptions, daemon_config_for
 from stealth_onboard.daemon.config import load_config
 from stealth_onboard.daemon.service import Daemon, DaemonOptions
-from stealth_onboard.link.mav import Connection
+from stealth_onboard.link.connection import Connection
 from stealth_onboard.link.messages import Heartbeat, MavType, ThreatKind, ThreatReport
 from stealth_onboard.link.signing import SigningConfig
 from stealth_onboard.planning.base import make_result

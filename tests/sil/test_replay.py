@@ -21,8 +21,8 @@ import psutil
 import pytest
 
 from sim.replay import ReplayOptions, replay
-from stealth_onboard.link.mav import read_tlog
 from stealth_onboard.link.messages import MavMissionResult, MissionAck
+from stealth_onboard.link.tlog import read_tlog
 from stealth_onboard.mission.qgc_wpl import read_wpl
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"

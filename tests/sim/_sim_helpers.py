@@ -22,7 +22,7 @@ import numpy as np
 from sim.guidance import passing_distance_bound_km, turn_angle_rad
 from sim.vehicle import AirframeLimits
 from stealth_onboard.geo import geodetic_to_enu_km
-from stealth_onboard.link.mav import Connection, HeartbeatSender
+from stealth_onboard.link.connection import Connection, HeartbeatSender
 from stealth_onboard.link.messages import (
     GlobalPositionInt,
     Heartbeat,

@@ -34,7 +34,7 @@ from stealth_onboard.link.messages import (
     MissionItemReached,
     StatusText,
 )
-from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
+from stealth_onboard.link.mission_client import MissionClient, MissionTimeouts
 from stealth_onboard.scenario import load_scenario
 from tests._peers import executable, module
 from tests.sim._sim_helpers import (

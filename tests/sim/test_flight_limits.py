@@ -20,7 +20,7 @@ from stealth_onboard.link.messages import (
     ParamSet,
     ParamValue,
 )
-from stealth_onboard.link.mission_protocol import MissionClient, MissionTimeouts
+from stealth_onboard.link.mission_client import MissionClient, MissionTimeouts
 from stealth_onboard.scenario import load_scenario
 from tests.sim._sim_helpers import (
     SIM_SCENARIO,

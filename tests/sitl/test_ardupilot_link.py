@@ -22,7 +22,7 @@ import pytest
 
 from sim import ardupilot as ap
 from sim.replay import ReplayOptions, daemon_config_for, free_udp_port
-from stealth_onboard.link.mav import Connection
+from stealth_onboard.link.connection import Connection
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from stealth_onboard.scenario import load_scenario
 from tests.sitl._sitl_helpers import SCENARIO_YAML, CuttingRelay

@@ -11,8 +11,8 @@ from __future__ import annotations
 import pytest
 
 from sim.replay import ReplayOptions, replay
-from stealth_onboard.link.mav import read_tlog
 from stealth_onboard.link.messages import MavMissionResult, MissionAck, MissionCount
+from stealth_onboard.link.tlog import read_tlog
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from tests.sitl._sitl_helpers import SCENARIO_YAML
 

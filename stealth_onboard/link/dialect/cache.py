@@ -1,14 +1,13 @@
-"""Generate-once cache for the private MAVLink dialect (stdlib only, no pymavlink).
+"""Generate-once cache for the private MAVLink dialect (this module uses only the stdlib).
 
-The Python module for ``dialect/stealth_onboard.xml`` is generated at first use into
+The Python module for ``stealth_onboard.xml`` is generated at first use into
 ``<cache root>/dialects/<key>/stealth_onboard.py``, where the cache root is
 ``$STEALTH_ONBOARD_CACHE`` or ``~/.cache/stealth-onboard`` and ``<key>`` is the sha256 of our
 XML followed by the XMLs it includes (so a pymavlink upgrade that changes common.xml
 regenerates). Generation happens in a temporary folder beside the final one, which is then
 renamed into place: two processes generating at once both succeed and one result wins.
 
-The generator itself (pymavlink's mavgen) is passed in by :mod:`stealth_onboard.link.mav`,
-the only module allowed to import pymavlink.
+The generator itself (pymavlink's mavgen) is passed in by :mod:`stealth_onboard.link.dialect`.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ from stealth_onboard.link.errors import DialectError
 log = logging.getLogger(__name__)
 
 #: Our dialect definition, shipped as package data.
-DIALECT_XML = Path(__file__).with_name("dialect") / "stealth_onboard.xml"
+DIALECT_XML = Path(__file__).with_name("stealth_onboard.xml")
 #: Environment variable overriding the cache root.
 CACHE_ENV = "STEALTH_ONBOARD_CACHE"
 
