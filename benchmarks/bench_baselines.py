@@ -28,7 +28,7 @@ from stealth_onboard.physics.trajectory import resample_polyline, sample_route
 from stealth_onboard.planning.dstar import DStar
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.sas import SparseAStar
-from stealth_onboard.scenario import load_scenario
+from stealth_onboard.scenario import load_scenario, problem_from_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -101,8 +101,8 @@ def main(argv=None) -> int:
           f"{'brch':>4} {'breach kinds':24} {'expans':>7}")
     for n in args.scenarios:
         sc = load_scenario(ROOT / "missions" / f"scenario{n}.yaml")
-        before = PlanningProblem.from_scenario(sc)
-        after = PlanningProblem.from_scenario(sc, all_threats=True, picture_id=1)
+        before = problem_from_scenario(sc)
+        after = problem_from_scenario(sc, all_threats=True, picture_id=1)
 
         sas = SparseAStar()
         r, t = timed(lambda sas=sas, b=before: sas.plan(b), args.repeat)

@@ -29,8 +29,7 @@ from stealth_onboard import layouts
 from stealth_onboard.physics.limits import VehicleLimits
 from stealth_onboard.physics.trajectory import sample_route
 from stealth_onboard.planning.improved_astar import ImprovedAStar
-from stealth_onboard.planning.problem import PlanningProblem
-from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario
+from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 PAPER_S = {"scenario1": (6.13, 7.96), "scenario2": (7.22, 10.37), "scenario3": (10.85, 18.48)}
@@ -68,7 +67,7 @@ def peak(problem, wp) -> float:
 
 
 def bench(sc: Scenario, variant: str, runs: int):
-    pr = PlanningProblem.from_scenario(sc)
+    pr = problem_from_scenario(sc)
     plan_t, replan_t, plan_h, replan_h = [], [], [], []
     for _ in range(runs):
         planner = ImprovedAStar(variant)

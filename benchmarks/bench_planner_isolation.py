@@ -29,8 +29,7 @@ from stealth_onboard.daemon.planner_process import (
     warm_up_kernel,
 )
 from stealth_onboard.daemon.planner_worker import PlannerWorker, PlanRequest
-from stealth_onboard.planning.problem import PlanningProblem
-from stealth_onboard.scenario import load_scenario
+from stealth_onboard.scenario import load_scenario, problem_from_scenario
 
 REPO = Path(__file__).resolve().parents[1]
 TICK_S = 0.02
@@ -66,7 +65,7 @@ def main() -> None:
     args = ap.parse_args()
     cfg = load_config(REPO / "missions" / "daemon.example.yaml")
     sc = load_scenario(args.scenario)
-    base = PlanningProblem.from_scenario(sc, all_threats=True, weights=cfg.planner.weights)
+    base = problem_from_scenario(sc, all_threats=True, weights=cfg.planner.weights)
     heading = base.goal_km - base.start_km
     step = heading / max(np.linalg.norm(heading), 1e-9) * 0.3  # 0.3 km on per request
     course = math.atan2(heading[1], heading[0])

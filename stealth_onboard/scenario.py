@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +23,10 @@ from .physics.radar import c2_for_r50
 from .physics.rcs import ConstantRcs, EllipsoidRcs, RcsModel, RcsTableError, TableRcs
 from .physics.region import Region
 from .validation import FieldError, Fields, load_yaml_mapping
+
+if TYPE_CHECKING:
+    from .planning.cost import CostWeights
+    from .planning.problem import PlanningProblem
 
 ScenarioError = FieldError
 """A bad scenario file: the message names the file, the field and what was expected."""
@@ -262,3 +267,34 @@ def load_scenario(path: str | Path) -> Scenario:
     top.reject_unknown()
     return Scenario(name, str(path), origin, region, start, course, goal, limits, rcs, scans,
                     fusion, threats, description, goal_radius)
+
+
+def problem_from_scenario(scenario: Scenario, *, at_time_s: float = 0.0,
+                          all_threats: bool = False, start_km=None, start_course_rad=None,
+                          active=None, weights: CostWeights | None = None,
+                          picture_id: int = 0) -> PlanningProblem:
+    """The planning problem of ``scenario`` at mission time ``at_time_s``: from its start (or
+    ``start_km``, ``start_course_rad``) to its goal, against the threats known then.
+
+    By default the known threats are active, and the pop-ups whose time trigger has passed
+    (range triggers need a track: pass ``active`` explicitly); every threat with
+    ``all_threats``. Here and not in planning/, which knows nothing of scenario files.
+    """
+    from .planning.cost import CostWeights
+    from .planning.problem import PlanningProblem
+
+    if active is None:
+        if all_threats:
+            active = np.ones(len(scenario.threats), dtype=bool)
+        else:
+            active = np.array([(not t.popup) or (t.trigger.at_time_s is not None
+                                                  and t.trigger.at_time_s <= at_time_s)
+                               for t in scenario.threats], dtype=bool)
+    return PlanningProblem(
+        start_km=np.asarray(scenario.start_km if start_km is None else start_km, float),
+        start_course_rad=float(scenario.start_course_rad if start_course_rad is None
+                               else start_course_rad),
+        goal_km=np.asarray(scenario.goal_km, float),
+        limits=scenario.limits, region=scenario.region, net=scenario.net, active=active,
+        weights=weights or CostWeights(), goal_radius_km=scenario.goal_radius_km,
+        t0_s=at_time_s, picture_id=picture_id)

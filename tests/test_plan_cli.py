@@ -11,7 +11,7 @@ from stealth_onboard.analysis.evaluate import evaluate_points, read_route_csv
 from stealth_onboard.cli import main
 from stealth_onboard.mission.qgc_plan import read_plan
 from stealth_onboard.mission.qgc_wpl import read_wpl
-from stealth_onboard.scenario import load_scenario
+from stealth_onboard.scenario import load_scenario, problem_from_scenario
 from tests.mission._mavwp_probe import mavwp_load
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
@@ -73,7 +73,6 @@ def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
     from stealth_onboard.daemon.config import refined_planner
     from stealth_onboard.geo import geodetic_to_enu_km
     from stealth_onboard.physics.limits import check_route
-    from stealth_onboard.planning.problem import PlanningProblem
     from stealth_onboard.planning.registry import make_planner
 
     scen = MISSIONS / "scenario2.yaml"  # every threat known: the bare search peaks at ~0.29
@@ -90,7 +89,7 @@ def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
     assert refined["plan"]["algorithm"] == bare["plan"]["algorithm"] == "improved-astar"
 
     sc = load_scenario(scen)
-    problem = PlanningProblem.from_scenario(sc, all_threats=True)
+    problem = problem_from_scenario(sc, all_threats=True)
     daemon_like = refined_planner(make_planner("improved-astar")).plan(problem)
     bare_search = make_planner("improved-astar").plan(problem)
     np.testing.assert_allclose(_route(refined), daemon_like.waypoints_km, atol=1e-9)

@@ -43,7 +43,7 @@ from ..planning.base import Planner
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlannerStatus, PlanResult
 from ..planning.termination import Never, Termination
-from ..scenario import Scenario
+from ..scenario import Scenario, problem_from_scenario
 
 SPACING_KM = 0.1
 """Track sample spacing (km) of the flown track: at most this far apart."""
@@ -234,7 +234,7 @@ def plan_original(scenario: Scenario, planner: Planner, all_threats: bool = Fals
                   spacing_km: float = SPACING_KM) -> FlightOutcome:
     """The original plan: one ``plan`` on the threats known at the start (every threat with
     ``all_threats``), flown to its end without replanning."""
-    problem = PlanningProblem.from_scenario(scenario, all_threats=all_threats)
+    problem = problem_from_scenario(scenario, all_threats=all_threats)
     res, secs = _timed(planner.plan, problem, termination())
     route, note = _route_of(res, problem.start_km)
     if note:
@@ -263,7 +263,7 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
     if reset:
         planner.reset()
     name = getattr(planner, "name", type(planner).__name__)
-    problem = PlanningProblem.from_scenario(scenario)
+    problem = problem_from_scenario(scenario)
     res, original_s = _timed(planner.plan, problem, termination())
     route, note = _route_of(res, problem.start_km)
     if note:

@@ -6,11 +6,10 @@ from dataclasses import dataclass
 
 from ..clock import wall_s
 from ..planning.base import Planner
-from ..planning.problem import PlanningProblem
 from ..planning.registry import make_planner
 from ..planning.result import PlanResult
 from ..planning.termination import Never, Termination
-from ..scenario import Scenario
+from ..scenario import Scenario, problem_from_scenario
 from .evaluate import Evaluation, evaluate_route
 
 
@@ -60,7 +59,7 @@ def plan_scenario(scenario: Scenario, algorithm: str, *, all_threats: bool = Fal
     The evaluation counts each pop-up from its trigger on along the route (every threat from the
     start with ``all_threats``), like ``evaluate``.
     """
-    problem = PlanningProblem.from_scenario(scenario, all_threats=all_threats)
+    problem = problem_from_scenario(scenario, all_threats=all_threats)
     if planner is None:
         planner = make_planner(algorithm, **planner_options)
     t0 = wall_s()

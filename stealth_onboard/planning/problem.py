@@ -9,7 +9,6 @@ import numpy as np
 from ..physics.detection import NettedRadar
 from ..physics.limits import VehicleLimits
 from ..physics.region import Region
-from ..scenario import Scenario
 from .cost import CostWeights
 from .result import PlannerStatus
 
@@ -44,32 +43,6 @@ class PlanningProblem:
             raise ValueError(f"active has {act.size} entries for {len(self.net)} radars")
         act.setflags(write=False)
         object.__setattr__(self, "active", act)
-
-    @classmethod
-    def from_scenario(cls, scenario: Scenario, *, at_time_s: float = 0.0,
-                      all_threats: bool = False, start_km=None, start_course_rad=None,
-                      active=None, weights: CostWeights | None = None,
-                      picture_id: int = 0) -> PlanningProblem:
-        """The problem of ``scenario`` at mission time ``at_time_s``.
-
-        By default the threats known then are active: known ones, and pop-ups whose time
-        trigger has passed (range triggers need a track: pass ``active`` explicitly).
-        """
-        if active is None:
-            if all_threats:
-                active = np.ones(len(scenario.threats), dtype=bool)
-            else:
-                active = np.array([(not t.popup) or (t.trigger.at_time_s is not None
-                                                      and t.trigger.at_time_s <= at_time_s)
-                                   for t in scenario.threats], dtype=bool)
-        return cls(
-            start_km=np.asarray(scenario.start_km if start_km is None else start_km, float),
-            start_course_rad=float(scenario.start_course_rad if start_course_rad is None
-                                   else start_course_rad),
-            goal_km=np.asarray(scenario.goal_km, float),
-            limits=scenario.limits, region=scenario.region, net=scenario.net, active=active,
-            weights=weights or CostWeights(), goal_radius_km=scenario.goal_radius_km,
-            t0_s=at_time_s, picture_id=picture_id)
 
     def moved_to(self, start_km, start_course_rad: float, t0_s: float | None = None,
                  active=None, picture_id: int | None = None) -> PlanningProblem:

@@ -1,5 +1,6 @@
 """D* baseline (Stentz's original D* on a 3D grid): known answers, Dijkstra equality, repair
-equal to a fresh search, termination, and the three paper scenarios (limit breaches reported).
+equal to a fresh search, termination, and the three paper scenarios (turn-limit breaches
+only, P_h below the straight line's).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
-from stealth_onboard.scenario import Region, load_scenario
+from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -228,7 +229,7 @@ def scenario3():
 
 
 def test_deadline_is_honoured(scenario3):
-    p = PlanningProblem.from_scenario(scenario3)
+    p = problem_from_scenario(scenario3)
     ds = DStar(res_xy_km=0.5)  # 51 x 51 x 7 nodes: pricing alone takes far more than 10 ms
     t0 = time.monotonic()
     r = ds.plan(p, Deadline(0.010))
@@ -238,7 +239,7 @@ def test_deadline_is_honoured(scenario3):
 
 
 def test_expansion_cap_is_honoured_and_the_search_resumes(scenario3):
-    p = PlanningProblem.from_scenario(scenario3)
+    p = problem_from_scenario(scenario3)
     ds = DStar()
     r = ds.plan(p, ExpansionCap(200))
     assert r.status is PlannerStatus.APPROXIMATE
@@ -255,27 +256,31 @@ def test_expansion_cap_is_honoured_and_the_search_resumes(scenario3):
 # --------------------------------------------------------------------- scenarios
 
 
+#: The breaches D*'s routes may have: its grid moves ignore the turn limits (the heading
+#: change per waypoint and the room a turn needs), never the region or the pitch limit.
+TURN_KINDS = {"turn", "heading_change"}
+
+
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_scenarios_plan_and_replan_with_popups(n, capsys):
+def test_scenarios_plan_and_replan_with_popups(n):
+    """The paper's scenarios, planned and then repaired with every pop-up on: the goal, only
+    turn-limit breaches (the grid keeps the region and the pitch limit), a P_h (the flown
+    track's peak) below the straight line's in the same picture, and a repair equal to a
+    fresh search."""
     sc = load_scenario(MISSIONS / f"scenario{n}.yaml")
-    before = PlanningProblem.from_scenario(sc)
-    after = PlanningProblem.from_scenario(sc, all_threats=True, picture_id=1)
+    before = problem_from_scenario(sc)
+    after = problem_from_scenario(sc, all_threats=True, picture_id=1)
     ds = DStar()
-    rows = []
     for label, prob, res in (("plan", before, ds.plan(before)),
                              ("replan", after, ds.replan(after))):
         assert res.status is PlannerStatus.EXACT
         assert np.allclose(res.waypoints_km[0], prob.start_km)
         assert np.allclose(res.waypoints_km[-1], prob.goal_km)
         viol = check_route(res.waypoints_km, prob.limits, prob.region, prob.start_course_rad)
-        kinds = {v.kind for v in viol}
-        assert "region" not in kinds and "pitch" not in kinds  # the grid keeps to these
-        rows.append(f"scenario{n} dstar {label}: {res.length_km:.2f} km, "
-                    f"P_h {peak_p(prob, res.waypoints_km):.3f}, {len(viol)} breaches "
-                    f"({', '.join(sorted(kinds)) or 'none'}), "
-                    f"{res.stats['expansions']} expansions")
+        assert {v.kind for v in viol} <= TURN_KINDS, [v.message for v in viol]
+        p_h = peak_p(prob, res.waypoints_km)
+        straight = peak_p(prob, np.array([prob.start_km, prob.goal_km]))
+        assert p_h < straight, f"scenario{n} {label}: P_h {p_h:.3f}, straight {straight:.3f}"
     fresh = DStar().plan(after)
     assert ds.h[ds.grid.nearest(after.start_km)] == pytest.approx(fresh.stats["h_start"],
                                                                   rel=1e-12)
-    with capsys.disabled():
-        print("\n" + "\n".join(rows))

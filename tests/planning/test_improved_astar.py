@@ -19,7 +19,7 @@ from stealth_onboard.planning.improved_astar import ImprovedAStar
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
-from stealth_onboard.scenario import Region, load_scenario
+from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
@@ -144,7 +144,7 @@ def test_replan_keeps_learned_h_and_removal_forgets(scen1):
 def test_deadline_returns_best_so_far(scen1):
     """A deadline far shorter than the search: the answer is APPROXIMATE, the route flown so
     far from the start (flyable), and it comes back within a generous bound."""
-    pr = PlanningProblem.from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
+    pr = problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
     planner = ImprovedAStar(beam_width=None, trials=3)
     planner.plan(pr, ExpansionCap(1))  # the picture's initial h built outside the deadline
     t = time.monotonic()
@@ -158,7 +158,7 @@ def test_deadline_returns_best_so_far(scen1):
 
 
 def test_resumption_completes_over_several_calls(scen1):
-    pr = PlanningProblem.from_scenario(load_scenario(MISSIONS / "scenario2.yaml"))
+    pr = problem_from_scenario(load_scenario(MISSIONS / "scenario2.yaml"))
     planner = ImprovedAStar()
     statuses = []
     for _ in range(60):
@@ -179,7 +179,7 @@ def test_resumption_completes_over_several_calls(scen1):
 @pytest.mark.parametrize("name", ["scenario1", "scenario2", "scenario3"])
 def test_scenarios_reach_goal_flyably(name, all_threats):
     sc = load_scenario(MISSIONS / f"{name}.yaml")
-    pr = PlanningProblem.from_scenario(sc, all_threats=all_threats)
+    pr = problem_from_scenario(sc, all_threats=all_threats)
     r = ImprovedAStar().plan(pr)
     _ok(pr, r)
     print(f"{name} all={all_threats}: {r.length_km:.2f} km, P_h {_peak(pr, r.waypoints_km):.3f}")
@@ -300,7 +300,7 @@ def test_the_choice_prices_the_sequence_peak_below_the_soft_limit():
     from stealth_onboard.layouts import generate
     from stealth_onboard.planning.cost import route_peak_p_net
 
-    pr = PlanningProblem.from_scenario(generate("dense", 3, 11)[2])
+    pr = problem_from_scenario(generate("dense", 3, 11)[2])
     plain = ImprovedAStar(peak_rate=0.0).plan(pr)
     priced = ImprovedAStar().plan(pr)
     _ok(pr, plain)
@@ -319,7 +319,7 @@ def test_half_steps_give_room_to_turn_at_the_region_edge():
     # that a dead end tries, it does, and the route is flyable from the start course
     from stealth_onboard.layouts import generate
 
-    pr = PlanningProblem.from_scenario(generate("wide", 5, 11)[4])
+    pr = problem_from_scenario(generate("wide", 5, 11)[4])
     q = pr.moved_to(np.array([39.16, 25.61, 3.0]), math.radians(-17.68), t0_s=pr.t0_s,
                     active=np.ones(len(pr.active), bool), picture_id=1)
     assert ImprovedAStar(fine_step=None).plan(q).status is PlannerStatus.INFEASIBLE

@@ -11,8 +11,7 @@ from stealth_onboard.physics.detection import NettedRadar
 from stealth_onboard.planning._cost_to_go import LatticeCostToGo
 from stealth_onboard.planning.improved_astar import ImprovedAStar
 from stealth_onboard.planning.pd_cache import PdCache
-from stealth_onboard.planning.problem import PlanningProblem
-from stealth_onboard.scenario import load_scenario
+from stealth_onboard.scenario import load_scenario, problem_from_scenario
 
 pytestmark = pytest.mark.skipif(not kernel.available(), reason="numba not importable")
 
@@ -92,7 +91,7 @@ def test_memory_bound_and_sample_sets():
 
 def test_lattice_h_with_the_cache_equals_without():
     sc = load_scenario(MISSIONS / "scenario3.yaml")
-    pr = PlanningProblem.from_scenario(sc)
+    pr = problem_from_scenario(sc)
     cache = PdCache()
     turns = np.deg2rad([-60, -30, 0, 30, 60])
     args = (2.5, turns, 0.3, 12, 1.0)
@@ -109,7 +108,7 @@ def test_lattice_h_with_the_cache_equals_without():
 
 def test_improved_astar_prices_only_the_pop_up_in_its_h_field():
     sc = load_scenario(MISSIONS / "scenario3.yaml")
-    pr = PlanningProblem.from_scenario(sc)
+    pr = problem_from_scenario(sc)
     planner = ImprovedAStar("improved")
     planner.plan(pr)
     stats = planner._pd_cache.stats

@@ -17,7 +17,7 @@ from stealth_onboard.planning.reference import ReferencePlanner
 from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import ExpansionCap
-from stealth_onboard.scenario import Region, Scenario, Threat
+from stealth_onboard.scenario import Region, Scenario, Threat, problem_from_scenario
 
 WALL_X_KM = 15.0
 GAP_BELOW_KM = 7.0  # the wall runs from y = 7 to 24 km; below it the way is clear
@@ -36,7 +36,7 @@ def wall_problem(speed_km_h: float, roll_deg: float) -> PlanningProblem:
     sc = Scenario("wall", "", ORIGIN, Region((0.0, 30.0), (0.0, 24.0), (0.0, 3.0)),
                   (2.0, 14.0, 2.0), 0.0, (28.0, 14.0, 2.0), limits, ConstantRcs(1.0), SCANS, FUSION,
                   threats)
-    return PlanningProblem.from_scenario(sc)
+    return problem_from_scenario(sc)
 
 
 def _crossing_y(wp) -> float:
@@ -97,7 +97,7 @@ def test_stops_on_its_termination_with_a_partial_route():
 
 def test_replan_from_a_turning_state_on_a_generated_layout():
     sc = generate("fast", 1, seed=2)[0]
-    pr = PlanningProblem.from_scenario(sc).moved_to(
+    pr = problem_from_scenario(sc).moved_to(
         np.add(sc.start_km, (1.0, 1.0, 0.0)), sc.start_course_rad + 2.0)
     res = make_planner("reference").replan(pr, ExpansionCap(200_000))
     assert res.status is PlannerStatus.EXACT

@@ -15,7 +15,7 @@ from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import ExpansionCap
-from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario
+from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -87,7 +87,7 @@ def test_original_plan_flies_the_route_without_replanning(sc1):
 
 
 def planner_route(sc, planner):
-    pr = PlanningProblem.from_scenario(sc)
+    pr = problem_from_scenario(sc)
     return planner.plan(pr, None).waypoints_km
 
 

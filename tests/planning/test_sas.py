@@ -22,7 +22,7 @@ from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.sas import SparseAStar
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
-from stealth_onboard.scenario import Region, load_scenario
+from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -192,7 +192,7 @@ def scenario3():
 
 
 def test_deadline_is_honoured(scenario3):
-    p = PlanningProblem.from_scenario(scenario3)
+    p = problem_from_scenario(scenario3)
     t0 = time.monotonic()
     r = SparseAStar().plan(p, Deadline(0.010))
     assert time.monotonic() - t0 < 0.5
@@ -201,7 +201,7 @@ def test_deadline_is_honoured(scenario3):
 
 
 def test_expansion_cap_is_honoured(scenario3):
-    p = PlanningProblem.from_scenario(scenario3)
+    p = problem_from_scenario(scenario3)
     r = SparseAStar().plan(p, ExpansionCap(100))
     assert r.status is PlannerStatus.APPROXIMATE
     assert r.stats["expansions"] == 100
@@ -216,8 +216,8 @@ def test_scenarios_plan_and_replan_with_popups(n, capsys):
     sc = load_scenario(MISSIONS / f"scenario{n}.yaml")
     sas = SparseAStar()
     rows = []
-    for label, prob in (("plan", PlanningProblem.from_scenario(sc)),
-                        ("replan", PlanningProblem.from_scenario(sc, all_threats=True))):
+    for label, prob in (("plan", problem_from_scenario(sc)),
+                        ("replan", problem_from_scenario(sc, all_threats=True))):
         res = sas.plan(prob) if label == "plan" else sas.replan(prob)
         assert res.status is PlannerStatus.EXACT and ends_at_goal(prob, res)
         viol = check_route(res.waypoints_km, prob.limits, prob.region, prob.start_course_rad)

@@ -12,11 +12,10 @@ from stealth_onboard.physics.limits import VehicleLimits, check_route
 from stealth_onboard.physics.turns import max_turn_rad, turn_fits
 from stealth_onboard.planning.cost import route_peak_p_net
 from stealth_onboard.planning.improved_astar import ImprovedAStar
-from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.sas import SparseAStar
 from stealth_onboard.planning.steps import StepRule, auto_step, lattice_moves, radar_spacing_km
-from stealth_onboard.scenario import Region, Threat, load_scenario
+from stealth_onboard.scenario import Region, Threat, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -69,7 +68,7 @@ def flown_ok(problem, result):
 
 def test_auto_step_follows_r_min_and_the_radar_spacing():
     # the fast airframe: the step is the shortest on which a 30 deg turn fits at both ends
-    pr = PlanningProblem.from_scenario(wall_with_gap())
+    pr = problem_from_scenario(wall_with_gap())
     r = pr.limits.min_turn_radius_km
     sz = auto_step(pr)
     assert sz.step_km == pytest.approx(2 * r * math.tan(math.radians(15)), rel=1e-5)
@@ -79,14 +78,14 @@ def test_auto_step_follows_r_min_and_the_radar_spacing():
     # neighbour 2 km) and L_fly(30 deg) = 1.05 km are below the 2.5 km floor; over scenario 2
     # (median spacing 5.24 km) the step is 0.6 x the spacing; without the floor 0.6 x 2 km,
     # and with a finer net fraction L_fly
-    paper_wall = PlanningProblem.from_scenario(wall_with_gap(500.0, 45.0))
+    paper_wall = problem_from_scenario(wall_with_gap(500.0, 45.0))
     assert radar_spacing_km(paper_wall) == pytest.approx(2.0)
     assert auto_step(paper_wall).step_km == pytest.approx(2.5)
     assert auto_step(paper_wall, StepRule(min_km=0.1)).step_km == pytest.approx(1.2)
     r_paper = paper_wall.limits.min_turn_radius_km
     assert auto_step(paper_wall, StepRule(min_km=0.1, net_fraction=0.1)).step_km == \
         pytest.approx(2 * r_paper * math.tan(math.radians(15)), rel=1e-5)
-    s2 = PlanningProblem.from_scenario(BASE, all_threats=True)
+    s2 = problem_from_scenario(BASE, all_threats=True)
     assert auto_step(s2).step_km == pytest.approx(0.6 * radar_spacing_km(s2))
     assert math.degrees(auto_step(s2).max_turn_rad) == pytest.approx(60.0, abs=1e-3)
     # every turn of a set fits on two step-long legs; the top one is the largest that does
@@ -111,7 +110,7 @@ def test_lattice_moves_are_flyable():
 
 
 def test_the_paper_variant_keeps_3_km_steps_and_its_turns():
-    pr = PlanningProblem.from_scenario(wall_with_gap())  # an airframe the rule would resize
+    pr = problem_from_scenario(wall_with_gap())  # an airframe the rule would resize
     planner = ImprovedAStar("paper")
     res = planner.plan(pr)
     assert planner.step_km == 3.0 and planner.sizing is None
@@ -126,7 +125,7 @@ def test_the_paper_variant_keeps_3_km_steps_and_its_turns():
 @pytest.mark.parametrize("make", [lambda: ImprovedAStar("improved"), lambda: SparseAStar()],
                          ids=["improved-astar", "sas"])
 def test_fast_airframe_crosses_the_wall_through_its_gap(make):
-    pr = PlanningProblem.from_scenario(wall_with_gap())
+    pr = problem_from_scenario(wall_with_gap())
     straight = np.array([pr.start_km, pr.goal_km])
     assert route_peak_p_net(pr, straight) > 0.99  # the wall is closed on the straight line
     res = make().plan(pr)
@@ -152,7 +151,7 @@ def test_routes_of_every_airframe_pass_check_route(speed, roll):
     sc = load_scenario(MISSIONS / "scenario3.yaml")
     sc = dataclasses.replace(sc, limits=VehicleLimits(speed_m_s=speed / 3.6, max_roll_deg=roll),
                              _net=None)
-    pr = PlanningProblem.from_scenario(sc)
+    pr = problem_from_scenario(sc)
     to_goal = math.atan2(*(pr.goal_km[1::-1] - pr.start_km[1::-1]))
     takeover = pr.moved_to([8.0, 6.0, 2.0], to_goal - math.radians(60), picture_id=1)
     for problem in (pr, takeover):
@@ -163,7 +162,7 @@ def test_routes_of_every_airframe_pass_check_route(speed, roll):
 @pytest.mark.parametrize("make", [lambda: ImprovedAStar("improved"), lambda: SparseAStar()],
                          ids=["improved-astar", "sas"])
 def test_fast_airframe_neither_flies_through_the_fence_nor_wanders(make):
-    pr = PlanningProblem.from_scenario(fence())
+    pr = problem_from_scenario(fence())
     assert route_peak_p_net(pr, np.array([pr.start_km, pr.goal_km])) > 0.99
     res = make().plan(pr)
     flown_ok(pr, res)
@@ -172,7 +171,7 @@ def test_fast_airframe_neither_flies_through_the_fence_nor_wanders(make):
 
 
 def test_sas_start_turn_pricing_options_keep_routes_flyable():
-    pr = PlanningProblem.from_scenario(wall_with_gap())
+    pr = problem_from_scenario(wall_with_gap())
     takeover = pr.moved_to([6.0, 26.0, 2.0], math.radians(70.0), picture_id=1)
     costs = {}
     for start_turn in ("flown", "waypoint"):
