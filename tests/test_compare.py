@@ -15,6 +15,7 @@ import pytest
 
 from stealth_onboard.analysis import compare as cmp
 from stealth_onboard.analysis.evaluate import evaluate_track
+from stealth_onboard.cli.compare import register_compare
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.registry import ALGORITHMS
 from stealth_onboard.planning.result import PlannerStatus
@@ -50,7 +51,7 @@ class Straight:
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="stealth-onboard")
     sub = p.add_subparsers(dest="command", required=True)
-    cmp.register_compare(sub)
+    register_compare(sub)
     return p
 
 

@@ -358,7 +358,7 @@ def _register_replay(sub) -> None:
 
 
 def _register_compare(sub) -> None:
-    from ..analysis.compare import register_compare
+    from .compare import register_compare
 
     register_compare(sub)
 
