@@ -197,50 +197,6 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def cmd_run(args) -> int:
-    import signal
-    from pathlib import Path
-
-    from ..daemon.cli_support import config_for_run, parse_goal
-    from ..daemon.config import load_threats_file
-    from ..daemon.service import Daemon, DaemonOptions
-
-    cfg = config_for_run(args.config, args.connect, args.tlog)
-    out_path(args.summary, "--summary")
-    goal = parse_goal(args.goal) if args.goal else None
-    threats = load_threats_file(args.threats, cfg.region) if args.threats else ()
-    daemon = Daemon(cfg, DaemonOptions(goal_lla=goal, threats=threats,
-                                       summary_path=Path(args.summary) if args.summary
-                                       else None, lockstep=args.lockstep))
-    signal.signal(signal.SIGTERM, daemon.request_stop)
-    signal.signal(signal.SIGINT, daemon.request_stop)
-    return daemon.run()
-
-
-def _register_run(sub) -> None:
-    r = sub.add_parser("run", help="the companion-computer replanning daemon",
-                       description="Follow the vehicle over MAVLink, ingest THREAT_REPORTs, "
-                       "replan each cycle within the time budget and swap the vehicle's "
-                       "mission when the flown one became unsafe or a clearly better one "
-                       "exists. Stops cleanly on SIGTERM/SIGINT. See docs/operations.md.")
-    r.add_argument("--connect", metavar="URL",
-                   help="MAVLink URL (udpin:127.0.0.1:14551, udpout:..., tcp:..., /dev/ttyS1); "
-                   "overrides link.url of the configuration")
-    r.add_argument("--config", metavar="FILE", help="daemon configuration YAML "
-                   "(docs/configuration.md); default: the paper's vehicle, origin at home")
-    r.add_argument("--threats", metavar="FILE", help="known threats at start (scenario format)")
-    r.add_argument("--goal", metavar="LAT,LON,ALT",
-                   help="the goal (deg, deg, m AMSL); default: the configuration's, else the "
-                   "last waypoint of the mission found on the vehicle")
-    r.add_argument("--tlog", metavar="FILE", help="record the session's telemetry log here")
-    r.add_argument("--summary", metavar="FILE", help="write a JSON summary at exit")
-    r.add_argument("--lockstep", action="store_true",
-                   help="simulation only: take the clock from the vehicle's LOCKSTEP_STEP "
-                   "messages and answer each with LOCKSTEP_DONE once its work for that time "
-                   "is done (docs/protocol.md, 'Lock-step'; the lock-step replay uses it)")
-    r.set_defaults(func=cmd_run)
-
-
 def cmd_replay(args) -> int:
     from pathlib import Path
 
@@ -355,6 +311,12 @@ def _register_replay(sub) -> None:
     r.add_argument("--airframe", choices=("plane", "plane-jet"), default=None,
                    help="ArduPlane model (default: the one nearest the scenario's speed)")
     r.set_defaults(func=cmd_replay)
+
+
+def _register_run(sub) -> None:
+    from .run import register_run
+
+    register_run(sub)
 
 
 def _register_compare(sub) -> None:

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from sim.autopilot import PARAMS_PLANE_4_4, VehicleConfig, run_vehicle
+from stealth_onboard.cli.run import default_config
 from stealth_onboard.daemon.config import LogConfig, refined_planner
-from stealth_onboard.daemon.cli_support import default_config
 from stealth_onboard.daemon.service import Daemon, DaemonOptions
 from stealth_onboard.geo import enu_km_to_geodetic
 from stealth_onboard.link.tlog import read_tlog
