@@ -134,31 +134,53 @@ def test_new_mission_in_flight_keeps_the_leg_until_set_current(scenario):
     assert ap.guidance.items[ap.guidance.index] == target
 
 
-def test_parameters(scenario):
-    ap, clock = make(scenario)
+#: Each flavour's parameter names: roll limit, pitch up and down limits, cruise speed.
+PARAM_NAMES = {"ardupilot": ["ROLL_LIMIT_DEG", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG",
+                             "AIRSPEED_CRUISE"],
+               "px4": ["FW_R_LIM", "FW_P_LIM_MAX", "FW_P_LIM_MIN", "FW_AIRSPD_TRIM"]}
+
+
+@pytest.mark.parametrize("flavour", ["ardupilot", "px4"])
+def test_parameters(scenario, flavour):
+    """Each flavour lists, reads (by name and by index) and sets its own parameter names, which
+    are the limits it flies by; a value out of range or an unknown name changes nothing."""
+    roll, pitch_max, pitch_min, cruise = PARAM_NAMES[flavour]
+    other = PARAM_NAMES["px4" if flavour == "ardupilot" else "ardupilot"][0]
+    ap, clock = make(scenario, flavour)
     listed = of([m for _, m in ap.handle(ParamRequestList(**PEER))], ParamValue)
-    names = [m.param_id for m in listed]
-    assert names == ["ROLL_LIMIT_DEG", "PTCH_LIM_MAX_DEG", "PTCH_LIM_MIN_DEG", "AIRSPEED_CRUISE"]
+    assert [m.param_id for m in listed] == PARAM_NAMES[flavour]
+    assert [m.param_index for m in listed] == [0, 1, 2, 3]
     assert all(m.param_count == 4 for m in listed)
-    read = [m for _, m in ap.handle(ParamRequestRead(param_id="ROLL_LIMIT_DEG", **PEER))]
-    assert of(read, ParamValue)[0].param_value == pytest.approx(45.0)
-    out = [m for _, m in ap.handle(ParamSet(param_id="ROLL_LIMIT_DEG", param_value=25.0,
-                                            **PEER))]
-    assert of(out, ParamValue)[0].param_value == pytest.approx(25.0)
-    refused = [m for _, m in ap.handle(ParamSet(param_id="ROLL_LIMIT_DEG", param_value=120.0,
-                                                **PEER))]
-    assert of(refused, ParamValue)[0].param_value == pytest.approx(25.0)
-    ap.preload(waypoint_items(scenario, ROUTE_KM, "ardupilot"))
+    lim = scenario.limits
+    assert [m.param_value for m in listed] == pytest.approx(
+        [lim.max_roll_deg, lim.max_pitch_deg, -lim.max_pitch_deg, lim.speed_m_s])
+
+    def read(**by):
+        return of([m for _, m in ap.handle(ParamRequestRead(**by, **PEER))], ParamValue)
+
+    assert read(param_id=roll)[0].param_value == pytest.approx(45.0)
+    by_index = read(param_id="", param_index=2)[0]
+    assert by_index.param_id == pitch_min and by_index.param_value == pytest.approx(-60.0)
+    assert read(param_id=other) == [] and read(param_id="", param_index=4) == []
+
+    def set_(name, value):
+        return of([m for _, m in ap.handle(ParamSet(param_id=name, param_value=value,
+                                                    **PEER))], ParamValue)
+
+    assert set_(roll, 25.0)[0].param_value == pytest.approx(25.0)
+    assert set_(roll, 120.0)[0].param_value == pytest.approx(25.0)  # refused, unchanged
+    assert set_(other, 10.0) == []  # the other flavour's name: not answered
+    # the minimum pitch is the negative of the one pitch limit both share
+    assert set_(pitch_min, -30.0)[0].param_value == pytest.approx(-30.0)
+    assert read(param_id=pitch_max)[0].param_value == pytest.approx(30.0)
+    assert ap.limits.max_roll_deg == pytest.approx(25.0)
+    assert ap.limits.max_pitch_deg == pytest.approx(30.0)
+    assert read(param_id=cruise)[0].param_value == pytest.approx(lim.speed_m_s)
+    # and it flies by them: the route's turns at the new roll limit
+    ap.preload(waypoint_items(scenario, ROUTE_KM, flavour))
     out = run(ap, clock, 150)
     rolls = [abs(m.roll_rad) for m in of(out, Attitude)]
     assert max(rolls) == pytest.approx(math.radians(25.0), abs=1e-6)
-
-
-def test_px4_parameter_names(scenario):
-    ap, _ = make(scenario, "px4")
-    names = [m.param_id for m in of([m for _, m in ap.handle(ParamRequestList(**PEER))],
-                                    ParamValue)]
-    assert names == ["FW_R_LIM", "FW_P_LIM_MAX", "FW_P_LIM_MIN", "FW_AIRSPD_TRIM"]
 
 
 @pytest.mark.parametrize(("flavour", "old_plane", "name", "per_m_s"), [
