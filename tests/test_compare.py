@@ -4,7 +4,6 @@ and the real planners when they exist."""
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import json
 import subprocess
 import sys
@@ -19,9 +18,9 @@ from stealth_onboard.cli.compare import register_compare
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.registry import ALGORITHMS
 from stealth_onboard.planning.result import PlannerStatus
-from stealth_onboard.planning.termination import ExpansionCap
 from stealth_onboard.scenario import load_scenario
 from stealth_onboard.validation import FieldError
+from tests import _scenario1_flights as flights
 
 MISSIONS = Path(__file__).resolve().parents[1] / "missions"
 JSON_KEYS = {"scenario", "situation", "algorithm", "distance_km", "p_h", "runtime_s",
@@ -233,29 +232,37 @@ def test_matplotlib_is_imported_only_for_plots():
     assert out == ["False", "False"]
 
 
-def _real_available() -> list[str]:
-    mods = {"improved-astar": "improved_astar", "improved-astar-paper": "improved_astar",
-            "sas": "sas", "dstar": "dstar"}
-    return [a for a in ALGORITHMS
-            if importlib.util.find_spec(f"stealth_onboard.planning.{mods[a]}") is not None]
-
-
 def test_real_planners_scenario1():
-    algorithms = _real_available()
-    if not algorithms:
-        pytest.skip("no planner module exists yet")
-    sc = load_scenario(MISSIONS / "scenario1.yaml")
-    rows = cmp.compare([sc], algorithms, termination=lambda: ExpansionCap(200_000))
-    assert len(rows) == 2 * len(algorithms)
-    for r in rows:
+    """Every registered planner's two rows on scenario 1 (the flights shared with
+    planning/test_replan.py): the JSON row, P_h that of the flown track in the row's picture,
+    the goal reached, no breach but D*'s turn-limit ones, and P_h against the straight line's:
+    no worse where it meets only 0.06 (original), below it where the pop-up T4 sits across it
+    (replanning, for the planners whose flown track is their plan), and within P_c for the two
+    that keep off it."""
+    sc = flights.scenario1()
+    rows = flights.scenario1_rows()
+    assert sorted(rows) == sorted((s, a) for s in cmp.SITUATIONS for a in ALGORITHMS)
+    for (situation, algorithm), r in rows.items():
         d = r.to_dict()
         assert set(d) == JSON_KEYS
         json.dumps(d, allow_nan=False)
-        assert 0.0 <= r.p_h <= 1.0
-        picture = sc.without_popups() if r.situation == "original" else sc
+        picture = sc.without_popups() if situation == "original" else sc
         ev = evaluate_track(picture, r.outcome.track)
         assert r.p_h == pytest.approx(float(ev.p_net.max()))
         np.testing.assert_allclose(r.route_km[0], sc.start_km)
-        if r.situation == "replanning":
+        if situation == "replanning":
             assert r.n_replans == 1
             assert r.runtime_s >= r.replan_s > 0.0
+        what = f"{situation} {algorithm}: P_h {r.p_h:.3f}, {len(r.violations)} breaches"
+        assert r.reached_goal, what
+        if algorithm in flights.FLYABLE:
+            assert r.violations == [], what
+        else:
+            assert {v.kind for v in r.violations} <= flights.DSTAR_KINDS, what
+        straight = flights.straight_line_p_h(situation)
+        if situation == "original":  # the paper variant flies the line itself, cut at other
+            assert r.p_h <= straight + 1e-3, what  # points: its 0.1 km samples fall elsewhere
+        elif algorithm != "dstar":
+            assert r.p_h < straight, what
+        if algorithm in flights.BELOW_P_C:
+            assert r.p_h <= flights.P_C + flights.SAMPLED_PEAK_TOL, what

@@ -1,5 +1,6 @@
 """D* baseline (Stentz's original D* on a 3D grid): known answers, Dijkstra equality, repair
-equal to a fresh search, termination, and the three paper scenarios (limit breaches reported).
+equal to a fresh search, termination, and the three paper scenarios (turn-limit breaches
+only, P_h below the straight line's).
 """
 
 from __future__ import annotations
@@ -255,27 +256,31 @@ def test_expansion_cap_is_honoured_and_the_search_resumes(scenario3):
 # --------------------------------------------------------------------- scenarios
 
 
+#: The breaches D*'s routes may have: its grid moves ignore the turn limits (the heading
+#: change per waypoint and the room a turn needs), never the region or the pitch limit.
+TURN_KINDS = {"turn", "heading_change"}
+
+
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_scenarios_plan_and_replan_with_popups(n, capsys):
+def test_scenarios_plan_and_replan_with_popups(n):
+    """The paper's scenarios, planned and then repaired with every pop-up on: the goal, only
+    turn-limit breaches (the grid keeps the region and the pitch limit), a P_h (the flown
+    track's peak) below the straight line's in the same picture, and a repair equal to a
+    fresh search."""
     sc = load_scenario(MISSIONS / f"scenario{n}.yaml")
     before = problem_from_scenario(sc)
     after = problem_from_scenario(sc, all_threats=True, picture_id=1)
     ds = DStar()
-    rows = []
     for label, prob, res in (("plan", before, ds.plan(before)),
                              ("replan", after, ds.replan(after))):
         assert res.status is PlannerStatus.EXACT
         assert np.allclose(res.waypoints_km[0], prob.start_km)
         assert np.allclose(res.waypoints_km[-1], prob.goal_km)
         viol = check_route(res.waypoints_km, prob.limits, prob.region, prob.start_course_rad)
-        kinds = {v.kind for v in viol}
-        assert "region" not in kinds and "pitch" not in kinds  # the grid keeps to these
-        rows.append(f"scenario{n} dstar {label}: {res.length_km:.2f} km, "
-                    f"P_h {peak_p(prob, res.waypoints_km):.3f}, {len(viol)} breaches "
-                    f"({', '.join(sorted(kinds)) or 'none'}), "
-                    f"{res.stats['expansions']} expansions")
+        assert {v.kind for v in viol} <= TURN_KINDS, [v.message for v in viol]
+        p_h = peak_p(prob, res.waypoints_km)
+        straight = peak_p(prob, np.array([prob.start_km, prob.goal_km]))
+        assert p_h < straight, f"scenario{n} {label}: P_h {p_h:.3f}, straight {straight:.3f}"
     fresh = DStar().plan(after)
     assert ds.h[ds.grid.nearest(after.start_km)] == pytest.approx(fresh.stats["h_start"],
                                                                   rel=1e-12)
-    with capsys.disabled():
-        print("\n" + "\n".join(rows))

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 from dataclasses import replace
 from pathlib import Path
 
@@ -13,9 +12,10 @@ from stealth_onboard.analysis.evaluate import evaluate_track
 from stealth_onboard.analysis.flights import SPACING_KM, fly_with_replanning, plan_original
 from stealth_onboard.planning.base import make_result
 from stealth_onboard.planning.problem import PlanningProblem
+from stealth_onboard.planning.registry import ALGORITHMS
 from stealth_onboard.planning.result import PlannerStatus
-from stealth_onboard.planning.termination import ExpansionCap
 from stealth_onboard.scenario import Scenario, Threat, Trigger, load_scenario, problem_from_scenario
+from tests import _scenario1_flights as flights
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -259,31 +259,34 @@ def test_p_h_is_the_peak_of_evaluate_track_on_the_flown_track(sc1):
 
 # --- the real planners --------------------------------------------------------------------
 
-REAL = {"improved-astar": "improved_astar", "improved-astar-paper": "improved_astar",
-        "sas": "sas", "dstar": "dstar"}
 
-
-def _available(algorithm: str) -> bool:
-    return importlib.util.find_spec(f"stealth_onboard.planning.{REAL[algorithm]}") is not None
-
-
-@pytest.mark.parametrize("algorithm", list(REAL))
-def test_real_planner_replans_in_scenario1(sc1, algorithm):
-    if not _available(algorithm):
-        pytest.skip(f"stealth_onboard.planning.{REAL[algorithm]} does not exist yet")
-    from stealth_onboard.planning.registry import make_planner
-
-    planner = make_planner(algorithm)
-    # a budget keeps the test short; whatever the planner answers is recorded and flown
-    out = fly_with_replanning(sc1, planner, termination=lambda: ExpansionCap(200_000))
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_real_planner_replans_in_scenario1(algorithm):
+    """Each registered planner flown with replanning (the flight compare's replanning row
+    flies, shared with tests/test_compare.py): one replan at T4's trigger on its own original
+    track, a continuous flight to the goal, no breach but D*'s turn-limit ones, and a P_h below
+    the straight line's (which T4 sits across) for every planner whose flown track is its
+    plan."""
+    rows = flights.scenario1_rows()
+    sc = flights.scenario1()
+    out = rows[("replanning", algorithm)].outcome
     assert out.n_replans == 1
     assert out.replans[0].activated == ("T4",)
-    original = plan_original(sc1, make_planner(algorithm),
-                             termination=lambda: ExpansionCap(200_000)).track
-    t_trig = sc1.trigger_times(original.t_s, original.xyz_km)[sc1.popup_mask].min()
+    original = rows[("original", algorithm)].outcome.track
+    t_trig = sc.trigger_times(original.t_s, original.xyz_km)[sc.popup_mask].min()
     assert out.replans[0].t_s == pytest.approx(t_trig)
-    assert_continuous(out.track, sc1.limits.speed_m_s)
+    assert_continuous(out.track, sc.limits.speed_m_s)
     np.testing.assert_allclose(out.route_km[out.replans[0].route_index],
                                out.replans[0].position_km)
-    assert out.reached_goal == (out.status.complete and np.linalg.norm(
-        out.track.xyz_km[-1] - sc1.goal_km) <= sc1.goal_radius_km + 1e-9)
+    assert out.status.complete and out.reached_goal
+    assert np.linalg.norm(out.track.xyz_km[-1] - sc.goal_km) <= sc.goal_radius_km + 1e-9
+    if algorithm in flights.FLYABLE:
+        assert out.violations == [], [v.message for v in out.violations][:3]
+    else:
+        assert {v.kind for v in out.violations} <= flights.DSTAR_KINDS
+    p_h = evaluate_track(sc, out.track).p_h
+    straight = flights.straight_line_p_h("replanning")
+    if algorithm != "dstar":
+        assert p_h < straight, (p_h, straight)
+    if algorithm in flights.BELOW_P_C:
+        assert p_h <= flights.P_C + flights.SAMPLED_PEAK_TOL, p_h

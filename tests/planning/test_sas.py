@@ -23,6 +23,7 @@ from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.sas import SparseAStar
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
 from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
+from tests._scenario1_flights import SAMPLED_PEAK_TOL
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -39,8 +40,10 @@ def small_problem(sites=(), start=(1.0, 4.0, 1.0), goal=(11.0, 4.0, 1.0), course
                            active=np.ones(len(sites), bool))
 
 
-def peak_p(problem, waypoints):
-    tr = sample_route(waypoints, problem.limits, spacing_km=0.1)
+def peak_p(problem, waypoints, start_course_rad=None):
+    """The peak P_Net of the track flown along ``waypoints`` (from ``start_course_rad``)."""
+    tr = sample_route(waypoints, problem.limits, spacing_km=0.1,
+                      start_course_rad=start_course_rad)
     return float(problem.net.p_net(tr.xyz_km, tr.course_rad, tr.roll_rad, problem.active).max())
 
 
@@ -212,18 +215,20 @@ def test_expansion_cap_is_honoured(scenario3):
 
 
 @pytest.mark.parametrize("n", [1, 2, 3])
-def test_scenarios_plan_and_replan_with_popups(n, capsys):
+def test_scenarios_plan_and_replan_with_popups(n):
+    """The paper's scenarios, planned against the known threats and replanned with every
+    pop-up on: the goal, no eq. 3-5 breach, and a P_h (the flown track's peak, start turn
+    included) below the straight line's in the same picture and within the soft limit P_c."""
     sc = load_scenario(MISSIONS / f"scenario{n}.yaml")
     sas = SparseAStar()
-    rows = []
     for label, prob in (("plan", problem_from_scenario(sc)),
                         ("replan", problem_from_scenario(sc, all_threats=True))):
         res = sas.plan(prob) if label == "plan" else sas.replan(prob)
         assert res.status is PlannerStatus.EXACT and ends_at_goal(prob, res)
         viol = check_route(res.waypoints_km, prob.limits, prob.region, prob.start_course_rad)
         assert viol == []  # the sector keeps eq. 3-5 by construction
-        rows.append(f"scenario{n} sas {label}: {res.length_km:.2f} km, "
-                    f"P_h {peak_p(prob, res.waypoints_km):.3f}, {len(viol)} breaches, "
-                    f"{res.stats['expansions']} expansions, {res.stats['elapsed_s']:.2f} s")
-    with capsys.disabled():
-        print("\n" + "\n".join(rows))
+        p_h = peak_p(prob, res.waypoints_km, prob.start_course_rad)
+        straight = peak_p(prob, [prob.start_km, prob.goal_km], prob.start_course_rad)
+        what = f"scenario{n} {label}: P_h {p_h:.3f}, straight line {straight:.3f}"
+        assert p_h < straight, what
+        assert p_h <= prob.weights.p_limit + SAMPLED_PEAK_TOL, what  # the soft limit
