@@ -4,7 +4,7 @@ Run: python benchmarks/bench_refine.py [--algorithm improved-astar] [--deadlines
 For each scenario this takes the problems the replanning flight meets (the original plan, then
 each pop-up's takeover, as `compare` flies them) with the planner's route for each, and
 refines that route to convergence and under each deadline. It prints the peak P_net and
-J = cost + peak_weight x peak before and after, the time taken and the sweeps made.
+J = cost + peak_rate x peak before and after, the time taken and the sweeps made.
 """
 
 from __future__ import annotations
@@ -52,7 +52,6 @@ def main() -> None:
     args = ap.parse_args()
     deadlines = [float(v) for v in args.deadlines_ms.split(",") if v]
     params = RefineParams()
-    w = params.peak_weight
     print(f"{'scenario':10} {'call':>4} {'wp':>3} {'limit':>9} {'peak':>13} {'J':>17} "
           f"{'ms':>7} {'sweeps':>6}")
     for path in args.scenario:
@@ -64,6 +63,7 @@ def main() -> None:
                 continue
             wp = res.waypoints_km
             cost0, peak0 = route_figures(problem, wp)
+            w = problem.weights.peak_rate  # the route trade-off refinement uses
             j0 = cost0 + w * peak0
             for limit in [None, *deadlines]:
                 term = None if limit is None else Deadline(limit / 1000.0)

@@ -21,12 +21,14 @@ cycle:
 
 planner:
   name: improved-astar               # improved-astar | improved-astar-paper | sas | dstar
-  options: {}                        # keyword options of the planner's constructor
-  weights: {}                        # eq. 18 cost weights, e.g. {p_limit: 0.4, peak: 400}
+  options: {}                        # the planner's options by name, e.g. {horizon: 3}
+  weights:                           # eq. 18 cost weights (docs/planners.md), e.g. peak: 400
+    p_limit: 0.4                     # P_c: the soft limit; decision.unsafe_p_net follows it
+    peak_rate: 20                    # km of path one unit of peak P_net is worth: the planner's
+    #                                  choice, the refinement and the decision's "no worse"
   refine:                            # route refinement of each complete plan (planning/refine.py)
     enabled: true
     plan_share: 0.75                 # the search gets 75 % of the planner's deadline
-    peak_weight: 20                  # km of path one unit of peak P_net is worth
   isolation: process                 # the planner in a child process (thread: in the daemon's)
   process_timeout_s: 5               # no answer within max(3 x budget, 5 s): process replaced
   start_timeout_s: 120               # the planner process's start (kernel compilation)
@@ -62,14 +64,15 @@ bank_limit:
   param: ROLL_LIMIT_DEG              # LIM_ROLL_CD on older ArduPilot Plane, FW_R_LIM on PX4
 
 decision:
-  unsafe_p_net: 0.4                  # replace the flown mission when its peak P_net is above
+  # unsafe_p_net: 0.4                # replace the flown mission when its peak P_net is above
+  #                                    (default: planner.weights.p_limit)
   unsafe_min_gain: 0.02              # ... by a candidate at least 0.02 lower
   min_peak_gain: 0.1                 # ... or when a candidate's peak is 0.1 lower
   min_improvement: 0.1               # ... or it costs 10 % less at no higher peak
   hold_slack_p_net: 0.15             # same picture: unsafe only if the peak grew by this
   on_route_km: 0.3                   # judge the flown mission from the vehicle's foot point on its leg
   adopt_new_picture: true            # a new threat picture: fly its route if no worse
-  peak_weight: 20                    # ... "no worse" by cost + 20 x peak P_net
+  #                                    (cost + planner.weights.peak_rate x peak P_net)
   answer_new_threats: true           # a pop-up off the route: upload the route chosen for it once
   wait_for_search: true              # an unsafe answer to an unfinished search waits one call
   settle_s: 20                       # after a swap, judge it by its accepted figures until joined

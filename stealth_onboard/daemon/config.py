@@ -3,8 +3,11 @@
 Read once at start (uvicorn-style): every field is checked where it is read, unknown keys are
 errors, and the first bad value raises :class:`ConfigError` naming the file and the field, e.g.
 ``daemon.yaml: cycle.budget_ms: expected a number < 1000 ms (the cycle period), got 1500``.
-Nothing half-read is returned. Files the configuration points to (known threats, RCS table,
-signing key) are read and checked here too, so a bad one stops the start, not the first cycle.
+Planner options are read the same way, one field at a time against the planner's typed
+options (``planner.options.peak_rate: expected None (null) or a finite number >= 0``).
+Nothing half-read is returned; every config object is built by keyword. Files the
+configuration points to (known threats, RCS table, signing key) are read and checked here
+too, so a bad one stops the start, not the first cycle.
 Relative paths are resolved against the configuration file's folder.
 
 The format is documented field by field in ``docs/configuration.md``; an example is
@@ -13,7 +16,6 @@ The format is documented field by field in ``docs/configuration.md``; an example
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -24,12 +26,23 @@ from typing import Any
 from ..link.errors import KeyFileError
 from ..link.messages import MavComponent
 from ..link.signing import SigningConfig, load_key_file
+from ..physics.detection import HIGH_DETECTION
 from ..physics.fusion import FusionRule
 from ..physics.limits import VehicleLimits
 from ..physics.rcs import RcsModel
 from ..planning.cost import CostWeights
+from ..planning.options import (
+    OptionError,
+    boolean,
+    check_field,
+    check_fields,
+    number,
+    option,
+    option_names,
+    options_from,
+)
 from ..planning.refine import RefineParams
-from ..planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
+from ..planning.registry import ALGORITHMS, DEFAULT_ALGORITHM, default_options
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
 # the scenario format (docs/scenarios.md).
@@ -130,10 +143,11 @@ class RefineConfig:
 
 @dataclass(frozen=True, slots=True)
 class PlannerConfig:
-    """Which planner, and the keyword options handed to ``make_planner(name, **options)``."""
+    """Which planner, and its typed options (``registry.default_options(name)``'s type:
+    ``ImprovedAStarOptions``, ``SasOptions``, ``DStarOptions``; None: the planner's preset)."""
 
     name: str = DEFAULT_ALGORITHM
-    options: Mapping[str, Any] = field(default_factory=lambda: MappingProxyType({}))
+    options: Any = None
     weights: CostWeights = field(default_factory=CostWeights)  # eq. 18 (planning/cost.py)
     refine: RefineConfig = field(default_factory=RefineConfig)
     isolation: str = "process"  # process: the planner in a child process; thread: in ours
@@ -196,25 +210,39 @@ class BankLimitConfig:
 
 @dataclass(frozen=True, slots=True)
 class DecisionConfig:
-    """When a new route replaces the flown mission (see daemon/decision.py)."""
+    """When a new route replaces the flown mission (see daemon/decision.py); each field is
+    checked as it is set, in code or from the file (``decision.<field>``)."""
 
-    unsafe_p_net: float = 0.4  # the flown mission is unsafe when its peak P_net exceeds this
-    min_peak_gain: float = 0.1  # else a candidate whose peak P_net is this much lower replaces it
-    min_improvement: float = 0.1  # or one that costs this fraction less, at no higher peak
-    hold_slack_p_net: float = 0.15  # same picture: "unsafe" only if the peak grew by this
-    on_route_km: float = 0.3  # the flown mission is judged from the vehicle's foot point on
-    #                           its leg when the vehicle is this close to it (0: never)
-    adopt_new_picture: bool = True  # once per new picture, a no-worse differing route replaces it
-    peak_weight: float = 20.0  # "no worse" for a new picture: cost + this * peak P_net, as the
-    #                            route refinement weighs it (planner.refine.peak_weight)
-    settle_s: float = 20.0  # vehicle s after a swap: while not yet on one of its legs, the
-    #                         mission is judged by the figures it was accepted with
-    unsafe_min_gain: float = 0.02  # an unsafe mission is replaced by a candidate this much
-    #                                lower in peak P_net (a smaller gain is noise, not safety)
-    answer_new_threats: bool = True  # new radars (a pop-up) while the flown mission is safe
-    #                                  and kept: upload the route chosen for them once
-    wait_for_search: bool = True  # an unsafe candidate answering a search still under way
-    #                               waits for the next answer, once per picture
+    # the flown mission is unsafe when its peak P_net exceeds this (load_config: default
+    # planner.weights.p_limit, itself P_c)
+    unsafe_p_net: float = option(HIGH_DETECTION, number(above=0.0, max=1.0))
+    # else a candidate whose peak P_net is this much lower replaces it
+    min_peak_gain: float = option(0.1, number(above=0.0, max=1.0))
+    # or one that costs this fraction less, at no higher peak
+    min_improvement: float = option(0.1, number(min=0.0, max=0.99))
+    # same picture: "unsafe" only if the peak grew by this
+    hold_slack_p_net: float = option(0.15, number(min=0.0, max=1.0))
+    # the flown mission is judged from the vehicle's foot point on its leg when the vehicle
+    # is this close to it (0: never)
+    on_route_km: float = option(0.3, number(min=0.0, max=5.0))
+    # once per new picture, a no-worse differing route replaces it (no worse: peak, and cost
+    # + planner.weights.peak_rate x peak)
+    adopt_new_picture: bool = option(True, boolean)
+    # vehicle s after a swap: while not yet on one of its legs, the mission is judged by the
+    # figures it was accepted with
+    settle_s: float = option(20.0, number(min=0.0, max=600.0))
+    # an unsafe mission is replaced by a candidate this much lower in peak P_net (a smaller
+    # gain is noise, not safety)
+    unsafe_min_gain: float = option(0.02, number(min=0.0, max=1.0))
+    # new radars (a pop-up) while the flown mission is safe and kept: upload the route chosen
+    # for them once
+    answer_new_threats: bool = option(True, boolean)
+    # an unsafe candidate answering a search still under way waits for the next answer, once
+    # per picture
+    wait_for_search: bool = option(True, boolean)
+
+    def __post_init__(self):
+        check_fields(self)
 
 
 @dataclass(frozen=True, slots=True)
@@ -317,7 +345,9 @@ def _read_link(f: Fields, base: Path) -> LinkConfig:
     else:
         f.raw("signing", None)
     f.reject_unknown()
-    return LinkConfig(url, sysid, compid, vsys, vcomp, baud, key_file, link_id, signing)
+    return LinkConfig(url=url, sysid=sysid, compid=compid, vehicle_sysid=vsys,
+                      vehicle_compid=vcomp, baud=baud, signing_key_file=key_file,
+                      signing_link_id=link_id, signing=signing)
 
 
 def _read_cycle(f: Fields) -> CycleConfig:
@@ -350,70 +380,62 @@ def _read_cycle(f: Fields) -> CycleConfig:
                           f"{rate:g} Hz)", budget)
     frac = f.number("deadline_fraction", 0.7, positive=True, max=1.0)
     f.reject_unknown()
-    return CycleConfig(float(rate), float(budget), float(frac), work, rate_ms)
+    return CycleConfig(rate_hz=float(rate), budget_ms=float(budget),
+                       deadline_fraction=float(frac), budget_work=work,
+                       work_units_per_ms=rate_ms)
 
 
-def _freeze(value: Any, f: Fields, key: str) -> Any:
-    """Planner options as immutable plain data (scalars, tuples, read-only mappings)."""
-    if value is None or isinstance(value, bool | int | str):
-        return value
-    if isinstance(value, float):
-        if not math.isfinite(value):
-            raise f.error(key, "finite numbers in planner options", value)
-        return value
-    if isinstance(value, list | tuple):
-        return tuple(_freeze(v, f, key) for v in value)
-    if isinstance(value, Mapping):
-        if not all(isinstance(k, str) for k in value):
-            raise f.error(key, "option names that are strings", list(value))
-        return MappingProxyType({k: _freeze(v, f, key) for k, v in value.items()})
-    raise f.error(key, "plain YAML values (numbers, strings, lists, mappings)",
-                  type(value).__name__)
+def _read_fields(f: Fields, base: Any, names=None) -> Any:
+    """``base`` (a typed options object) with the fields of ``f`` in ``names`` (default:
+    every key of ``f``), one at a time: each name must be one of its fields and each value
+    pass that field's check; an error names the file and ``<prefix>.<name>``."""
+    cls = type(base)
+    checked = {}
+    for name in (f.data if names is None else [n for n in names if f.has(n)]):
+        if not isinstance(name, str):
+            raise f.error(str(name), f"an option name of {cls.__name__} (a string)")
+        try:
+            checked[name] = check_field(cls, name, f.raw(name))
+        except OptionError as exc:
+            raise FieldError(f.source, f.path(exc.field), exc.expected, exc.got) from None
+    try:  # checks across fields (e.g. min_step_km <= step_km) name their field too
+        return options_from(base, checked)
+    except OptionError as exc:
+        raise FieldError(f.source, f.path(exc.field), exc.expected, exc.got) from None
 
 
 def _read_planner(f: Fields) -> PlannerConfig:
     name = f.string("name", DEFAULT_ALGORITHM, choices=ALGORITHMS)
-    options = f.raw("options", None)
-    if options is None:
-        options = {}
-    if not isinstance(options, Mapping):
-        raise f.error("options", "a mapping of keyword options", options)
-    for k in options:
-        if not isinstance(k, str) or not k.isidentifier():
-            raise f.error("options", "option names that are Python identifiers", k)
-    frozen = _freeze(options, f, "options")
+    options = _read_fields(f.sub("options", {}), default_options(name))
     weights = _read_weights(f.sub("weights", {}))
     refine = _read_refine(f.sub("refine", {}))
     isolation = f.string("isolation", "process", choices=PLANNER_ISOLATIONS)
     timeout = f.number("process_timeout_s", 5.0, positive=True, max=3600.0)
     start = f.number("start_timeout_s", 120.0, positive=True, max=3600.0)
     f.reject_unknown()
-    return PlannerConfig(name, frozen, weights, refine, isolation, float(timeout), float(start))
+    return PlannerConfig(name=name, options=options, weights=weights, refine=refine,
+                         isolation=isolation, process_timeout_s=float(timeout),
+                         start_timeout_s=float(start))
+
+
+_MOVED = {"peak_weight": "planner.weights.peak_rate (the one route trade-off of the planner, "
+                         "the refinement and the decision)"}
+
+
+def _reject_moved(f: Fields) -> None:
+    for key, where in _MOVED.items():
+        if f.has(key):
+            raise f.error(key, f"no value here: the setting is {where}", f.raw(key))
 
 
 def _read_refine(f: Fields) -> RefineConfig:
     """``planner.refine``: route refinement (planning/refine.py), each field optional."""
-    base = RefineParams()
+    _reject_moved(f)
     enabled = f.boolean("enabled", True)
     share = f.number("plan_share", 0.75, positive=True, max=1.0)
-    values: dict[str, Any] = {}
-    if f.has("step_km"):
-        values["step_km"] = f.number("step_km", positive=True)
-    if f.has("min_step_km"):
-        values["min_step_km"] = f.number("min_step_km", positive=True,
-                                         max=values.get("step_km", base.step_km))
-    if f.has("climb_fraction"):
-        values["climb_fraction"] = f.number("climb_fraction", min=0.0, max=1.0)
-    if f.has("peak_weight"):
-        values["peak_weight"] = f.number("peak_weight", min=0.0)
-    if f.has("samples_per_km"):
-        values["samples_per_km"] = f.number("samples_per_km", positive=True)
-    if f.has("drop_waypoints"):
-        values["drop_waypoints"] = f.boolean("drop_waypoints")
-    if f.has("max_sweeps"):
-        values["max_sweeps"] = f.number("max_sweeps", min=1, integer=True)
+    params = _read_fields(f, RefineParams(), option_names(RefineParams))
     f.reject_unknown()
-    return RefineConfig(enabled, float(share), replace(base, **values))
+    return RefineConfig(enabled=enabled, plan_share=float(share), params=params)
 
 
 def _read_weights(f: Fields) -> CostWeights:
@@ -422,23 +444,27 @@ def _read_weights(f: Fields) -> CostWeights:
     values = {}
     for name in CostWeights.__dataclass_fields__:
         if f.has(name):
-            values[name] = f.number(name, min=0.0) if name not in ("l_ref_km",
-                                                                    "samples_per_km") \
-                else f.number(name, positive=True)
+            if name == "p_limit":  # P_c, a probability (decision.unsafe_p_net's default)
+                values[name] = f.number(name, positive=True, max=1.0)
+            elif name in ("l_ref_km", "samples_per_km"):
+                values[name] = f.number(name, positive=True)
+            else:
+                values[name] = f.number(name, min=0.0)
     f.reject_unknown()
     return replace(base, **values)
 
 
 def _read_origin(f: Fields) -> Origin:
-    origin = Origin(f.number("lat_deg", min=-90, max=90), f.number("lon_deg", min=-180, max=180),
-                    f.number("alt_m", 0.0, min=-500, max=10000))
+    origin = Origin(lat_deg=f.number("lat_deg", min=-90, max=90),
+                    lon_deg=f.number("lon_deg", min=-180, max=180),
+                    alt_m=f.number("alt_m", 0.0, min=-500, max=10000))
     f.reject_unknown()
     return origin
 
 
 def _read_goal(f: Fields, region: Region) -> GoalConfig:
-    goal = GoalConfig(f.number("x_km"), f.number("y_km"), f.number("z_km"),
-                      f.number("radius_km", 0.5, positive=True))
+    goal = GoalConfig(x_km=f.number("x_km"), y_km=f.number("y_km"), z_km=f.number("z_km"),
+                      radius_km=f.number("radius_km", 0.5, positive=True))
     if not region.contains(goal.xyz_km)[0]:
         raise FieldError(f.source, f.prefix, f"a goal inside the region ({region.describe()})",
                          got=list(goal.xyz_km))
@@ -449,7 +475,7 @@ def _read_goal(f: Fields, region: Region) -> GoalConfig:
 def _read_detection(top: Fields, path: Path) -> DetectionConfig:
     rcs = _read_scenario_rcs(top.sub("rcs"), path)
     scans, fusion = read_detection(top.sub("detection", {}))
-    return DetectionConfig(rcs, scans, fusion)
+    return DetectionConfig(rcs=rcs, scans=scans, fusion=fusion)
 
 
 def _read_range(f: Fields, key: str, default: tuple[float, float], *, positive: bool = False
@@ -480,26 +506,19 @@ def _read_reports(f: Fields) -> ReportBounds:
 
 
 def _read_bank_limit(f: Fields) -> BankLimitConfig:
-    cfg = BankLimitConfig(f.string("policy", "report", choices=BANK_LIMIT_POLICIES),
-                          f.string("param", "ROLL_LIMIT_DEG", choices=tuple(BANK_LIMIT_PARAMS)))
+    cfg = BankLimitConfig(
+        policy=f.string("policy", "report", choices=BANK_LIMIT_POLICIES),
+        param=f.string("param", "ROLL_LIMIT_DEG", choices=tuple(BANK_LIMIT_PARAMS)))
     f.reject_unknown()
     return cfg
 
 
-def _read_decision(f: Fields) -> DecisionConfig:
-    cfg = DecisionConfig(f.number("unsafe_p_net", 0.4, positive=True, max=1.0),
-                         f.number("min_peak_gain", 0.1, positive=True, max=1.0),
-                         f.number("min_improvement", 0.1, min=0.0, max=0.99),
-                         f.number("hold_slack_p_net", 0.15, min=0.0, max=1.0),
-                         f.number("on_route_km", 0.3, min=0.0, max=5.0),
-                         f.boolean("adopt_new_picture", True),
-                         f.number("peak_weight", 20.0, min=0.0),
-                         f.number("settle_s", 20.0, min=0.0, max=600.0),
-                         f.number("unsafe_min_gain", 0.02, min=0.0, max=1.0),
-                         f.boolean("answer_new_threats", True),
-                         f.boolean("wait_for_search", True))
-    f.reject_unknown()
-    return cfg
+def _read_decision(top: Fields, weights: CostWeights) -> DecisionConfig:
+    """``decision``: each field optional and checked on its own; ``unsafe_p_net`` defaults
+    to the soft limit P_c of ``planner.weights.p_limit``."""
+    f = top.sub("decision", {})
+    _reject_moved(f)
+    return _read_fields(f, DecisionConfig(unsafe_p_net=weights.p_limit))
 
 
 def _optional_path(f: Fields, key: str, base: Path) -> Path | None:
@@ -525,7 +544,7 @@ def _read_logs(f: Fields, base: Path) -> LogConfig:
             raise f.error("missions_dir", "a folder that exists or can be created", str(missions),
                           detail=f"no folder {missions.parent}")
     f.reject_unknown()
-    return LogConfig(tlog, missions)
+    return LogConfig(tlog=tlog, missions_dir=missions)
 
 
 def _read_statustext(f: Fields) -> StatusTextConfig:
@@ -534,7 +553,7 @@ def _read_statustext(f: Fields) -> StatusTextConfig:
     if rep < lo:
         raise f.error("repeat_interval_s", f"a number >= min_interval_s ({lo:g})", rep)
     f.reject_unknown()
-    return StatusTextConfig(lo, rep)
+    return StatusTextConfig(min_interval_s=lo, repeat_interval_s=rep)
 
 
 def load_threats_file(path: str | Path, region: Region) -> tuple[Threat, ...]:
@@ -576,7 +595,7 @@ def load_config(path: str | Path) -> DaemonConfig:
     speed_tolerance = vehicle.number("speed_tolerance_pct", 10.0, min=0.0, max=100.0)
     limits = read_vehicle_limits(vehicle)
     r = top.sub("region")
-    region = Region(r.pair("x_km"), r.pair("y_km"), r.pair("z_km"))
+    region = Region(x_km=r.pair("x_km"), y_km=r.pair("y_km"), z_km=r.pair("z_km"))
     r.reject_unknown()
     origin = None if top.raw("origin", None) is None else _read_origin(top.sub("origin"))
     goal = None if top.raw("goal", None) is None else _read_goal(top.sub("goal"), region)
@@ -591,30 +610,26 @@ def load_config(path: str | Path) -> DaemonConfig:
                             detail=str(exc)) from exc
     reports = _read_reports(top.sub("reports", {}))
     bank = _read_bank_limit(top.sub("bank_limit", {}))
-    decision = _read_decision(top.sub("decision", {}))
+    decision = _read_decision(top, planner.weights)
     logs = _read_logs(top.sub("logs", {}), base)
     statustext = _read_statustext(top.sub("statustext", {}))
     top.reject_unknown()
-    return DaemonConfig(str(path), link, limits, region, detection, cycle, planner, origin,
-                        goal, threats_file, known, reports, bank, decision, logs, statustext,
-                        speed_tolerance_pct=float(speed_tolerance))
+    return DaemonConfig(source=str(path), link=link, limits=limits, region=region,
+                        detection=detection, cycle=cycle, planner=planner, origin=origin,
+                        goal=goal, threats_file=threats_file, known_threats=known,
+                        reports=reports, bank_limit=bank, decision=decision, logs=logs,
+                        statustext=statustext, speed_tolerance_pct=float(speed_tolerance))
 
 
 def build_planner(config: DaemonConfig, factory: Callable[..., Any] | None = None) -> Any:
-    """The configured planner, ``factory(name, **options)`` (default ``make_planner``).
-
-    Options the planner does not take (TypeError) or refuses (ValueError) become a
-    :class:`ConfigError` naming ``planner.options``, so the start stops with the field's name.
-    """
+    """The configured planner, ``factory(name, options=...)`` (default ``make_planner``),
+    refined as ``planner.refine`` says. The options were checked field by field when the
+    configuration was read."""
     if factory is None:
         from ..planning.registry import make_planner as factory
-    try:
-        planner = factory(config.planner.name, **dict(config.planner.options))
-    except (TypeError, ValueError) as exc:
-        raise FieldError(config.source, "planner.options",
-                         f"options that planner {config.planner.name!r} accepts",
-                         dict(config.planner.options), detail=str(exc)) from exc
-    return refined_planner(planner, config.planner.refine)
+    p = config.planner
+    planner = factory(p.name) if p.options is None else factory(p.name, options=p.options)
+    return refined_planner(planner, p.refine)
 
 
 def refined_planner(planner: Any, refine: RefineConfig | None = None) -> Any:

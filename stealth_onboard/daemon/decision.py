@@ -15,7 +15,8 @@ replaces the flown mission only when it is valid and there is a reason (:func:`a
    candidate is **clearly safer** (peak ``min_peak_gain`` lower), or **clearly better** (cost,
    eq. 18, ``min_improvement`` lower, at no higher peak and not unsafe); or, with
    ``adopt_new_picture``, the flown mission was chosen without the candidate's threat picture
-   and the candidate is **no worse** (peak, and cost + ``peak_weight`` x peak, no higher) and
+   and the candidate is **no worse** (peak, and cost + ``peak_rate`` x peak, no higher; the
+   problem's ``CostWeights.peak_rate``, the route trade-off the planners use too) and
    differs from it by more than ``on_route_km``: once per picture;
 4. or, with ``answer_new_threats``, radars the flown mission was not chosen with (a pop-up)
    while it is safe and rules 1-3 keep it: the candidate if no worse, else the flown route
@@ -46,12 +47,12 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .config import DecisionConfig
 from ..physics.limits import check_route
 from ..physics.trajectory import feet_on_segments, resample_polyline
 from ..planning.cost import route_cost, route_peak_p_net
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
+from .config import DecisionConfig
 
 __all__ = ["KEPT_OUT", "Accepted", "Act", "Action", "Assessment", "DecisionMemory", "Reason",
            "Situation", "assess", "decide", "held", "route_deviation_km", "route_peak_p_net",
@@ -238,7 +239,7 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
         return Assessment(False, Reason.NOT_BETTER_ENOUGH,
                           "settling: the vehicle is still turning onto the mission uploaded "
                           "for this picture", **figures)
-    a = _compare(wp, cur, figures, new_picture, cfg)
+    a = _compare(wp, cur, figures, new_picture, cfg, problem.weights.peak_rate)
     if a.upload or not (new_threats and cfg.answer_new_threats) or a.reason not in _ANSWERABLE:
         return a
     return _answer_new_threats(a, current, problem, cfg)
@@ -247,11 +248,11 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
 _ANSWERABLE = (Reason.CANDIDATE_UNSAFE, Reason.NOT_BETTER_ENOUGH, Reason.RISKIER)
 
 
-def _no_worse(a: Assessment, peak_weight: float) -> bool:
-    """No higher peak, and no higher cost + ``peak_weight`` x peak, than the flown mission."""
+def _no_worse(a: Assessment, peak_rate: float) -> bool:
+    """No higher peak, and no higher cost + ``peak_rate`` x peak, than the flown mission."""
     return (a.candidate_peak_p_net <= a.current_peak_p_net
-            and a.candidate_cost + peak_weight * a.candidate_peak_p_net
-            <= a.current_cost + peak_weight * a.current_peak_p_net)
+            and a.candidate_cost + peak_rate * a.candidate_peak_p_net
+            <= a.current_cost + peak_rate * a.current_peak_p_net)
 
 
 def _answer_new_threats(a: Assessment, current, problem: PlanningProblem,
@@ -259,7 +260,7 @@ def _answer_new_threats(a: Assessment, current, problem: PlanningProblem,
     """Rule 4: the answer to radars the flown mission was not chosen with, when rules 1-3
     kept it (``a``) while it is safe: the candidate when no worse, else the flown route from
     the vehicle on, if it passes the checks from here (else ``a``: kept)."""
-    if a.reason is not Reason.CANDIDATE_UNSAFE and _no_worse(a, cfg.peak_weight):
+    if a.reason is not Reason.CANDIDATE_UNSAFE and _no_worse(a, problem.weights.peak_rate):
         return replace(a, upload=True, reason=Reason.NEW_THREATS,
                        detail=f"planned with new radars, no worse (peak "
                               f"{a.candidate_peak_p_net:.3f} vs {a.current_peak_p_net:.3f})")
@@ -272,7 +273,8 @@ def _answer_new_threats(a: Assessment, current, problem: PlanningProblem,
                           f"{a.candidate_peak_p_net:.3f} vs flown {a.current_peak_p_net:.3f})")
 
 
-def _compare(wp, cur, figures: dict, new_picture: bool, cfg: DecisionConfig) -> Assessment:
+def _compare(wp, cur, figures: dict, new_picture: bool, cfg: DecisionConfig,
+             peak_rate: float) -> Assessment:
     """Rule 3 below the unsafe level: the candidate ``wp`` against the flown route ``cur``
     (both valid, the flown mission safe), by their ``figures``."""
     cand_peak, cur_peak = figures["candidate_peak_p_net"], figures["current_peak_p_net"]
@@ -288,7 +290,7 @@ def _compare(wp, cur, figures: dict, new_picture: bool, cfg: DecisionConfig) -> 
     if cand_cost >= cur_cost * (1.0 - cfg.min_improvement):
         keep = Assessment(False, Reason.NOT_BETTER_ENOUGH,
                           f"cost {cand_cost:.3f} vs flown {cur_cost:.3f}", **figures)
-        if (new_picture and cfg.adopt_new_picture and _no_worse(keep, cfg.peak_weight)
+        if (new_picture and cfg.adopt_new_picture and _no_worse(keep, peak_rate)
                 and route_deviation_km(wp, cur) > cfg.on_route_km):
             return replace(keep, upload=True, reason=Reason.NEW_PICTURE,
                            detail=f"planned with the new picture, no worse (peak "

@@ -16,7 +16,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .config import BANK_LIMIT_PARAMS, DaemonConfig, GoalConfig
 from ..link.messages import (
     CommandLong,
     HomePosition,
@@ -30,6 +29,7 @@ from ..link.messages import (
 )
 from ..link.mission_client import MissionClient, MissionError
 from ..physics.limits import VehicleLimits
+from .config import BANK_LIMIT_PARAMS, DaemonConfig, GoalConfig
 from .mission_swap import VehicleMission, mission_from_items
 from .vehicle import VehicleView
 

@@ -45,9 +45,8 @@ import os
 import pickle
 import signal
 import threading
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass, fields
-from types import MappingProxyType
 from typing import Any
 
 from ..clock import MONOTONIC
@@ -96,30 +95,12 @@ def warm_up_kernel() -> float:
 # --------------------------------------------------------------------------------------------
 
 
-def _thaw(value: Any) -> Any:
-    """Read-only mappings (``config._freeze``) as plain dicts, which pickle."""
-    if isinstance(value, Mapping):
-        return {k: _thaw(v) for k, v in value.items()}
-    if isinstance(value, tuple):
-        return tuple(_thaw(v) for v in value)
-    return value
-
-
-def _refreeze(value: Any) -> Any:
-    """The inverse of :func:`_thaw`: the options exactly as ``load_config`` stores them."""
-    if isinstance(value, dict):
-        return MappingProxyType({k: _refreeze(v) for k, v in value.items()})
-    if isinstance(value, tuple):
-        return tuple(_refreeze(v) for v in value)
-    return value
-
-
 @dataclass(frozen=True)
 class ConfiguredPlanner:
     """``build_planner`` of a configuration's ``planner`` block (name, options, refinement),
     as a factory that pickles: the child process builds the daemon's planner with it."""
 
-    source: str  # the configuration file, for errors naming planner.options
+    source: str  # the configuration file it was read from
     planner: Any  # config.PlannerConfig
 
     @classmethod
@@ -130,16 +111,6 @@ class ConfiguredPlanner:
         from .config import build_planner
 
         return build_planner(self)  # reads .source and .planner only
-
-    def __reduce__(self):
-        p = self.planner
-        return (_configured, (self.source, p.name, _thaw(p.options), p.weights, p.refine))
-
-
-def _configured(source, name, options, weights, refine) -> ConfiguredPlanner:
-    from .config import PlannerConfig
-
-    return ConfiguredPlanner(source, PlannerConfig(name, _refreeze(options), weights, refine))
 
 
 def make_worker(config, planner=None, factory: Callable[[], Any] | None = None):

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .config import DaemonConfig
 from ..planning.cost import CostWeights
 from ..planning.problem import PlanningProblem
+from .config import DaemonConfig
 from .threat_store import ThreatPicture
 
 __all__ = ["NoGoalError", "problem_for"]

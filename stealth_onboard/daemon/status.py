@@ -19,8 +19,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .config import StatusTextConfig
 from ..link.messages import MavSeverity, StatusText
+from .config import StatusTextConfig
 
 __all__ = ["MAX_TEXT", "StatusReporter", "StatusStats"]
 

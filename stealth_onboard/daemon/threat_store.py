@@ -45,13 +45,13 @@ from enum import Enum
 from types import MappingProxyType
 from typing import Any, NamedTuple
 
-from .config import ReportBounds
 from ..geo import GeodeticOrigin, enu_km_to_geodetic, geodetic_to_enu_km
 from ..link.messages import ThreatKind
 from ..physics.detection import NettedRadar, RadarSite
 from ..physics.fusion import FusionRule
 from ..physics.rcs import RcsModel
 from ..scenario import Threat
+from .config import ReportBounds
 
 __all__ = [
     "Change",

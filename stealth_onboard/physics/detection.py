@@ -21,6 +21,11 @@ from .rcs import RcsModel
 
 _CHUNK = 4096
 
+HIGH_DETECTION = 0.4
+"""P_c, the paper's high-detection level of P_Net: the soft limit of eq. 18
+(``CostWeights.p_limit``), the daemon's unsafe-mission level (``decision.unsafe_p_net``) and
+the evaluation's time-above-P_c column all default to it."""
+
 
 @dataclass(frozen=True)
 class RadarSite:

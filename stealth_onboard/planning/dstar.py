@@ -26,12 +26,14 @@ vertical neighbours: 24 arcs per interior node.
 from __future__ import annotations
 
 import heapq
+from dataclasses import dataclass
 
 import numpy as np
 
 from ..clock import wall_s
 from .base import invalid_result, make_result
 from .cost import CostModel
+from .options import OptionError, boolean, check_fields, number, option, options_from
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .termination import Never, Termination
@@ -106,6 +108,24 @@ def simplify_collinear(xyz, tol: float = 1e-9) -> np.ndarray:
     return p[keep]
 
 
+@dataclass(frozen=True, slots=True)
+class DStarOptions:
+    """D*'s options, typed and checked field by field (:mod:`.options`); the :class:`DStar`
+    docstring says what each does."""
+
+    res_xy_km: float = option(1.0, number(above=0.0))
+    res_z_km: float = option(0.5, number(above=0.0))
+    horizontal: int = option(8, number(min=8, max=16, integer=True))
+    simplify: bool = option(True, boolean)
+    chunk_edges: int = option(2000, number(min=1, integer=True))
+    cost_change_rtol: float = option(0.0, number(min=0.0))
+
+    def __post_init__(self):
+        check_fields(self)
+        if self.horizontal not in (8, 16):
+            raise OptionError("horizontal", "8 or 16", self.horizontal)
+
+
 class DStar:
     """The paper's D-Star baseline: Stentz's original D* on a 3D grid of the region.
 
@@ -125,19 +145,15 @@ class DStar:
 
     name = "dstar"
 
-    def __init__(self, res_xy_km: float = 1.0, res_z_km: float = 0.5, horizontal: int = 8,
-                 simplify: bool = True, chunk_edges: int = 2000,
-                 cost_change_rtol: float = 0.0):
-        if res_xy_km <= 0 or res_z_km <= 0:
-            raise ValueError("grid resolutions must be positive")
-        if horizontal not in (8, 16):
-            raise ValueError(f"horizontal must be 8 or 16, got {horizontal!r}")
-        self.res_xy_km = float(res_xy_km)
-        self.res_z_km = float(res_z_km)
-        self.horizontal = int(horizontal)
-        self.simplify = bool(simplify)
-        self.chunk_edges = max(int(chunk_edges), 1)
-        self.cost_change_rtol = float(cost_change_rtol)
+    def __init__(self, options: DStarOptions | None = None, **overrides):
+        o = options_from(DStarOptions() if options is None else options, overrides)
+        self.options = o
+        self.res_xy_km = o.res_xy_km
+        self.res_z_km = o.res_z_km
+        self.horizontal = o.horizontal
+        self.simplify = o.simplify
+        self.chunk_edges = o.chunk_edges
+        self.cost_change_rtol = o.cost_change_rtol
         self.reset()
 
     # ----------------------------------------------------------------- state

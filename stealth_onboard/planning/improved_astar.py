@@ -29,15 +29,29 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import repeat
 
 import numpy as np
 
 from ..clock import wall_s
 from ..physics.kinematics import wrap_pi
 from ..physics.turns import start_arc, turn_fits
+from . import _cost_kernel
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
 from .cost import CostModel, route_cost
+from .options import (
+    boolean,
+    check_fields,
+    choice,
+    nested,
+    number,
+    numbers_tuple,
+    option,
+    options_from,
+    or_auto,
+    or_none,
+)
 from .pd_cache import PdCache
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
@@ -46,32 +60,129 @@ from .termination import Never, Termination
 
 VARIANTS = ("improved", "paper")
 
-# defaults per variant; every key is a constructor keyword (docs/planners.md lists them)
-_DEFAULTS = {
-    "paper": dict(step_km=3.0, horizon=4, omega=0.5, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0),
-                  climbs_km=(0.0,), climb_depth=4, glide_deg=10.0, beam_width=None,
-                  peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, deep_horizon=None,
-                  fine_step=None, keep_learned="gained",
-                  start_turn="waypoint",
-                  initial_h="admissible", h_levels=0,
-                  h_grid_km=1.0, h_grid_weight=1.0, update_children=False, short_step_km=None,
-                  short_step_within_km=0.0, trials=1, retry="always",
-                  retry_length_ratio=1.5, retry_budget=math.inf, loop_cell_km=None,
-                  step_rule=None),
-    "improved": dict(step_km="auto", horizon=4, omega=0.5, turns_deg="auto",
-                     step_rule=StepRule(),
-                     climbs_km=(-0.5, 0.0, 0.5),
-                     climb_depth=1, glide_deg=0.0, peak_weight=None, peak_margin=0.1,
-                     peak_rate=20.0, fine_step=0.5, keep_learned="gained",
-                     deep_horizon=None, start_turn="flown",
-                     beam_width=48, initial_h="lattice", h_levels=2, h_grid_km=1.0,
-                     h_grid_weight=1.0,
-                     update_children=True, short_step_km=None, short_step_within_km=0.0,
-                     trials=3, retry="poor", retry_length_ratio=1.5,
-                     retry_budget=2.0, loop_cell_km=None),
-}
+_NUM = number()
+_POS = number(above=0.0)
+_NONNEG = number(min=0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class ImprovedAStarOptions:
+    """The improved A*'s options, typed and checked field by field (:mod:`.options`);
+    :data:`PAPER` and :data:`IMPROVED` are the two variants' presets, ``dataclasses.replace``
+    or ``ImprovedAStar(variant, **overrides)`` change single fields. Defaults below are
+    paper / improved (docs/planners.md lists them with their reasons).
+
+    - ``step_km`` 3 / "auto": the step length (the paper's l_min); "auto" sizes it per problem
+      from r_min and the radar spacing (planning/steps.py, ``step_rule``: a ``StepRule`` or a
+      mapping of its fields).
+    - ``horizon`` 4 / 4: N, the look-ahead depth in steps.
+    - ``omega`` 0.5 / 0.5: eq. 20's weight of h against the sequence cost.
+    - ``turns_deg`` (-60, -30, 0, 30, 60) / "auto": course changes per step (|turn| <= phi_max);
+      "auto": 9 evenly over +- the largest turn whose lead fits on two step-long legs.
+    - ``climbs_km`` (0,) / (-0.5, 0, 0.5): altitude changes per step on top of the glide; a
+      climb saturates at the region's altitude band (pitch <= beta_max is enforced). Must
+      contain 0.
+    - ``climb_depth`` 4 / 1: look-ahead depths whose controls include the climbs (deeper steps
+      hold the altitude: the branching stays that of the turns).
+    - ``glide_deg`` 10 / 0: each step also moves the altitude toward the goal's at this slope
+      at most (0 disables; the closure leg's pitch is checked either way).
+    - ``peak_weight`` 0 / None (= the CostWeights' kappa, ``peak``) and ``peak_margin`` 0 / 0.1:
+      the choice (eq. 20) and the beam see J + peak_weight max(0, P_seq - (P_c - peak_margin)),
+      P_seq the sequence's largest edge p_max; learning still backs up the plain J + h.
+    - ``peak_rate`` 0 / None (= the CostWeights' ``peak_rate``, the one route trade-off: 20,
+      0.05 of peak per km of path): the choice and the beam also add peak_rate P_seq, so the
+      peak counts below P_c - peak_margin too, where eq. 18 sees P_Net only through its mean.
+    - ``beam_width`` None / 48: partial sequences kept per look-ahead depth (None: exhaustive);
+      if the beam finds nothing feasible the step is redone exhaustively.
+    - ``fine_step`` None / 0.5: when a look-ahead finds nothing, or its best meets
+      P_c - peak_margin, it is redone with steps of this fraction of the step offered too.
+    - ``keep_learned`` "gained": keep the learned h while the picture only gains threats;
+      "picture": only while it is the same.
+    - ``initial_h`` "admissible" / "lattice": the initial h; "lattice" is the straight-line
+      bound + the threat excess of :class:`LatticeCostToGo`; "grid" is
+      max(admissible, h_grid_weight * grid Dijkstra cost-to-go) on a ``h_grid_km`` grid.
+    - ``h_grid_km`` 1, ``h_grid_weight`` 1: the lattice/grid spacing and weight.
+    - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
+      this many altitudes across the region's band, each node taking the lowest.
+    - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
+    - ``short_step_km`` None: an extra, shorter step length offered within
+      ``short_step_within_km`` of the goal (None: off).
+    - ``trials`` 1 / 3: complete trials to run at most; the cheapest complete route (eq. 18)
+      is returned. Later trials only run while the budget lasts.
+    - ``retry`` "always" / "poor": with "poor" a further trial runs only when the best route
+      is longer than ``retry_length_ratio`` (1.5) x the straight distance + 2 steps or meets
+      P_Net > P_c - peak_margin on an edge; ``retry_budget`` inf / 2: later trials stop once
+      the call's look-aheads exceed this multiple of the first complete trial's.
+    - ``loop_cell_km`` None: also cut a trial's loops at a coarse position cell of this size,
+      on any course (at most twice per cell and trial); None: learned-h keys only.
+    - ``deep_horizon`` None: redo a step whose chosen sequence meets a threat with this
+      deeper look-ahead.
+    - ``start_turn`` "waypoint" / "flown": price the first edges from the start state with
+      the shared model's waypoint turn, or as ``sample_route`` flies them.
+    - ``goal_leg_max_km`` None (= 2 step_km; with an "auto" step max(2 step_km, 2 r_min)): the
+      longest closure leg onto the goal.
+    - ``cell_km`` 0.5, ``cell_z_km`` 0.5, ``course_bin_deg`` 30: the discretised state that keys
+      the learned h and the loop detection.
+    - ``max_trial_steps`` None: a trial's step cap before it restarts (None: 4 x the region's
+      diagonal in steps + 20).
+    - ``max_expansions`` 200000: give up (APPROXIMATE) after so many look-aheads in one call.
+    """
+
+    step_km: float | str = option("auto", or_auto(_POS))
+    horizon: int = option(4, number(min=1, integer=True))
+    omega: float = option(0.5, number(min=0.0, max=1.0))
+    turns_deg: tuple[float, ...] | str = option(
+        "auto", or_auto(numbers_tuple(number(above=-180.0, below=180.0))))
+    climbs_km: tuple[float, ...] = option((-0.5, 0.0, 0.5), numbers_tuple(_NUM, must_contain=0.0))
+    climb_depth: int = option(1, number(min=0, integer=True))
+    glide_deg: float = option(0.0, number(min=0.0, below=90.0))
+    peak_weight: float | None = option(None, or_none(_NONNEG))
+    peak_margin: float = option(0.1, number(min=0.0, max=1.0))
+    peak_rate: float | None = option(None, or_none(_NONNEG))
+    beam_width: int | None = option(48, or_none(number(min=1, integer=True)))
+    fine_step: float | None = option(0.5, or_none(number(above=0.0, below=1.0)))
+    keep_learned: str = option("gained", choice("gained", "picture"))
+    initial_h: str = option("lattice", choice("admissible", "grid", "lattice"))
+    h_grid_km: float = option(1.0, _POS)
+    h_grid_weight: float = option(1.0, _NONNEG)
+    h_levels: int = option(2, number(min=0, integer=True))
+    update_children: bool = option(True, boolean)
+    short_step_km: float | None = option(None, or_none(_POS))
+    short_step_within_km: float = option(0.0, _NONNEG)
+    trials: int = option(3, number(min=1, integer=True))
+    retry: str = option("poor", choice("always", "poor"))
+    retry_length_ratio: float = option(1.5, _POS)
+    retry_budget: float = option(2.0, number(above=0.0, finite=False))
+    loop_cell_km: float | None = option(None, or_none(_POS))
+    deep_horizon: int | None = option(None, or_none(number(min=1, integer=True)))
+    start_turn: str = option("flown", choice("flown", "waypoint"))
+    # option() is a dataclasses.field; StepRule is frozen, so one default is shared safely
+    step_rule: StepRule = option(StepRule(), nested(StepRule))  # noqa: RUF009
+    goal_leg_max_km: float | None = option(None, or_none(_POS))
+    cell_km: float = option(0.5, _POS)
+    cell_z_km: float = option(0.5, _POS)
+    course_bin_deg: float = option(30.0, number(above=0.0, max=360.0))
+    max_trial_steps: int | None = option(None, or_none(number(min=1, integer=True)))
+    max_expansions: int = option(200_000, number(min=1, integer=True))
+
+    def __post_init__(self):
+        check_fields(self)
+
+
+IMPROVED = ImprovedAStarOptions()
+"""The product planner's options (registry name ``improved-astar``)."""
+
+PAPER = ImprovedAStarOptions(
+    step_km=3.0, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), climb_depth=4,
+    glide_deg=10.0, peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, beam_width=None,
+    fine_step=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
+    retry="always", retry_budget=math.inf, start_turn="waypoint")
+"""The rule as the paper writes it (registry name ``improved-astar-paper``)."""
+
+PRESETS = {"improved": IMPROVED, "paper": PAPER}
 
 _BIN_BIAS = 1e-7  # rad: see _HTable.keys
+_UNPRICED = (math.nan, math.nan)  # an edge not in the edge cache
 _COARSE_CUTS = 2  # loops cut per coarse loop key and trial (loop_cell_km)
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
@@ -185,144 +296,77 @@ class ImprovedAStar:
     ``variant="paper"`` is the rule as written: fixed step ``step_km``, exhaustive N-step
     look-ahead over the turn set, f = omega h + (1 - omega) k, initial h the CostModel's
     admissible heuristic, only the current state's h learned. ``variant="improved"`` (the
-    product planner) changes, as keyword options: finer turns (15 deg), climbs within the
-    altitude band at the first look-ahead step, a peak-aware choice (``peak_weight``,
-    ``peak_margin``), an initial h from a backward Dijkstra over an (x, y, course) lattice of
-    the threat picture (``initial_h="lattice"``, cached per picture), a beam in the look-ahead
-    (``beam_width``) and learning of the root's children's h from the same look-ahead
-    (``update_children``). Any keyword overrides the variant's default.
-
-    Options (defaults: paper / improved):
-
-    - ``step_km`` 3 / "auto": the step length (the paper's l_min); "auto" sizes it per problem
-      from r_min and the radar spacing (planning/steps.py, ``step_rule``: a ``StepRule`` or a
-      dict of its fields).
-    - ``horizon`` 4 / 4: N, the look-ahead depth in steps.
-    - ``omega`` 0.5 / 0.5: eq. 20's weight of h against the sequence cost.
-    - ``turns_deg`` (-60, -30, 0, 30, 60) / "auto": course changes per step (|turn| <= phi_max);
-      "auto": 9 evenly over +- the largest turn whose lead fits on two step-long legs.
-    - ``climbs_km`` (0,) / (-0.5, 0, 0.5): altitude changes per step on top of the glide; a
-      climb saturates at the region's altitude band (pitch <= beta_max is enforced). Must
-      contain 0.
-    - ``climb_depth`` 4 / 1: look-ahead depths whose controls include the climbs (deeper steps
-      hold the altitude: the branching stays that of the turns).
-    - ``glide_deg`` 10 / 0: each step also moves the altitude toward the goal's at this slope
-      at most (0 disables; the closure leg's pitch is checked either way).
-    - ``peak_weight`` 0 / None (= the CostWeights' kappa) and ``peak_margin`` 0 / 0.1: the
-      choice (eq. 20) and the beam see J + peak_weight max(0, P_seq - (P_c - peak_margin)),
-      P_seq the sequence's largest edge p_max; learning still backs up the plain J + h.
-    - ``peak_rate`` 0 / 20: the choice and the beam also add peak_rate P_seq, so the peak
-      counts below P_c - peak_margin too, where eq. 18 sees P_Net only through its mean (20:
-      the route refinement's trade-off, 0.05 of peak per km of path; docs/planners.md).
-    - ``beam_width`` None / 48: partial sequences kept per look-ahead depth (None: exhaustive);
-      if the beam finds nothing feasible the step is redone exhaustively.
-    - ``initial_h`` "admissible" / "lattice": the initial h; "lattice" is the straight-line
-      bound + the threat excess of :class:`LatticeCostToGo`; "grid" is
-      max(admissible, h_grid_weight * grid Dijkstra cost-to-go) on a ``h_grid_km`` grid.
-    - ``h_grid_km`` 1, ``h_grid_weight`` 1: the lattice/grid spacing and weight.
-    - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
-      this many altitudes across the region's band, each node taking the lowest (0: the
-      goal's altitude only, as with 1; see :class:`LatticeCostToGo`).
-    - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
-    - ``short_step_km`` None: an extra, shorter step length offered within
-      ``short_step_within_km`` of the goal (None: off).
-    - ``trials`` 1 / 3: complete trials to run at most (LRTA* converges over repeated
-      trials); the cheapest complete route (eq. 18) is returned. Later trials only run while
-      the budget lasts.
-    - ``retry`` "always" / "poor": with "poor" a further trial runs only when the best route
-      is longer than ``retry_length_ratio`` (1.5) x the straight distance + 2 steps or meets
-      P_Net > P_c - peak_margin on an edge; ``retry_budget`` inf / 2: later trials stop once
-      the call's look-aheads exceed this multiple of the first complete trial's.
-    - ``loop_cell_km`` None: also cut a trial's loops at a coarse position cell of this size,
-      on any course (at most twice per cell and trial); None: learned-h keys only.
-    - ``deep_horizon`` None: redo a step whose chosen sequence meets a threat with this
-      deeper look-ahead.
-    - ``start_turn`` "waypoint" / "flown": price the first edges from the start state with
-      the shared model's waypoint turn, or as ``sample_route`` flies them (``_start_edges``).
-    - ``goal_leg_max_km`` 2 step_km (with an "auto" step max(2 step_km, 2 r_min)): the longest
-      closure leg onto the goal.
-    - ``cell_km`` 0.5, ``cell_z_km`` 0.5, ``course_bin_deg`` 30: the discretised state that keys
-      the learned h and the loop detection.
-    - ``max_trial_steps`` None: a trial's step cap before it restarts (None: 4 x the region's
-      diagonal in steps + 20).
-    - ``max_expansions`` 200000: give up (APPROXIMATE) after so many look-aheads in one call.
+    product planner) has finer turns, climbs, a peak-aware choice, a lattice initial h, a
+    beam and learning of the root's children (:class:`ImprovedAStarOptions` lists each).
+    ``options`` replaces the variant's preset (:data:`PAPER`, :data:`IMPROVED`); keyword
+    ``overrides`` change single fields, each checked (:class:`~.options.OptionError` names a
+    bad or unknown one).
     """
 
-    def __init__(self, variant: str = "improved", *, name: str | None = None,
-                 goal_leg_max_km: float | None = None, cell_km: float = 0.5,
-                 cell_z_km: float = 0.5, course_bin_deg: float = 30.0,
-                 max_trial_steps: int | None = None, max_expansions: int = 200_000, **options):
+    def __init__(self, variant: str = "improved", *, options: ImprovedAStarOptions | None = None,
+                 name: str | None = None, **overrides):
         if variant not in VARIANTS:
             raise ValueError(f"unknown variant {variant!r}: expected one of {VARIANTS}")
-        unknown = set(options) - set(_DEFAULTS[variant])
-        if unknown:
-            raise TypeError(f"unknown option(s) {sorted(unknown)} for ImprovedAStar")
-        opt = {**_DEFAULTS[variant], **options}
+        if options is not None and not isinstance(options, ImprovedAStarOptions):
+            raise TypeError(f"options must be ImprovedAStarOptions, not {type(options).__name__}")
+        opt = options_from(PRESETS[variant] if options is None else options, overrides)
+        self.options = opt
         self.variant = variant
         self.name = name or ("improved-astar" if variant == "improved" else "improved-astar-paper")
         # "auto": step, turns and closure sized per problem (planning/steps.py, in _adopt)
-        self._auto_step = isinstance(opt["step_km"], str)
-        self._auto_turns = isinstance(opt["turns_deg"], str)
-        for k in ("step_km", "turns_deg"):
-            if isinstance(opt[k], str) and opt[k] != "auto":
-                raise ValueError(f"{k} must be a number or 'auto', not {opt[k]!r}")
-        rule = opt["step_rule"]
-        self.step_rule = (StepRule(**rule) if isinstance(rule, dict)
-                          else rule if rule is not None else StepRule())
-        self.step_km = 3.0 if self._auto_step else float(opt["step_km"])  # until _adopt
-        self.horizon = int(opt["horizon"])
-        self.omega = float(opt["omega"])
+        self._auto_step = opt.step_km == "auto"
+        self._auto_turns = opt.turns_deg == "auto"
+        self.step_rule = opt.step_rule
+        self.step_km = 3.0 if self._auto_step else opt.step_km  # until _adopt
+        self.horizon = opt.horizon
+        self.omega = opt.omega
         self.turns = (np.deg2rad([-60.0, -45.0, -30.0, -15.0, 0.0, 15.0, 30.0, 45.0, 60.0])
-                      if self._auto_turns else np.deg2rad(np.asarray(opt["turns_deg"], float)))
-        self.climbs = np.asarray(opt["climbs_km"], dtype=float)
-        if not (self.climbs == 0.0).any():
-            raise ValueError("climbs_km must include 0 (level flight)")
-        self.climb_depth = int(opt["climb_depth"])
-        self.peak_weight = opt["peak_weight"]
-        self.peak_margin = float(opt["peak_margin"])
-        self.peak_rate = float(opt["peak_rate"])
-        if not (self.peak_rate >= 0 and math.isfinite(self.peak_rate)):
-            raise ValueError(f"peak_rate must be a finite number >= 0, not {self.peak_rate!r}")
-        self.start_turn = opt["start_turn"]
-        if self.start_turn not in ("flown", "waypoint"):
-            raise ValueError("start_turn must be 'flown' or 'waypoint'")
-        self.deep_horizon = None if opt["deep_horizon"] is None else int(opt["deep_horizon"])
-        self.fine_step = None if opt["fine_step"] is None else float(opt["fine_step"])
-        self.keep_learned = opt["keep_learned"]
-        if self.keep_learned not in ("gained", "picture"):
-            raise ValueError("keep_learned must be 'gained' or 'picture'")
-        if self.fine_step is not None and not 0.0 < self.fine_step < 1.0:
-            raise ValueError(f"fine_step must be None or in (0, 1), not {self.fine_step!r}")
-        self.glide = math.radians(float(opt["glide_deg"]))
-        self.beam_width = opt["beam_width"]
-        self.initial_h = opt["initial_h"]
-        if self.initial_h not in ("admissible", "grid", "lattice"):
-            raise ValueError("initial_h must be 'admissible', 'grid' or 'lattice'")
-        self.h_grid_km = float(opt["h_grid_km"])
-        self.h_levels = int(opt["h_levels"])
-        self.h_grid_weight = float(opt["h_grid_weight"])
-        self.update_children = bool(opt["update_children"])
-        self.short_step_km = opt["short_step_km"]
-        self.short_step_within_km = float(opt["short_step_within_km"])
-        self.trials = max(int(opt["trials"]), 1)
-        self.retry = opt["retry"]
-        if self.retry not in ("always", "poor"):
-            raise ValueError("retry must be 'always' or 'poor'")
-        self.retry_length_ratio = float(opt["retry_length_ratio"])
-        self.retry_budget = float(opt["retry_budget"])
-        self.loop_cell_km = None if opt["loop_cell_km"] is None else float(opt["loop_cell_km"])
-        self._goal_leg_opt = goal_leg_max_km
-        self.goal_leg_max_km = (2.0 * self.step_km if goal_leg_max_km is None
-                                else float(goal_leg_max_km))
+                      if self._auto_turns else np.deg2rad(np.asarray(opt.turns_deg, float)))
+        self.climbs = np.asarray(opt.climbs_km, dtype=float)
+        self.climb_depth = opt.climb_depth
+        self.peak_weight = opt.peak_weight
+        self.peak_margin = opt.peak_margin
+        self.peak_rate = opt.peak_rate
+        self.start_turn = opt.start_turn
+        self.deep_horizon = opt.deep_horizon
+        self.fine_step = opt.fine_step
+        self.keep_learned = opt.keep_learned
+        self.glide = math.radians(opt.glide_deg)
+        self.beam_width = opt.beam_width
+        self.initial_h = opt.initial_h
+        self.h_grid_km = opt.h_grid_km
+        self.h_levels = opt.h_levels
+        self.h_grid_weight = opt.h_grid_weight
+        self.update_children = opt.update_children
+        self.short_step_km = opt.short_step_km
+        self.short_step_within_km = opt.short_step_within_km
+        self.trials = opt.trials
+        self.retry = opt.retry
+        self.retry_length_ratio = opt.retry_length_ratio
+        self.retry_budget = opt.retry_budget
+        self.loop_cell_km = opt.loop_cell_km
+        self._goal_leg_opt = opt.goal_leg_max_km
+        self.goal_leg_max_km = (2.0 * self.step_km if opt.goal_leg_max_km is None
+                                else opt.goal_leg_max_km)
         self.sizing = None  # the last problem's StepSizing (auto step or turns), else None
-        self.cell_km, self.cell_z_km = float(cell_km), float(cell_z_km)
-        self.course_bin_deg = float(course_bin_deg)
-        self.max_trial_steps = max_trial_steps
-        self.max_expansions = int(max_expansions)
-        if self.horizon < 1 or self.step_km <= 0 or not 0.0 <= self.omega <= 1.0:
-            raise ValueError("need horizon >= 1, step_km > 0 and 0 <= omega <= 1")
+        self.cell_km, self.cell_z_km = opt.cell_km, opt.cell_z_km
+        self.course_bin_deg = opt.course_bin_deg
+        self.max_trial_steps = opt.max_trial_steps
+        self.max_expansions = opt.max_expansions
         self._grid_cache: dict = {}
         self._pd_cache = PdCache()  # the lattice h's P_D per radar: a pop-up adds one column
+        self._lattice_graphs: dict = {}  # the lattice h's snapped moves, per geometry
+        # per problem (_adopt): the cost model, edge cache, resolved peak terms, initial h
+        self._problem: PlanningProblem | None = None
+        self._model: CostModel | None = None
+        self._edge_cache: dict = {}
+        self._peak_w = 0.0  # peak_weight, or the problem's kappa
+        self._peak_r = 0.0  # peak_rate, or the problem's peak_rate
+        self._h_grid = None
+        self._h_init_s = 0.0
+        # per trial (replan): the best complete route (cost, waypoints) and the search's counts
+        self._best: tuple[float, np.ndarray] | None = None
+        self._stats: dict = {}
         self.reset()
 
     # ------------------------------------------------------------------ session state
@@ -403,6 +447,8 @@ class ImprovedAStar:
         self._edge_cache: dict = {}  # per picture: the look-ahead trees of successive steps
         self._peak_w = (problem.weights.peak if self.peak_weight is None
                         else float(self.peak_weight))
+        self._peak_r = (problem.weights.peak_rate if self.peak_rate is None
+                        else float(self.peak_rate))
         self._problem = problem
         self._size_steps(problem)
         t = wall_s()
@@ -446,7 +492,7 @@ class ImprovedAStar:
                                             step, 2 * math.pi / nb)
             field = LatticeCostToGo(problem, step, turns, self.table.ref, nb,
                                     self.h_grid_km, levels=self.h_levels,
-                                    pd_cache=self._pd_cache)
+                                    pd_cache=self._pd_cache, graph_cache=self._lattice_graphs)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
         return field
 
@@ -455,13 +501,31 @@ class ImprovedAStar:
         return self.table.keys(pos, course)
 
     def _h(self, pos, course) -> np.ndarray:
-        """h = max(initial h, learned h) at states (P, 3), (P,)."""
+        """h = max(initial h, learned h) at states (P, 3), (P,); the lattice h compiled in one
+        pass (``_cost_kernel.state_h``) when the cost model is."""
+        if self.initial_h == "lattice" and self._model.compiled:
+            return self._h_compiled(pos, course)
         h0 = self._model.heuristic(pos)
         if self.initial_h == "grid":
             h0 = np.maximum(h0, self.h_grid_weight * self._h_grid(pos))
         elif self.initial_h == "lattice":  # straight-line bound + the lattice's threat excess
             h0 = h0 + self.h_grid_weight * self._h_grid(pos, course)
         return np.maximum(h0, self.table.values[self._keys(pos, course)])
+
+    def _h_compiled(self, pos, course) -> np.ndarray:
+        prob, w, f, t = self._problem, self._problem.weights, self._h_grid, self.table
+        pos = np.ascontiguousarray(pos, dtype=float).reshape(-1, 3)
+        course = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(course, dtype=float).reshape(-1), (len(pos),)))
+        out = np.empty(len(pos))
+        _cost_kernel.state_h(pos, course, self._model._goal, float(prob.goal_radius_km),
+                             float(w.length), float(w.goal_distance), float(w.l_ref_km),
+                             float(w.l_ref_km), float(self.h_grid_weight), f.values,
+                             float(f.lo[0]), float(f.lo[1]), float(f.dx), float(f.dy),
+                             float(f.ref), float(f.bin), t.values, t.lo, float(t.cell),
+                             float(t.cell_z), int(t.n[0]), int(t.n[1]), int(t.n[2]),
+                             float(t.bin), float(t.ref), _BIN_BIAS, out)
+        return out
 
     def learned_h(self, pos, course) -> np.ndarray:
         """The learned part of h at states (for tests and reports): -inf where unlearned."""
@@ -606,9 +670,11 @@ class ImprovedAStar:
     def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
         s = dict(stats, expansions=expansions, edges_evaluated=edges,
                  elapsed_s=wall_s() - t0, variant=self.variant,
-                 h_init_s=getattr(self, "_h_init_s", 0.0),
+                 h_init_s=self._h_init_s,
                  learned_states=int(np.isfinite(self.table.values).sum()))
-        return make_result(problem, self.name, status, wp, s, message)
+        best = self._best  # its eq. 18 cost is known: not priced again
+        cost = best[0] if best is not None and wp is best[1] else None
+        return make_result(problem, self.name, status, wp, s, message, cost=cost)
 
     # ------------------------------------------------------------------ the look-ahead
     def _controls(self, dist_goal_km: float, extra_km=()):
@@ -624,24 +690,20 @@ class ImprovedAStar:
         """(cost, p_max) of edges, each priced once per picture by ``CostModel.edges``: the
         look-ahead from the next state re-walks most of this state's tree (same start, course
         and end of an edge give the same eq. 18 cost), so the cache saves most P_Net calls."""
-        q = np.round(np.column_stack([p0, course_in, p1]) * 1e7).astype(np.int64)
-        keys = [r.tobytes() for r in q]
+        q = np.ascontiguousarray(
+            np.round(np.column_stack([p0, course_in, p1]) * 1e7).astype(np.int64))
+        keys = q.view(np.dtype((np.void, q.shape[1] * 8))).ravel().tolist()  # a bytes per row
         cache = self._edge_cache.setdefault(n_samples, {})
-        got = [cache.get(k) for k in keys]
-        miss = [i for i, g in enumerate(got) if g is None]
-        cost = np.empty(len(keys))
-        p_max = np.empty(len(keys))
-        if len(miss) < len(keys):
-            hit = np.array([g for g in got if g is not None])
-            hm = np.array([g is not None for g in got])
-            cost[hm], p_max[hm] = hit[:, 0], hit[:, 1]
-        if miss:
-            m = np.asarray(miss)
+        got = np.array(list(map(cache.get, keys, repeat(_UNPRICED))), dtype=float
+                       ).reshape(len(keys), 2)
+        cost, p_max = got[:, 0].copy(), got[:, 1].copy()
+        m = np.flatnonzero(np.isnan(cost))
+        if len(m):
             e = self._model.edges(np.asarray(p0)[m], np.asarray(p1)[m],
                                   np.asarray(course_in)[m], n_samples=n_samples)
             cost[m], p_max[m] = e.cost, e.p_max
-            for i, c, pm in zip(m.tolist(), e.cost.tolist(), e.p_max.tolist(), strict=True):
-                cache[keys[i]] = (c, pm)
+            cache.update(zip([keys[i] for i in m.tolist()],
+                             zip(e.cost.tolist(), e.p_max.tolist(), strict=True), strict=True))
         return _Priced(cost, p_max)
 
     def _start_edges(self, p0, course0: float, p1, courses) -> _Priced:
@@ -700,7 +762,7 @@ class ImprovedAStar:
         first = np.full(1, -1)
         kappa = self._peak_w
         thr = prob.weights.p_limit - self.peak_margin
-        rate = self.peak_rate
+        rate = self._peak_r
         best_f, best_first, min_total = math.inf, None, math.inf
         backed = np.full(b + 1, math.inf)  # per first move: min J + h(leaf); index b: goal
         first_cost = np.zeros(b)

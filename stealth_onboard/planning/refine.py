@@ -13,7 +13,7 @@ at distance ``step`` (8 horizontal directions and, within the region, up and dow
 ``climb_fraction`` of it) are priced with the planners' own cost model (eq. 18, turns at the
 bank limit, :class:`~.cost.CostModel`), and the best one that lowers
 
-    J = sum of the edge costs + peak_weight * (peak P_Net of the route)
+    J = sum of the edge costs + peak_rate * (peak P_Net of the route)
 
 and keeps the route flyable (eq. 3-5 from the start course, the region: the same
 :func:`~stealth_onboard.physics.limits.check_route` the daemon applies) is taken. Dropping a
@@ -22,8 +22,10 @@ sweep over all waypoints finds nothing the step is halved, down to ``min_step_km
 three edges next to a moved waypoint are priced again, in one vectorised call per waypoint.
 
 The peak term is there because the peak P_Net, not the mean, decides detection (P_h): eq. 18's
-soft limit prices P_Net only above P_c. ``peak_weight`` is in the cost's units (km of path):
-at the default 20, a route 0.05 lower in peak is worth 1 km more of path.
+soft limit prices P_Net only above P_c. ``peak_rate`` is the problem's
+``CostWeights.peak_rate`` (the one route trade-off, which the improved A*'s choice and the
+daemon's decision use too), in the cost's units (km of path): at the default 20, a route 0.05
+lower in peak is worth 1 km more of path.
 
 The result is never worse than the input: at the end both are priced with
 :func:`~.cost.route_cost` and the dense peak of :func:`route_peak_p_net`, and the input is
@@ -46,6 +48,7 @@ from ..physics.limits import check_route
 from ..physics.trajectory import feet_on_segments
 from .base import Planner, make_result
 from .cost import CostModel, route_cost, route_peak_p_net, start_arc
+from .options import OptionError, boolean, check_fields, number, option
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .termination import AnyOf, Deadline, Never, Termination, share
@@ -63,31 +66,23 @@ MOVES = len(_DIRS)
 
 @dataclass(frozen=True, slots=True)
 class RefineParams:
-    """Knobs of :func:`refine_route` (config: ``planner.refine``, docs/configuration.md)."""
+    """Knobs of :func:`refine_route` (config: ``planner.refine``, docs/configuration.md), each
+    checked as it is set (:mod:`.options`)."""
 
-    step_km: float = 0.4  # first move size, horizontal
-    min_step_km: float = 0.05  # stop halving below this
-    climb_fraction: float = 0.25  # vertical move = this * the horizontal step (0: level only)
-    peak_weight: float = 20.0  # cost units per unit of the route's peak P_Net
-    samples_per_km: float = 5.0  # P_Net samples on each edge while searching
-    drop_waypoints: bool = True  # try removing waypoints
-    max_sweeps: int = 40  # sweeps over all waypoints, at most
+    step_km: float = option(0.4, number(above=0.0))  # first move size, horizontal
+    min_step_km: float = option(0.05, number(above=0.0))  # stop halving below this
+    # vertical move = this * the horizontal step (0: level only)
+    climb_fraction: float = option(0.25, number(min=0.0, max=1.0))
+    # P_Net samples on each edge while searching
+    samples_per_km: float = option(5.0, number(above=0.0))
+    drop_waypoints: bool = option(True, boolean)  # try removing waypoints
+    max_sweeps: int = option(40, number(min=1, integer=True))  # sweeps over all waypoints
 
     def __post_init__(self):
-        if not (self.step_km > 0 and math.isfinite(self.step_km)):
-            raise ValueError(f"step_km must be a finite number > 0, not {self.step_km!r}")
-        if not (0 < self.min_step_km <= self.step_km):
-            raise ValueError(f"min_step_km must be in (0, step_km], not {self.min_step_km!r}")
-        if not (0 <= self.climb_fraction <= 1):
-            raise ValueError(f"climb_fraction must be in [0, 1], not {self.climb_fraction!r}")
-        if not (self.peak_weight >= 0 and math.isfinite(self.peak_weight)):
-            raise ValueError(f"peak_weight must be a finite number >= 0, not "
-                             f"{self.peak_weight!r}")
-        if not (self.samples_per_km > 0 and math.isfinite(self.samples_per_km)):
-            raise ValueError(f"samples_per_km must be a finite number > 0, not "
-                             f"{self.samples_per_km!r}")
-        if int(self.max_sweeps) != self.max_sweeps or self.max_sweeps < 1:
-            raise ValueError(f"max_sweeps must be an integer >= 1, not {self.max_sweeps!r}")
+        check_fields(self)
+        if self.min_step_km > self.step_km:
+            raise OptionError("min_step_km", f"a number <= step_km ({self.step_km:g})",
+                              self.min_step_km)
 
 
 @dataclass(frozen=True, slots=True)
@@ -129,6 +124,7 @@ class _Route:
         self.problem = problem
         self.model = CostModel(problem)
         self.params = params
+        self.peak_rate = problem.weights.peak_rate
         self.wp = wp.copy()
         self.cost, self.peak = self._price_all()
 
@@ -181,7 +177,7 @@ class _Route:
         return np.concatenate([c0, c]), np.concatenate([p0, p])
 
     def objective(self) -> float:
-        return float(self.cost.sum() + self.params.peak_weight * self.peak.max())
+        return float(self.cost.sum() + self.peak_rate * self.peak.max())
 
     def course_into(self, i: int) -> float:
         """Course on which the vehicle arrives at waypoint ``i`` (the start course at 0, the
@@ -252,7 +248,7 @@ class _Route:
         rest_cost = float(self.cost.sum() - self.cost[touched].sum())
         others = np.delete(self.peak, touched)
         rest_peak = float(others.max()) if len(others) else 0.0
-        w = self.params.peak_weight
+        w = self.peak_rate
         j = list(rest_cost + mc.sum(axis=0) + w * np.maximum(mp.max(axis=0), rest_peak))
         if drop:
             dc = np.concatenate([in_cost[k:], cost[(m - 1) * k:]])
@@ -296,6 +292,7 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
     """
     t0 = wall_s()
     p = params or RefineParams()
+    w = problem.weights.peak_rate
     term = Never() if termination is None else termination
     wp0 = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
     cost0, peak0 = route_figures(problem, wp0) if figures is None else figures
@@ -333,7 +330,7 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
     wp = route.wp
     cost1, peak1 = route_figures(problem, wp)
     better = (peak1 <= peak0 + 1e-12
-              and cost1 + p.peak_weight * peak1 <= cost0 + p.peak_weight * peak0 + 1e-9
+              and cost1 + w * peak1 <= cost0 + w * peak0 + 1e-9
               and not check_route(wp, problem.limits, problem.region,
                                   start_course_rad=problem.start_course_rad))
     if not better or np.array_equal(wp, wp0):
@@ -507,7 +504,7 @@ class RefinedPlanner:
                                    [problem.start_km], dict(result.stats),
                                    "the resumed search's route is not flyable from the start")
             return result
-        w = self.params.peak_weight
+        w = problem.weights.peak_rate
         priced = [(origin, wp, route_figures(problem, wp)) for origin, wp in options]
         origin, start, figures = min(priced, key=lambda o: o[2][0] + w * o[2][1])
         wp, stats = refine_route(problem, start, term, self.params, figures)

@@ -49,9 +49,33 @@ _FACTORIES: dict[str, Callable[..., Planner]] = {
     REFERENCE: _reference}
 
 
+def default_options(name: str):
+    """The options object ``name``'s planner starts from (its preset), for the onboard
+    planners (:data:`ALGORITHMS`): configuration files are read field by field against it."""
+    if name == "improved-astar":
+        from .improved_astar import IMPROVED
+
+        return IMPROVED
+    if name == "improved-astar-paper":
+        from .improved_astar import PAPER
+
+        return PAPER
+    if name == "sas":
+        from .sas import SasOptions
+
+        return SasOptions()
+    if name == "dstar":
+        from .dstar import DStarOptions
+
+        return DStarOptions()
+    raise ValueError(f"unknown algorithm {name!r}: expected one of {', '.join(ALGORITHMS)}")
+
+
 def make_planner(name: str, **options) -> Planner:
     """A new planner by its name (one of :data:`ALGORITHMS`, or :data:`REFERENCE`); unknown names
-    raise ValueError."""
+    raise ValueError. ``options``: keyword overrides of single options, or ``options=`` a whole
+    options object (:func:`default_options`'s type); a bad or unknown one raises
+    :class:`~.options.OptionError` naming it."""
     try:
         factory = _FACTORIES[name]
     except KeyError:

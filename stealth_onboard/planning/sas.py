@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -39,12 +40,45 @@ from ..clock import wall_s
 from ..physics.turns import max_turn_rad, start_arc, turn_fits
 from .base import invalid_result, make_result
 from .cost import CostModel
+from .options import (
+    check_fields,
+    choice,
+    nested,
+    number,
+    numbers_tuple,
+    option,
+    options_from,
+    or_auto,
+    or_none,
+)
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .steps import StepRule, auto_step
 from .termination import Never, Termination
 
 _GOAL = -1  # the key of every state at the goal
+
+
+@dataclass(frozen=True, slots=True)
+class SasOptions:
+    """SAS's options, typed and checked field by field (:mod:`.options`); the
+    :class:`SparseAStar` docstring says what each does."""
+
+    step_km: float | str = option("auto", or_auto(number(above=0.0)))
+    rho_deg: float | str = option("auto", or_auto(number(above=0.0, below=180.0)))
+    n_headings: int = option(7, number(min=1, integer=True))
+    climb_km: tuple[float, ...] = option((-0.5, 0.0, 0.5), numbers_tuple(number()))
+    cell_xy_km: float = option(1.0, number(above=0.0))
+    cell_z_km: float = option(0.5, number(above=0.0))
+    course_bin_deg: float | None = option(None, or_none(number(above=0.0, max=360.0)))
+    final_leg_km: float | None = option(None, or_none(number(above=0.0)))
+    price_batch: int = option(16, number(min=1, integer=True))
+    # option() is a dataclasses.field; StepRule is frozen, so one default is shared safely
+    step_rule: StepRule = option(StepRule(), nested(StepRule))  # noqa: RUF009
+    start_turn: str = option("flown", choice("flown", "waypoint"))
+
+    def __post_init__(self):
+        check_fields(self)
 
 
 class SparseAStar:
@@ -76,35 +110,21 @@ class SparseAStar:
 
     name = "sas"
 
-    def __init__(self, step_km: float | str = "auto", rho_deg: float | str = "auto",
-                 n_headings: int = 7, climb_km=(-0.5, 0.0, 0.5), cell_xy_km: float = 1.0,
-                 cell_z_km: float = 0.5, course_bin_deg: float | None = None,
-                 final_leg_km: float | None = None, price_batch: int = 16,
-                 step_rule: StepRule | dict | None = None, start_turn: str = "flown"):
-        if start_turn not in ("flown", "waypoint"):
-            raise ValueError("start_turn must be 'flown' or 'waypoint'")
-        self.start_turn = start_turn
-        for k, v in (("step_km", step_km), ("rho_deg", rho_deg)):
-            if isinstance(v, str) and v != "auto":
-                raise ValueError(f"{k} must be a number or 'auto', not {v!r}")
-        self._auto_step, self._auto_rho = isinstance(step_km, str), isinstance(rho_deg, str)
-        if (not self._auto_step and step_km <= 0) or cell_xy_km <= 0 or cell_z_km <= 0:
-            raise ValueError("step and cell sizes must be positive")
-        if not self._auto_rho and not 0 < rho_deg < 180:
-            raise ValueError("rho_deg must be in (0, 180)")
-        if n_headings < 1:
-            raise ValueError("n_headings must be at least 1")
-        self.step_rule = (StepRule(**step_rule) if isinstance(step_rule, dict)
-                          else step_rule if step_rule is not None else StepRule())
-        self.n_headings = int(n_headings)
-        self.climb_km = tuple(float(c) for c in climb_km)
-        self.cell_xy_km = float(cell_xy_km)
-        self.cell_z_km = float(cell_z_km)
-        self._course_bin_deg = course_bin_deg
-        self._final_leg_opt = final_leg_km
-        self.price_batch = max(int(price_batch), 1)
-        self._size(3.0 if self._auto_step else float(step_km),
-                   math.radians(30.0 if self._auto_rho else float(rho_deg)), None)
+    def __init__(self, options: SasOptions | None = None, **overrides):
+        o = options_from(SasOptions() if options is None else options, overrides)
+        self.options = o
+        self.start_turn = o.start_turn
+        self._auto_step, self._auto_rho = o.step_km == "auto", o.rho_deg == "auto"
+        self.step_rule = o.step_rule
+        self.n_headings = o.n_headings
+        self.climb_km = o.climb_km
+        self.cell_xy_km = o.cell_xy_km
+        self.cell_z_km = o.cell_z_km
+        self._course_bin_deg = o.course_bin_deg
+        self._final_leg_opt = o.final_leg_km
+        self.price_batch = o.price_batch
+        self._size(3.0 if self._auto_step else o.step_km,
+                   math.radians(30.0 if self._auto_rho else o.rho_deg), None)
 
     def _size(self, step: float, rho: float, auto_final_leg: float | None) -> None:
         """Set the step, sector, heading set, duplicate bins and final-leg reach."""

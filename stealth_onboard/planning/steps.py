@@ -35,29 +35,30 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..physics.turns import max_turn_rad, shortest_leg_km
+from .options import OptionError, check_fields, number, option, or_none
 
 _FIT = 1.0 + 1e-6  # a step just long enough that the turn's leads fit, not equal to it
 
 
 @dataclass(frozen=True)
 class StepRule:
-    """Options of the ``"auto"`` rule (see the module docstring for why each)."""
+    """Options of the ``"auto"`` rule (see the module docstring for why each); each field is
+    checked as it is set (:mod:`.options`)."""
 
-    turn_per_step_deg: float = 30.0  # the turn every step must allow (sets L_fly)
-    net_fraction: float = 0.6  # L_net = this x the median nearest-neighbour radar distance
-    min_km: float = 2.5  # the step's floor
-    max_km: float | None = None  # its ceiling (None: the region's diagonal / 6)
-    turn_levels: int = 4  # turns per side (2 levels + 1 turns in all)
+    # the turn every step must allow (sets L_fly)
+    turn_per_step_deg: float = option(30.0, number(above=0.0, below=180.0))
+    # L_net = this x the median nearest-neighbour radar distance
+    net_fraction: float = option(0.6, number(above=0.0))
+    min_km: float = option(2.5, number(above=0.0))  # the step's floor
+    # its ceiling (None: the region's diagonal / 6)
+    max_km: float | None = option(None, or_none(number(above=0.0)))
+    turn_levels: int = option(4, number(min=1, integer=True))  # turns per side (2 levels + 1)
 
     def __post_init__(self):
-        if not 0.0 < self.turn_per_step_deg < 180.0:
-            raise ValueError("turn_per_step_deg must be in (0, 180)")
-        if not self.net_fraction > 0 or not self.min_km > 0:
-            raise ValueError("net_fraction and min_km must be > 0")
+        check_fields(self)
         if self.max_km is not None and self.max_km < self.min_km:
-            raise ValueError("max_km must be >= min_km")
-        if self.turn_levels < 1:
-            raise ValueError("turn_levels must be >= 1")
+            raise OptionError("max_km", f"None or a number >= min_km ({self.min_km:g})",
+                              self.max_km)
 
 
 @dataclass(frozen=True)

@@ -17,7 +17,11 @@ from stealth_onboard.daemon.config import (
     load_threats_file,
 )
 from stealth_onboard.link.messages import MavComponent
+from stealth_onboard.physics.detection import HIGH_DETECTION
 from stealth_onboard.physics.rcs import EllipsoidRcs
+from stealth_onboard.planning.dstar import DStarOptions
+from stealth_onboard.planning.improved_astar import IMPROVED, PAPER, ImprovedAStarOptions
+from stealth_onboard.planning.steps import StepRule
 
 ROOT = Path(__file__).resolve().parents[2]
 EXAMPLE = ROOT / "missions" / "daemon.example.yaml"
@@ -83,7 +87,7 @@ def test_defaults(tmp_path):
     assert (cfg.link.vehicle_sysid, cfg.link.vehicle_compid) == (1, 1)
     assert cfg.cycle.rate_hz == 1.0 and cfg.cycle.budget_ms == 200.0
     assert cfg.cycle.budget_s == pytest.approx(0.2) and cfg.cycle.period_s == 1.0
-    assert cfg.planner.name == "improved-astar" and dict(cfg.planner.options) == {}
+    assert cfg.planner.name == "improved-astar" and cfg.planner.options == IMPROVED
     assert cfg.planner.isolation == "process"  # the planner in its own process
     assert (cfg.planner.process_timeout_s, cfg.planner.start_timeout_s) == (5.0, 120.0)
     assert cfg.origin is None and cfg.goal is None and cfg.known_threats == ()
@@ -97,14 +101,14 @@ def test_defaults(tmp_path):
 
 
 def test_frozen(tmp_path):
-    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.options", {"a": [1, 2]})))
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.options", {"climbs_km": [0, 1]})))
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.cycle = None  # type: ignore[misc]
     with pytest.raises(dataclasses.FrozenInstanceError):
         cfg.link.url = "x"  # type: ignore[misc]
-    with pytest.raises(TypeError):
-        cfg.planner.options["a"] = 3  # type: ignore[index]
-    assert cfg.planner.options["a"] == (1, 2)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.planner.options.climbs_km = (0.0,)  # type: ignore[misc]
+    assert cfg.planner.options.climbs_km == (0.0, 1.0)  # a list read as a tuple of floats
 
 
 BAD = [
@@ -131,7 +135,21 @@ BAD = [
     ("cycle", {"work_units_per_ms": 1000}, "cycle.work_units_per_ms"),
     ("planner.name", "bfs", "planner.name"),
     ("planner.options", [1], "planner.options"),
-    ("planner.options", {"not an id": 1}, "planner.options"),
+    ("planner.options", {"not an id": 1}, "planner.options.not an id"),
+    ("planner.options.warp", 9, "planner.options.warp"),
+    ("planner.options.peak_rate", -1, "planner.options.peak_rate"),
+    ("planner.options.horizon", 2.5, "planner.options.horizon"),
+    ("planner.options.turns_deg", [0, "x"], "planner.options.turns_deg"),
+    ("planner.options.climbs_km", [0.5], "planner.options.climbs_km"),
+    ("planner.options.initial_h", "exact", "planner.options.initial_h"),
+    ("planner.options.step_rule", {"min_km": -1}, "planner.options.step_rule.min_km"),
+    ("planner.options.step_rule", {"min_km": 3, "max_km": 2}, "planner.options.step_rule.max_km"),
+    ("planner", {"name": "sas", "options": {"rho_deg": 200}}, "planner.options.rho_deg"),
+    ("planner", {"name": "sas", "options": {"horizon": 3}}, "planner.options.horizon"),
+    ("planner", {"name": "dstar", "options": {"horizontal": 12}}, "planner.options.horizontal"),
+    ("planner.weights.p_limit", 0, "planner.weights.p_limit"),
+    ("planner.weights.peak_rate", -1, "planner.weights.peak_rate"),
+    ("planner.refine.peak_weight", 20, "planner.refine.peak_weight"),  # planner.weights.peak_rate
     ("planner.refine.enabled", "yes", "planner.refine.enabled"),
     ("planner.refine.plan_share", 0, "planner.refine.plan_share"),
     ("planner.refine.plan_share", 1.5, "planner.refine.plan_share"),
@@ -166,7 +184,8 @@ BAD = [
     ("bank_limit.param", "RLL", "bank_limit.param"),
     ("decision.unsafe_p_net", 1.5, "decision.unsafe_p_net"),
     ("decision.min_improvement", -0.1, "decision.min_improvement"),
-    ("decision.peak_weight", -1, "decision.peak_weight"),
+    ("decision.peak_weight", 20, "decision.peak_weight"),  # moved: planner.weights.peak_rate
+    ("decision.bogus", 1, "decision.bogus"),
     ("decision.settle_s", -1, "decision.settle_s"),
     ("decision.unsafe_min_gain", 1.5, "decision.unsafe_min_gain"),
     ("decision.answer_new_threats", "sometimes", "decision.answer_new_threats"),
@@ -281,8 +300,18 @@ def test_bad_threats_file_names_file_and_field(tmp_path, text, field):
     assert err.value.field == "threats_file" and field in str(err.value)
 
 
-def test_build_planner_names_options_field(tmp_path):
-    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.options", {"horizon": 3})))
+def test_planner_options_are_the_planners_typed_options(tmp_path):
+    """planner.options -> the planner's options object, field by field; build_planner hands
+    it over whole (``options=``), refined as planner.refine says."""
+    cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.options",
+                                            {"horizon": 3, "step_rule": {"min_km": 3}})))
+    assert cfg.planner.options == dataclasses.replace(IMPROVED, horizon=3,
+                                                      step_rule=StepRule(min_km=3.0))
+    paper = load_config(write(tmp_path, with_(
+        MINIMAL, "planner", {"name": "improved-astar-paper", "options": {"horizon": 2}})))
+    assert paper.planner.options == dataclasses.replace(PAPER, horizon=2)
+    dstar = load_config(write(tmp_path, with_(MINIMAL, "planner", {"name": "dstar"})))
+    assert dstar.planner.options == DStarOptions()
     seen = {}
 
     def factory(name, **kw):
@@ -291,16 +320,28 @@ def test_build_planner_names_options_field(tmp_path):
 
     planner = build_planner(cfg, factory)  # refined by default (planner.refine.enabled)
     assert planner.inner == "planner" and planner.plan_share == 0.75
-    assert seen == {"name": "improved-astar", "horizon": 3}
+    assert seen == {"name": "improved-astar", "options": cfg.planner.options}
     off = load_config(write(tmp_path, with_(MINIMAL, "planner.refine", {"enabled": False})))
     assert build_planner(off, factory) == "planner"
+    built = build_planner(cfg).inner  # the real registry
+    assert isinstance(built.options, ImprovedAStarOptions) and built.horizon == 3
+    assert built.step_rule.min_km == 3.0
 
-    def refusing(name, **kw):
-        raise TypeError("unexpected keyword argument 'horizon'")
 
-    with pytest.raises(ConfigError) as err:
-        build_planner(cfg, refusing)
-    assert err.value.field == "planner.options" and "horizon" in str(err.value)
+def test_one_detection_limit_and_one_peak_trade_off(tmp_path):
+    """decision.unsafe_p_net follows planner.weights.p_limit (P_c) unless set; the peak
+    trade-off is planner.weights.peak_rate only."""
+    cfg = load_config(write(tmp_path, MINIMAL))
+    assert cfg.planner.weights.p_limit == cfg.decision.unsafe_p_net == HIGH_DETECTION == 0.4
+    low = load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"p_limit": 0.3})))
+    assert low.decision.unsafe_p_net == 0.3
+    both = with_(with_(MINIMAL, "planner.weights", {"p_limit": 0.3}),
+                 "decision.unsafe_p_net", 0.5)
+    assert load_config(write(tmp_path, both)).decision.unsafe_p_net == 0.5
+    rate = load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"peak_rate": 5})))
+    assert rate.planner.weights.peak_rate == 5.0
+    with pytest.raises(ConfigError, match=r"planner\.weights\.peak_rate"):
+        load_config(write(tmp_path, with_(MINIMAL, "decision.peak_weight", 20)))
 
 
 def test_report_bounds_made_in_code_are_checked():

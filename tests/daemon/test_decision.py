@@ -286,10 +286,11 @@ def test_new_picture_adopts_a_no_worse_different_route_once():
     a = assess(DETOUR, cand(risky, DIRECT), risky, cfg, new_picture=True)
     assert a.upload is False and a.candidate_peak_p_net > a.current_peak_p_net
     # safer but longer: adopted when the peak it saves is worth more than the extra cost at
-    # peak_weight (cost units per unit of peak), else kept
+    # peak_rate (cost units per unit of peak), else kept
+    # planner.weights.peak_rate, the one route trade-off (the problem's weights)
     for w, upload in ((20.0, False), (1000.0, True)):
-        c = DecisionConfig(min_improvement=0.99, peak_weight=w)
-        a = assess(DIRECT, cand(risky, DETOUR), risky, c, new_picture=True)
+        at_w = dataclasses.replace(risky, weights=dataclasses.replace(risky.weights, peak_rate=w))
+        a = assess(DIRECT, cand(at_w, DETOUR), at_w, cfg, new_picture=True)
         assert a.candidate_peak_p_net < a.current_peak_p_net - 0.05
         assert a.candidate_cost > a.current_cost + 4.0
         assert (a.upload, a.reason is Reason.NEW_PICTURE) == (upload, upload)

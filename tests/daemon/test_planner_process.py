@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import pickle
 import signal
 import subprocess
 import sys
@@ -23,7 +24,7 @@ import numpy as np
 import psutil
 import pytest
 
-from stealth_onboard.daemon.config import load_config
+from stealth_onboard.daemon.config import ConfigError, load_config
 from stealth_onboard.daemon.planner_process import (
     ConfiguredPlanner,
     PlannerProcessError,
@@ -244,13 +245,24 @@ def test_a_planner_that_cannot_be_built_fails_the_start(tmp_path):
     with pytest.raises(PlannerProcessError, match="ValueError: no such planner option: warp"):
         w.start()
     assert w.pid is None and w.stop()
+    # a configured option the planner does not have stops the load, before any process
     text = EXAMPLE.read_text().replace("options: {}", "options: {warp: 9}")
     (tmp_path / "d.yaml").write_text(text)
-    cfg = load_config(tmp_path / "d.yaml")
-    w = ProcessPlannerWorker(ConfiguredPlanner.of(cfg), budget_s=0.2)
-    with pytest.raises(PlannerProcessError, match=r"d\.yaml: planner\.options"):
-        w.start()
-    w.stop()
+    with pytest.raises(ConfigError, match=r"d\.yaml: planner\.options\.warp"):
+        load_config(tmp_path / "d.yaml")
+
+
+def test_the_configured_planner_pickles_with_its_typed_options(tmp_path):
+    """What the child process receives: the planner block with its options object, which
+    builds the same planner there."""
+    text = EXAMPLE.read_text().replace("options: {}", "options: {horizon: 3, step_rule: "
+                                       "{min_km: 3}}")
+    (tmp_path / "d.yaml").write_text(text)
+    recipe = ConfiguredPlanner.of(load_config(tmp_path / "d.yaml"))
+    again = pickle.loads(pickle.dumps(recipe))
+    assert again == recipe and again.planner.options.step_rule.min_km == 3.0
+    built = again().inner
+    assert (built.horizon, built.step_rule.min_km) == (3, 3.0)
 
 
 def test_a_start_that_does_not_end_is_bounded_and_leaves_no_process():

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits, check_route
 from stealth_onboard.planning.base import make_result
-from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+from stealth_onboard.planning.cost import CostWeights, route_cost, route_peak_p_net
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.refine import (
     RefinedPlanner,
@@ -30,7 +30,7 @@ from stealth_onboard.scenario import Region, load_scenario, problem_from_scenari
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
-W = RefineParams().peak_weight
+W = CostWeights().peak_rate  # the route trade-off refinement minimises with
 
 
 @pytest.fixture(scope="module")
@@ -231,7 +231,7 @@ def test_refinement_stops_at_its_deadline(scen1):
 
 @pytest.mark.parametrize(("kw", "word"), [
     ({"step_km": 0}, "step_km"), ({"min_step_km": 1.0}, "min_step_km"),
-    ({"climb_fraction": -0.1}, "climb_fraction"), ({"peak_weight": math.inf}, "peak_weight"),
+    ({"climb_fraction": -0.1}, "climb_fraction"), ({"drop_waypoints": 1}, "drop_waypoints"),
     ({"samples_per_km": 0}, "samples_per_km"), ({"max_sweeps": 0}, "max_sweeps")])
 def test_bad_params_are_refused_by_name(kw, word):
     with pytest.raises(ValueError, match=word):
