@@ -20,14 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ..physics.detection import HIGH_DETECTION  # P_c: a high-detection state above it
 from ..physics.kinematics import G_M_S2, compass_deg_to_course, course_to_compass_deg, wrap_pi
 from ..physics.limits import Violation, check_track
 from ..physics.trajectory import Track, sample_route
 from ..scenario import Scenario
 from ..validation import FieldError
-
-HIGH_DETECTION = 0.4
-"""P_Net above which the paper calls a point a high-detection state (section V)."""
 
 
 @dataclass
@@ -62,7 +60,8 @@ class Evaluation:
 
     @property
     def time_above_high_s(self) -> float:
-        """Time spent with P_Net > 0.4: each point stands for half of each interval beside it."""
+        """Time spent with P_Net > P_c (``HIGH_DETECTION``): each point stands for half of
+        each interval beside it."""
         if len(self.t_s) < 2:
             return 0.0
         dt = np.diff(self.t_s)

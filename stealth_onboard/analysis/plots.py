@@ -31,6 +31,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
+from ..physics.detection import HIGH_DETECTION
 from ..physics.radar import detection_range_m
 from ..scenario import Scenario
 
@@ -198,7 +199,8 @@ def _pnet(scenario: Scenario, rows, path: Path) -> Path:
             for rec in r.outcome.replans:
                 ax.axvline(float(np.interp(rec.t_s, r.outcome.track.t_s, s)), color=c, lw=0.8,
                            ls=":")
-        ax.axhline(0.4, color="k", lw=0.8, ls="--", label="high detection (0.4)")
+        ax.axhline(HIGH_DETECTION, color="k", lw=0.8, ls="--",
+                   label=f"high detection ({HIGH_DETECTION:g})")
         ax.set_ylim(0, 1)
         ax.set_ylabel("P_Net (eq. 12)")
         ax.set_xlabel("distance flown (km)")
