@@ -22,9 +22,12 @@ straight distance to the goal). The first route to reach the goal has the lowest
 peak in the lattice; among routes with that peak the search is A* on length. Peaks below the
 goal's own lowest P_Net (every route ends there) count as that floor. Two states are
 "the same" when they share a cell of ``cell_km``, a course bin and a level (the first one
-expanded wins). It runs until the goal is reached or ``termination`` says stop, then answers
-the best partial route (APPROXIMATE). It may take seconds to minutes: a measuring stick for
-benchmarks, not an onboard planner. Stateless: ``replan`` is a new search.
+expanded wins; a state already waiting in the heap at as good a priority is not pushed
+again). ``termination.count()`` is called once per state expanded (duplicates popped are not
+counted), so a cap of :meth:`ReferencePlanner.lattice_states` can never stop the search
+before it has tried every state. It runs until the goal is reached or ``termination`` says
+stop, then answers the best partial route (APPROXIMATE). It may take seconds to minutes: a
+measuring stick for benchmarks, not an onboard planner. Stateless: ``replan`` is a new search.
 """
 
 from __future__ import annotations
@@ -105,12 +108,36 @@ class ReferencePlanner:
     # --- geometry and pricing --------------------------------------------------------------
 
     def _step_for(self, problem: PlanningProblem) -> float:
+        return self._step(problem.limits, problem.region)
+
+    def _step(self, limits, region) -> float:
         if self.step_km is not None:
             return float(self.step_km)
-        r = problem.limits.min_turn_radius_km
-        side = min(problem.region.x_km[1] - problem.region.x_km[0],
-                   problem.region.y_km[1] - problem.region.y_km[0])
+        r = limits.min_turn_radius_km
+        side = min(region.x_km[1] - region.x_km[0], region.y_km[1] - region.y_km[0])
         return float(min(max(0.6 * r, 1.5), 4.0, side / 6.0))
+
+    def _levels(self, region, start_z: float, goal_z: float) -> np.ndarray:
+        """The altitude levels legs fly at: every level_km above the region's floor (or the
+        ``altitudes_km`` given), and the start's and the goal's."""
+        if self.altitudes_km is not None:
+            levels = np.array(self.altitudes_km, dtype=float)
+        else:
+            levels = np.arange(region.z_km[0] + self.level_km, region.z_km[1] + 1e-9,
+                               self.level_km)
+        levels = np.unique(np.concatenate([levels, [start_z, goal_z]]))
+        return levels[(levels >= region.z_km[0]) & (levels <= region.z_km[1])]
+
+    def lattice_states(self, limits, region, goal_z: float) -> int:
+        """How many distinct states (key cell, course bin, level) a search over this region
+        can expand, whatever its start (one more level for a start between levels): a cap
+        of this many expansions never stops a search before it has tried every state."""
+        step = self._step(limits, region)
+        cell = self.cell_km or step / 2.0
+        ncx = math.floor((region.x_km[1] - region.x_km[0]) / cell) + 2
+        ncy = math.floor((region.y_km[1] - region.y_km[0]) / cell) + 2
+        n_lv = len(self._levels(region, goal_z, goal_z)) + 1
+        return int(ncx * ncy * self.n_headings * n_lv)
 
     def _qpeak(self, p: float) -> int:
         return math.floor(max(p, self._floor) / self.quantum)
@@ -186,52 +213,71 @@ class ReferencePlanner:
         step = self._step_for(problem)
         cell = self.cell_km or step / 2.0
         start, goal = problem.start_km, problem.goal_km
-        if self.altitudes_km is not None:
-            levels = np.array(self.altitudes_km, dtype=float)
-        else:  # every level_km above the floor of the region, and the start's and goal's
-            levels = np.arange(region.z_km[0] + self.level_km, region.z_km[1] + 1e-9,
-                               self.level_km)
-        levels = np.unique(np.concatenate([levels, [start[2], goal[2]]]))
-        levels = levels[(levels >= region.z_km[0]) & (levels <= region.z_km[1])]
+        levels = self._levels(region, start[2], goal[2])
         n_straight = max(1, math.ceil(step / self.sample_km))
         max_turn = min(phi_max, math.pi - 1e-6)
         n_arc = max(2, math.ceil(r * max_turn / self.sample_km))
         headings = np.arange(self.n_headings) * self.heading_step
         goal_reach = self.goal_leg_steps * step
+        x0, y0 = float(region.x_km[0]), float(region.y_km[0])
+        ncy = math.floor((region.y_km[1] - y0) / cell) + 2  # key cells along y, with room
+        n_lv = len(levels)
 
-        # node arrays: position (3,), course, incoming leg length, parent, length so far, peak
+        # node arrays: position (3,), course, incoming leg length, parent, length so far, peak,
+        # state key
         pos: list[np.ndarray] = [start.copy()]
         crs: list[float] = [float(problem.start_course_rad)]
         leg_in: list[float] = [0.0]
         parent: list[int] = [-1]
         length: list[float] = [0.0]
         peak: list[float] = [0.0]
+        keys: list[int] = []
         heap: list[tuple] = []
         counter = 0
         seen: set = set()
+        queued: dict[int, tuple] = {}  # the best priority a state was pushed with
+        gx, gy, gz = (float(v) for v in goal)
 
         def h(p) -> float:
-            return float(np.linalg.norm(goal - p))
+            return math.sqrt((gx - p[0]) ** 2 + (gy - p[1]) ** 2 + (gz - p[2]) ** 2)
 
-        def push(node: int) -> None:
+        def key_of(p, c) -> tuple[int, int, int, int]:
+            """(key cell x, y, course bin, level index), vectorised over rows of ``p``."""
+            p = np.atleast_2d(p)
+            kx = np.floor((p[:, 0] - x0) / cell).astype(np.int64)  # points outside the
+            ky = np.floor((p[:, 1] - y0) / cell).astype(np.int64)  # region are never added
+            kc = np.rint(_wrap(c) / self.heading_step).astype(np.int64) % self.n_headings
+            zi = np.abs(levels[None, :] - p[:, 2:3]).argmin(axis=1)
+            return kx, ky, kc, zi
+
+        def keys_of(p, c) -> np.ndarray:
+            kx, ky, kc, zi = key_of(p, c)
+            return ((kx * ncy + ky) * self.n_headings + kc) * n_lv + zi
+
+        def add_many(ends, courses, lin, par, g, pk) -> None:
+            """New nodes at rows of ``ends`` (their courses, peaks, lengths so far), pushed;
+            one whose state already waits in the heap at a priority as good is left out (the
+            first one popped of a state wins, so it could never be expanded)."""
             nonlocal counter
-            heapq.heappush(heap, (self._qpeak(peak[node]), length[node] + h(pos[node]),
-                                  counter, node, None))
-            counter += 1
-
-        def add(p, c, lin, par, g, pk) -> int:
-            pos.append(p)
-            crs.append(float(c))
-            leg_in.append(float(lin))
-            parent.append(par)
-            length.append(float(g))
-            peak.append(float(pk))
-            return len(pos) - 1
-
-        def key(p, c) -> tuple:
-            k = round(float(_wrap(c)) / self.heading_step) % self.n_headings
-            zi = int(np.argmin(np.abs(levels - p[2])))
-            return (math.floor(p[0] / cell), math.floor(p[1] / cell), k, zi)
+            ks = keys_of(ends, courses).tolist()
+            qs = np.floor(np.maximum(pk, self._floor) / self.quantum).astype(np.int64).tolist()
+            d = ends - goal
+            fs = (g + np.sqrt((d * d).sum(axis=1))).tolist()
+            for i, k in enumerate(ks):
+                pri = (qs[i], fs[i])
+                old = queued.get(k)
+                if old is not None and old <= pri:
+                    continue
+                queued[k] = pri
+                heapq.heappush(heap, (qs[i], fs[i], counter, len(pos), None))
+                counter += 1
+                pos.append(ends[i])
+                crs.append(float(courses[i]))
+                leg_in.append(float(lin))
+                parent.append(par)
+                length.append(float(g[i]))
+                peak.append(float(pk[i]))
+                keys.append(k)
 
         def inside(pts) -> np.ndarray:
             return region.contains(pts.reshape(-1, 3)).reshape(pts.shape[:-1]).all(axis=-1)
@@ -262,7 +308,7 @@ class ReferencePlanner:
                 spts, scrs = self._straight(a, goal[None, :], [bearing], n)
                 pk = float(self._price(problem, [arcs[:3], (spts, scrs, 0.0)])[0])
             total_peak = max(peak[node], pk)
-            g = length[node] + float(np.linalg.norm(goal - p))
+            g = length[node] + h(p)
             heapq.heappush(heap, (self._qpeak(total_peak), g, counter, node, total_peak))
             counter += 1
 
@@ -271,8 +317,9 @@ class ReferencePlanner:
         ok = np.abs(sweep) <= self.start_sweep
         cand = headings[ok]
         cand = np.concatenate([[crs[0]], cand[~is_straight_on(sweep[ok])]])
+        keys.append(int(keys_of(start, crs[0])[0]))
         self._expand_start(problem, cand, step, levels, r, bank, phi_max, beta_max, pos, crs,
-                           add, push, inside, seen, key)
+                           add_many, inside)
         try_goal(0)
         expanded = 1
         best_partial = 0
@@ -280,15 +327,15 @@ class ReferencePlanner:
         final, final_peak, goal_leg = None, None, False
         while heap and not termination:
             _, _, _, node, goal_peak = heapq.heappop(heap)
-            termination.count()
             if goal_peak is not None:  # the last lattice waypoint of a route to the goal
                 final, final_peak, goal_leg = node, goal_peak, True
                 status = PlannerStatus.EXACT
                 break
-            k = key(pos[node], crs[node])
-            if k in seen:
+            k = keys[node]
+            if k in seen:  # a duplicate: not an expansion (and not counted)
                 continue
             seen.add(k)
+            termination.count()
             expanded += 1
             if (self._qpeak(peak[node]), h(pos[node])) < (self._qpeak(peak[best_partial]),
                                                           h(pos[best_partial])):
@@ -299,8 +346,8 @@ class ReferencePlanner:
                 break
             try_goal(node)
             self._expand(problem, node, step, levels, headings, r, bank, phi_max, beta_max,
-                         n_arc, n_straight, pos, crs, leg_in, length, peak, add, push, inside,
-                         seen, key)
+                         n_arc, n_straight, pos, crs, leg_in, length, peak, add_many, inside,
+                         seen, keys_of)
         else:
             if heap:  # stopped by the termination
                 status = PlannerStatus.APPROXIMATE
@@ -363,7 +410,7 @@ class ReferencePlanner:
         return np.where(ok, pk, np.inf)
 
     def _expand_start(self, problem, courses, step, levels, r, bank, phi_max, beta_max, pos,
-                      crs, add, push, inside, seen, key):
+                      crs, add_many, inside):
         """Children of the start: arc from the start course onto each course in ``courses``
         (the first is straight on), then ``step`` km straight, at each reachable level."""
         p0, c0 = pos[0], crs[0]
@@ -391,13 +438,12 @@ class ReferencePlanner:
                 continue
             pk = self._start_pieces_peak(problem, p0, c0, direct, lengths, r, bank, phi_max, z)
             pk = np.atleast_1d(pk if pk is not None else np.inf)
-            for i in np.flatnonzero(fine & np.isfinite(pk) & inside(wp1[:, None, :])):
-                node = add(wp1[i], courses[i], step, 0, float(np.linalg.norm(wp1[i] - p0)),
-                           float(pk[i]))
-                push(node)
+            sel = np.flatnonzero(fine & np.isfinite(pk) & inside(wp1[:, None, :]))
+            add_many(wp1[sel], courses[sel], step, 0, np.linalg.norm(wp1[sel] - p0, axis=1),
+                     pk[sel])
 
     def _expand(self, problem, node, step, levels, headings, r, bank, phi_max, beta_max, n_arc,
-                n_straight, pos, crs, leg_in, length, peak, add, push, inside, seen, key):
+                n_straight, pos, crs, leg_in, length, peak, add_many, inside, seen, keys_of):
         """Children of ``node``: every fitting turn onto a lattice course, one step, at each
         level within ``climb_km`` (and beta_max); all priced in one P_Net call."""
         p, c = pos[node], crs[node]
@@ -416,8 +462,8 @@ class ReferencePlanner:
         ti = np.tile(np.arange(n_t), len(zs))
         end = np.column_stack([p[None, :2] + step * u[ti], z_end])
         room = inside(end[:, None, :])
-        fresh = np.array([bool(room[i]) and key(end[i], course[ti[i]]) not in seen
-                          for i in range(len(end))], dtype=bool)
+        ks = keys_of(end, course[ti])
+        fresh = room & np.fromiter((k not in seen for k in ks.tolist()), bool, len(ks))
         if not fresh.any():
             return
         dz = z_end - p[2]
@@ -425,8 +471,6 @@ class ReferencePlanner:
         f_ti = ti[fresh]
         spts, scrs = self._straight(a[fresh], end[fresh], course[f_ti], n_straight)
         pk = self._price(problem, [tuple(x[f_ti] for x in arcs[:3]), (spts, scrs, 0.0)])
-        for j, i in enumerate(np.flatnonzero(fresh)):
-            child = add(end[i], course[ti[i]], step, node,
-                        length[node] + math.hypot(step, float(dz[i])),
-                        max(peak[node], float(pk[j])))
-            push(child)
+        sel = np.flatnonzero(fresh)
+        add_many(end[sel], course[ti[sel]], step, node,
+                 length[node] + np.hypot(step, dz[sel]), np.maximum(peak[node], pk))
