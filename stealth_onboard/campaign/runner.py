@@ -1,7 +1,8 @@
 """Run campaign tasks on Ray: a local instance started and stopped here, or a cluster.
 
-:func:`run_tasks` skips the tasks whose key is already in the store (resume), keeps at most
-one task per CPU of the cluster in flight, and writes rows to the store as they come (a
+:func:`run_tasks` skips the tasks that have a row in the store made by the same code version
+(resume; ``any_version``: of any version), keeps at most one task per CPU of the cluster in
+flight, and writes rows to the store as they come (a
 flush at least every ``flush_s`` seconds). A task whose worker was lost (killed, out of
 memory, its node gone) is retried by Ray (``max_retries``) and then, if Ray gives up, by this
 loop up to ``lost_retries`` times; after that it is recorded ``status="error"``. A task's own
@@ -23,7 +24,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .store import ResultStore
-from .tasks import Task, base_row, run_task
+from .tasks import Task, base_row, run_task, task_version
 
 RAY_RETRIES = 3  # Ray's own retries of a task whose worker process died
 LOST_RETRIES = 2  # then this loop's resubmissions, before the task is recorded as an error
@@ -42,6 +43,7 @@ class Progress:
     deadline: int = 0  # status deadline
     running: int = 0
     lost: int = 0  # resubmissions after a lost worker
+    other_version: int = 0  # rows whose worker ran another code version than this process
     t0: float = field(default_factory=time.monotonic)
 
     @property
@@ -54,6 +56,9 @@ class Progress:
         left = self.todo - self.done
         eta = _hms(left / rate) if rate > 0 else "?"
         extra = f", {self.lost} resubmitted after a lost worker" if self.lost else ""
+        if self.other_version:
+            extra += (f", {self.other_version} from workers of another code version (not "
+                      "reused on resume: install the same code on every node)")
         return (f"campaign: {self.skipped + self.done}/{self.total} done "
                 f"({self.skipped} from before), {self.running} running, {self.failed} failed, "
                 f"{self.deadline} past deadline{extra}; {rate * 60:.1f} tasks/min, "
@@ -126,16 +131,26 @@ def _init(address, workers) -> None:
 
 def run_tasks(tasks: list[Task], store: ResultStore, *, workers: int | None = None,
               address: str | None = None, flush_s: float = 2.0, progress_s: float | None = None,
-              out=None, on_row: Callable[[dict], None] | None = None) -> Progress:
+              out=None, on_row: Callable[[dict], None] | None = None,
+              any_version: bool = False) -> Progress:
     """Run what is not in ``store`` yet; see the module docstring. Progress lines go to
     ``out`` (default stderr): rewritten in place on a terminal, else one every
     ``progress_s`` (default 10 s). Ray is started only when something is left to do."""
     out = sys.stderr if out is None else out
     tty = hasattr(out, "isatty") and out.isatty()
     progress_s = (0.5 if tty else 10.0) if progress_s is None else progress_s
-    done_keys = store.keys()
-    todo = deque(t for t in tasks if t.key not in done_keys)
+    stored = store.key_versions()
+
+    def reusable(t: Task) -> bool:
+        have = stored.get(t.key, ())
+        return bool(have) if any_version else task_version(t) in have
+
+    todo = deque(t for t in tasks if not reusable(t))
     prog = Progress(total=len(tasks), skipped=len(tasks) - len(todo))
+    stale = sum(t.key in stored for t in todo)
+    if stale:
+        print(f"campaign: {stale} task(s) have rows of another code version only: run again "
+              "(--resume-any-version reuses such rows)", file=out, flush=True)
     if not todo:
         print(f"campaign: {prog.total}/{prog.total} done ({prog.skipped} from before): "
               "nothing left to run", file=out, flush=True)
@@ -182,6 +197,8 @@ def run_tasks(tasks: list[Task], store: ResultStore, *, workers: int | None = No
                 except ray.exceptions.RayError as exc:
                     row = _error_row(t, f"{type(exc).__name__}: {exc}")
                 row["lost_workers"] = lost_count.get(t.key, 0)
+                if row.get("code_version") != task_version(t):
+                    prog.other_version += 1
                 buffer.append(row)
                 prog.done += 1
                 prog.failed += row["status"] == "error"

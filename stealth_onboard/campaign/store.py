@@ -5,8 +5,10 @@ name and renamed into place (``os.replace``), so a crash loses only the rows not
 and never leaves half a file where a reader looks (pyarrow skips names starting with "." or
 "_"). :meth:`ResultStore.compact` rewrites the parts as one at the end of a run. The folder
 reads back as one table with ``pyarrow.parquet.read_table(X)``, ``pandas.read_parquet(X)`` or
-``polars.read_parquet(X + "/*.parquet")``; :meth:`ResultStore.read` also drops duplicates of
-a task key (possible only after a crash inside compaction), keeping the first.
+``polars.read_parquet(X + "/*.parquet")``. A task may have rows of several code versions (the
+``code_version`` column: campaign/version.py); :meth:`ResultStore.read` drops duplicates of a
+(task key, code version) pair (possible only after a crash inside compaction), keeping the
+first, and :func:`pick_rows` chooses one row per task for a summary.
 
 One campaign writes a folder at a time: a ``.lock`` file holds the writer's PID.
 """
@@ -25,6 +27,7 @@ import pyarrow.parquet as pq
 
 SCHEMA = pa.schema([
     ("task_key", pa.string()),
+    ("code_version", pa.string()),
     ("layout", pa.string()),
     ("layout_file", pa.string()),
     ("layout_sha256", pa.string()),
@@ -141,23 +144,34 @@ class ResultStore:
         return sorted(p for p in self.path.glob("*.parquet") if p.is_file())
 
     def read(self) -> pa.Table:
-        """Every row stored, one per task key (the first of any duplicates)."""
+        """Every row stored, one per (task key, code version) (the first of any duplicates);
+        rows written before the code_version column existed have it null."""
         parts = self.parts()
         if not parts:
             return SCHEMA.empty_table()
         table = ds.dataset([str(p) for p in parts], schema=SCHEMA, format="parquet").to_table()
-        keys = table.column("task_key").to_pylist()
-        seen: set[str] = set()
+        keys = list(zip(table.column("task_key").to_pylist(),
+                        table.column("code_version").to_pylist(), strict=True))
+        seen: set = set()
         first = [i for i, k in enumerate(keys) if not (k in seen or seen.add(k))]
         return table if len(first) == len(keys) else table.take(first)
 
     def keys(self) -> set[str]:
+        """Task keys with a row (of any code version)."""
+        return set(self.key_versions())
+
+    def key_versions(self) -> dict[str, set]:
+        """Task key -> the code versions it has rows of (None: a row older than the column)."""
         parts = self.parts()
         if not parts:
-            return set()
+            return {}
         t = ds.dataset([str(p) for p in parts], schema=SCHEMA, format="parquet").to_table(
-            columns=["task_key"])
-        return set(t.column("task_key").to_pylist())
+            columns=["task_key", "code_version"])
+        out: dict[str, set] = {}
+        for k, v in zip(t.column("task_key").to_pylist(), t.column("code_version").to_pylist(),
+                        strict=True):
+            out.setdefault(k, set()).add(v)
+        return out
 
     # --- writing ------------------------------------------------------------------------------
     def append(self, rows: list[dict]) -> Path | None:
@@ -184,6 +198,27 @@ class ResultStore:
         for p in parts:
             with contextlib.suppress(FileNotFoundError):
                 p.unlink()
+
+
+def pick_rows(rows: list[dict], versions: dict[str, str], any_version: bool = False
+              ) -> list[dict]:
+    """One row per task of ``versions`` (task key -> the code version wanted), in the order
+    of ``rows``: the row of that version; with ``any_version``, failing that, the task's most
+    recent row of another version (by ``finished_at``)."""
+    best: dict[str, dict] = {}
+    for r in rows:
+        k = r["task_key"]
+        if k not in versions:
+            continue
+        if r.get("code_version") == versions[k]:
+            best[k] = r
+        elif any_version:
+            old = best.get(k)
+            if old is None or (old.get("code_version") != versions[k]
+                               and (r.get("finished_at") or 0) > (old.get("finished_at") or 0)):
+                best[k] = r
+    chosen = {id(r) for r in best.values()}
+    return [r for r in rows if id(r) in chosen]
 
 
 def _alive(pid: int) -> bool:

@@ -46,14 +46,26 @@ DEFAULT_BUDGETS: dict[str, int] = {
     # Counted expansions per planner call (what each planner passes to Termination.count).
     # Sized on 200 dense layouts (15-38 radars, docs/campaigns.md): an original plan took the
     # improved A* 13 look-aheads (median; 33 at most), SAS 2 000 expansions (26 000 at
-    # most), the reference about 2 000; no call of those 800 flights reached its budget.
+    # most); no call of those 800 flights reached its budget. The reference's default is
+    # not here: it is its lattice's size on each layout (reference_budget).
     "improved-astar": 200,
     "improved-astar-paper": 200,
     "sas": 50_000,
     "dstar": 500_000,
-    REFERENCE: 100_000,
 }
 DEFAULT_DEADLINE_S = 120.0  # per planner call: a stall guard only (module docstring)
+DEFAULT_DEADLINES: dict[str, float] = {REFERENCE: 1800.0}
+"""Stall guards other than DEFAULT_DEADLINE_S: the reference's exhaustive search may take
+minutes a call (docs/campaigns.md, "The reference")."""
+
+
+def reference_budget(sc: Scenario) -> int:
+    """The reference's default budget on ``sc``: the number of states its lattice has there
+    (ReferencePlanner.lattice_states), so the cap never stops it before it has tried them
+    all; what bounds it is the search itself (and the stall guard)."""
+    from ..planning.reference import ReferencePlanner
+
+    return ReferencePlanner().lattice_states(sc.limits, sc.region, float(sc.goal_km[2]))
 
 SEED_COURSE_DEG = 30.0  # seed >= 1: the start course turned by up to this, either way
 SEED_TRIGGER_SCALE = (0.8, 1.2)  # seed >= 1: each pop-up's time trigger scaled within this
@@ -116,10 +128,11 @@ def layout_files(paths) -> list[Path]:
 
 def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
                budgets: dict[str, int] | None = None,
-               deadline_s: float = DEFAULT_DEADLINE_S, reference: bool = False) -> list[Task]:
+               deadline_s: float | None = None, reference: bool = False) -> list[Task]:
     """Every (layout, algorithm, situation, seed) task, in that order; ``reference`` adds the
-    reference planner's tasks for each layout, situation and seed. Every file is read and
-    validated here (a bad file raises its ScenarioError naming the field)."""
+    reference planner's tasks for each layout, situation and seed. ``deadline_s`` None: each
+    algorithm's default stall guard (DEFAULT_DEADLINES, else DEFAULT_DEADLINE_S). Every file
+    is read and validated here (a bad file raises its ScenarioError naming the field)."""
     algs = list(algorithms) + ([REFERENCE] if reference and REFERENCE not in algorithms else [])
     for a in algs:
         if a not in (*ALGORITHMS, REFERENCE):
@@ -131,7 +144,7 @@ def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise TaskError(f"seeds must be a positive integer, got {seeds!r}")
     budgets = {**DEFAULT_BUDGETS, **(budgets or {})}
-    if not (math.isfinite(deadline_s) and deadline_s > 0):
+    if deadline_s is not None and not (math.isfinite(deadline_s) and deadline_s > 0):
         raise TaskError(f"deadline must be a positive number of seconds, got {deadline_s!r}")
     tasks = []
     for path in layout_files(paths):
@@ -140,13 +153,14 @@ def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
         sha = hashlib.sha256(raw).hexdigest()
         text = raw.decode("utf-8")
         for a in algs:
-            b = budgets[a]
+            b = budgets[a] if a in budgets or a != REFERENCE else reference_budget(sc)
             if isinstance(b, bool) or not isinstance(b, int) or b < 1:
                 raise TaskError(f"budget of {a} must be a positive integer, got {b!r}")
+            d = deadline_s if deadline_s is not None else DEFAULT_DEADLINES.get(
+                a, DEFAULT_DEADLINE_S)
             for s in situations:
                 for seed in range(seeds):
-                    tasks.append(Task(sc.name, str(path), sha, text, a, s, seed, b,
-                                      float(deadline_s)))
+                    tasks.append(Task(sc.name, str(path), sha, text, a, s, seed, b, float(d)))
     unique: dict[str, Task] = {}
     for t in tasks:
         unique.setdefault(t.key, t)
@@ -154,7 +168,7 @@ def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
 
 
 def make_replay_tasks(paths, algorithms=REPLAY_ALGORITHMS, seeds: int = 1,
-                      deadline_s: float = DEFAULT_DEADLINE_S) -> list[Task]:
+                      deadline_s: float | None = None) -> list[Task]:
     """One lock-step replay task per (layout, algorithm, seed), situation :data:`REPLAY`. The
     budget is the replay's work budget per planning cycle (``sim.replay.lockstep_work`` of the
     default options: what ``stealth-onboard replay`` uses), so it is part of the key."""
@@ -176,7 +190,7 @@ def make_replay_tasks(paths, algorithms=REPLAY_ALGORITHMS, seeds: int = 1,
         for a in algorithms:
             for seed in range(seeds):
                 tasks.append(Task(sc.name, str(path), sha, raw.decode("utf-8"), a, REPLAY, seed,
-                                  budget, float(deadline_s)))
+                                  budget, float(deadline_s or DEFAULT_DEADLINE_S)))
     unique: dict[str, Task] = {}
     for t in tasks:
         unique.setdefault(t.key, t)
@@ -265,10 +279,21 @@ def _warm_up() -> None:
 
 
 def base_row(task: Task) -> dict:
-    return {"task_key": task.key, "layout": task.layout, "layout_file": task.layout_file,
+    """The task's own columns, and the code version of this process (campaign/version.py)."""
+    from .version import code_version
+
+    return {"task_key": task.key, "code_version": code_version(task.situation == REPLAY),
+            "layout": task.layout, "layout_file": task.layout_file,
             "layout_sha256": task.layout_sha256, "algorithm": task.algorithm,
             "situation": task.situation, "seed": task.seed, "budget": task.budget,
             "deadline_s": task.deadline_s, "host": socket.gethostname(), "pid": os.getpid()}
+
+
+def task_version(task: Task) -> str:
+    """The code version a row of ``task`` made by this process's code has."""
+    from .version import code_version
+
+    return code_version(task.situation == REPLAY)
 
 
 def run_task(task: Task) -> dict:

@@ -10,7 +10,13 @@ import signal
 import sys
 from pathlib import Path
 
-from ..campaign.tasks import DEFAULT_BUDGETS, DEFAULT_DEADLINE_S, SITUATIONS, TaskError
+from ..campaign.tasks import (
+    DEFAULT_BUDGETS,
+    DEFAULT_DEADLINE_S,
+    DEFAULT_DEADLINES,
+    SITUATIONS,
+    TaskError,
+)
 from ..planning.registry import ALGORITHMS, REFERENCE
 
 
@@ -114,13 +120,17 @@ def cmd_campaign(args) -> int:
     try:
         from ..campaign.runner import run_tasks
 
-        prog = run_tasks(tasks, store, workers=workers, address=args.address)
+        prog = run_tasks(tasks, store, workers=workers, address=args.address,
+                         any_version=args.resume_any_version)
         store.compact()
     finally:
         signal.signal(signal.SIGTERM, old_term)
         store.unlock()
-    keys = {t.key for t in tasks}
-    rows = [r for r in store.read().to_pylist() if r["task_key"] in keys]
+    from ..campaign.store import pick_rows
+    from ..campaign.tasks import task_version
+
+    rows = pick_rows(store.read().to_pylist(), {t.key: task_version(t) for t in tasks},
+                     args.resume_any_version)
     print(f"{len(rows)} of {len(tasks)} task results in {args.out} ({prog.skipped} from "
           f"before, {prog.done} now; {prog.failed} errors, {prog.deadline} past the deadline)",
           file=sys.stderr)
@@ -141,7 +151,8 @@ def cmd_campaign(args) -> int:
 
 
 def register_campaign(subparsers) -> argparse.ArgumentParser:
-    budgets = ", ".join(f"{a} {n}" for a, n in DEFAULT_BUDGETS.items())
+    budgets = ", ".join(f"{a} {n}" for a, n in DEFAULT_BUDGETS.items()) + (
+        ", reference: its lattice's size on the layout")
     c = subparsers.add_parser(
         "campaign", help="every planner on many layouts, locally or on a Ray cluster",
         description="Fly every (layout, algorithm, situation, seed) as compare does, on a "
@@ -165,9 +176,10 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--budget", type=_budgets, default=None, metavar="N|A=N,...",
                    help=f"counted expansions per planner call: what decides the results "
                    f"(default {budgets})")
-    c.add_argument("--deadline", type=_seconds, default=DEFAULT_DEADLINE_S, metavar="S",
+    c.add_argument("--deadline", type=_seconds, default=None, metavar="S",
                    help="wall-clock stall guard per planner call; a flight past it is kept "
-                   f"with status deadline (default {DEFAULT_DEADLINE_S:g} s)")
+                   f"with status deadline (default {DEFAULT_DEADLINE_S:g} s, the reference "
+                   f"{DEFAULT_DEADLINES[REFERENCE]:g} s)")
     where = c.add_mutually_exclusive_group()
     where.add_argument("--workers", type=_positive_int, default=None, metavar="N",
                        help="a local Ray instance of N workers (default: all cores; "
@@ -175,7 +187,11 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
     where.add_argument("--address", type=_address, default=None, metavar="HOST:PORT",
                        help="run on the Ray cluster whose head is at HOST:PORT")
     c.add_argument("--out", required=True, type=Path, metavar="RESULTS.parquet",
-                   help="results folder (a Parquet dataset); tasks already in it are skipped")
+                   help="results folder (a Parquet dataset); tasks with a row of the same "
+                   "code version in it are skipped")
+    c.add_argument("--resume-any-version", action="store_true",
+                   help="also skip (and summarise) tasks whose row in --out was made by "
+                   "another code version")
     c.add_argument("--report", type=Path, metavar="DIR", help="write PNG figures into DIR")
     c.add_argument("--reference", action="store_true",
                    help="also fly the reference search per layout and report each planner's "

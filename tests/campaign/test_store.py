@@ -1,4 +1,5 @@
-"""The Parquet results folder: round trip (pyarrow, pandas), resume, compaction, the lock."""
+"""The Parquet results folder: round trip (pyarrow, pandas, polars if installed), resume by
+code version, compaction, the lock."""
 
 import os
 import subprocess
@@ -8,14 +9,23 @@ import pandas as pd
 import pyarrow.parquet as pq
 import pytest
 
-from stealth_onboard.campaign import runner
-from stealth_onboard.campaign.store import COLUMNS, ResultStore, StoreError, rows_to_table
+from stealth_onboard.campaign import runner, version
+from stealth_onboard.campaign.store import (
+    COLUMNS,
+    ResultStore,
+    StoreError,
+    pick_rows,
+    rows_to_table,
+)
 from stealth_onboard.campaign.tasks import make_tasks, run_task
 from stealth_onboard.layouts import generate, write_layouts
 
+OLD = "0.0.1+000000000000"  # a code version that is not this checkout's
+
 
 def _row(key, **kw):
-    r = {"task_key": key, "layout": key.split("|")[0], "algorithm": "sas",
+    r = {"task_key": key, "code_version": version.code_version(),
+         "layout": key.split("|")[0], "algorithm": "sas",
          "situation": "original", "seed": 0, "status": "ok", "p_h": 0.25, "success": True,
          "n_radars": 12, "route": "[[0, 0, 2]]"}
     r.update(kw)
@@ -38,6 +48,16 @@ def test_round_trip_with_pyarrow_and_pandas(tmp_path):
     st.compact()
     assert len(st.parts()) == 1
     assert sorted(pq.read_table(out).column("task_key").to_pylist()) == ["a|x", "b|x", "c|x"]
+
+
+def test_round_trip_with_polars(tmp_path):
+    pl = pytest.importorskip("polars")  # not a dependency: checked where it is installed
+    st = ResultStore(tmp_path / "r.parquet")
+    st.append([_row("a|x")])
+    st.append([_row("b|x", n_radars=30)])
+    df = pl.read_parquet(str(st.path / "*.parquet"))
+    assert sorted(df["task_key"].to_list()) == ["a|x", "b|x"]
+    assert tuple(df.columns) == COLUMNS
 
 
 def test_a_real_row_round_trips_exactly(tmp_path):
@@ -125,6 +145,66 @@ def test_resume_runs_only_the_missing_tasks(tmp_path, monkeypatch):
     assert sorted(keys) == sorted(t.key for t in tasks)
 
 
+def _fake_runner(monkeypatch):
+    ran = []
+    monkeypatch.setattr(runner, "start_ray", lambda *a, **k: None)
+    monkeypatch.setitem(sys.modules, "ray", _FakeRay(ran))
+    monkeypatch.setattr(runner, "_lost_errors", lambda: ())
+    return ran
+
+
+def test_resume_reruns_rows_of_another_code_version(tmp_path, monkeypatch):
+    """A row made by other code is not reused (the task runs again, both rows are kept and
+    the summary picks this version's); --resume-any-version reuses it."""
+    d = tmp_path / "layouts"
+    write_layouts(d, generate("paper", 2, seed=4))
+    tasks = make_tasks([d], ["sas"], budgets={"sas": 3000})
+    st = ResultStore(tmp_path / "r.parquet")
+    st.append([_row(tasks[0].key), _row(tasks[1].key, code_version=OLD, p_h=0.9),
+               _row(tasks[2].key, code_version=None)])  # a row older than the column
+    ran = _fake_runner(monkeypatch)
+    with open(os.devnull, "w") as devnull:
+        prog = runner.run_tasks(tasks, st, out=devnull, any_version=True)
+    assert sorted(ran) == [tasks[3].key] and prog.skipped == 3
+    ran.clear()
+    with open(os.devnull, "w") as devnull:
+        prog = runner.run_tasks(tasks, st, out=devnull)
+    assert sorted(ran) == sorted([tasks[1].key, tasks[2].key]) and prog.skipped == 2
+    rows = st.read().to_pylist()
+    assert len(rows) == 6  # the old rows are kept beside the new ones
+    want = {t.key: version.code_version() for t in tasks}
+    picked = pick_rows(rows, want)
+    assert sorted(r["task_key"] for r in picked) == sorted(want)
+    assert {r["code_version"] for r in picked} == {version.code_version()}
+    # any version: this version's row where there is one, else the most recent other one
+    st2 = [_row("a|x", code_version=OLD, finished_at=1.0),
+           _row("a|x", code_version="0.0.2+111111111111", finished_at=2.0),
+           _row("b|x"), _row("b|x", code_version=OLD, finished_at=9e9)]
+    picked = pick_rows(st2, {"a|x": version.code_version(), "b|x": version.code_version()},
+                       any_version=True)
+    assert [(r["task_key"], r["code_version"]) for r in picked] == [
+        ("a|x", "0.0.2+111111111111"), ("b|x", version.code_version())]
+
+
+def test_code_version_follows_the_planning_source_only(tmp_path):
+    root = tmp_path / "proj"
+    for rel in ("stealth_onboard/planning/sas.py", "stealth_onboard/physics/rcs.py",
+                "stealth_onboard/campaign/tasks.py", "stealth_onboard/campaign/summary.py",
+                "sim/replay.py"):
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        (root / rel).write_text(f"# {rel}\n")
+    h = version.source_hash(version.COMPARE_SOURCES, root)
+    r = version.source_hash(version.REPLAY_SOURCES, root)
+    (root / "stealth_onboard/campaign/summary.py").write_text("# the summary changed\n")
+    assert version.source_hash(version.COMPARE_SOURCES, root) == h  # not a row's source
+    (root / "sim/replay.py").write_text("# the replay changed\n")
+    assert version.source_hash(version.COMPARE_SOURCES, root) == h
+    assert version.source_hash(version.REPLAY_SOURCES, root) != r
+    (root / "stealth_onboard/planning/sas.py").write_text("# a planner changed\n")
+    assert version.source_hash(version.COMPARE_SOURCES, root) != h
+    assert version.code_version().startswith(version.__version__ + "+")
+
+
 class _Ref:
     def __init__(self, row):
         self.row = row
@@ -149,6 +229,7 @@ class _FakeRay:
                 def remote(task):
                     fake.ran.append(task.key)
                     return _Ref({"task_key": task.key, "status": "ok",
+                                 "code_version": version.code_version(),
                                  "algorithm": task.algorithm, "situation": task.situation})
             return R
         return wrap
