@@ -25,8 +25,8 @@ from .physics.region import Region
 from .validation import FieldError, Fields, load_yaml_mapping
 
 if TYPE_CHECKING:
-    from .planning.cost import CostWeights
     from .planning.problem import PlanningProblem
+    from .planning.weights import CostWeights
 
 ScenarioError = FieldError
 """A bad scenario file: the message names the file, the field and what was expected."""
@@ -280,8 +280,8 @@ def problem_from_scenario(scenario: Scenario, *, at_time_s: float = 0.0,
     (range triggers need a track: pass ``active`` explicitly); every threat with
     ``all_threats``. Here and not in planning/, which knows nothing of scenario files.
     """
-    from .planning.cost import CostWeights
     from .planning.problem import PlanningProblem
+    from .planning.weights import CostWeights
 
     if active is None:
         if all_threats:

@@ -15,9 +15,9 @@ import numpy as np
 from stealth_onboard.analysis.compare import CompareRow, compare
 from stealth_onboard.analysis.evaluate import evaluate_track
 from stealth_onboard.physics.trajectory import sample_route
-from stealth_onboard.planning.cost import CostWeights
 from stealth_onboard.planning.registry import ALGORITHMS
 from stealth_onboard.planning.termination import ExpansionCap
+from stealth_onboard.planning.weights import CostWeights
 from stealth_onboard.scenario import Scenario, load_scenario
 
 SCENARIO1 = Path(__file__).resolve().parents[1] / "missions" / "scenario1.yaml"

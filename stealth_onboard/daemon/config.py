@@ -30,7 +30,6 @@ from ..physics.detection import HIGH_DETECTION
 from ..physics.fusion import FusionRule
 from ..physics.limits import VehicleLimits
 from ..physics.rcs import RcsModel
-from ..planning.cost import CostWeights
 from ..planning.options import (
     OptionError,
     boolean,
@@ -43,6 +42,7 @@ from ..planning.options import (
 )
 from ..planning.refine import RefineParams
 from ..planning.registry import ALGORITHMS, DEFAULT_ALGORITHM, default_options
+from ..planning.weights import CostWeights
 
 # The scenario loader's readers, so that the RCS block and the known-threats file have exactly
 # the scenario format (docs/scenarios.md).

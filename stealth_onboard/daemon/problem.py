@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..planning.cost import CostWeights
 from ..planning.problem import PlanningProblem
+from ..planning.weights import CostWeights
 from .config import DaemonConfig
 from .threat_store import ThreatPicture
 

@@ -9,8 +9,8 @@ import numpy as np
 from ..physics.detection import NettedRadar
 from ..physics.limits import VehicleLimits
 from ..physics.region import Region
-from .cost import CostWeights
 from .result import PlannerStatus
+from .weights import CostWeights
 
 
 @dataclass(frozen=True)

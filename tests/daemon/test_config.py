@@ -356,7 +356,7 @@ def test_report_bounds_made_in_code_are_checked():
 
 
 def test_planner_weights(tmp_path):
-    from stealth_onboard.planning.cost import CostWeights
+    from stealth_onboard.planning.weights import CostWeights
 
     cfg = load_config(write(tmp_path, with_(MINIMAL, "planner.weights",
                                             {"p_limit": 0.3, "peak": 800})))

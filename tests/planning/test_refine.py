@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits, check_route
 from stealth_onboard.planning.base import make_result
-from stealth_onboard.planning.cost import CostWeights, route_cost, route_peak_p_net
+from stealth_onboard.planning.cost import route_cost, route_peak_p_net
 from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.refine import (
     RefinedPlanner,
@@ -26,6 +26,7 @@ from stealth_onboard.planning.refine import (
 from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import Cancelled, Deadline, ExpansionCap, Never
+from stealth_onboard.planning.weights import CostWeights
 from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
