@@ -112,6 +112,7 @@ class ReplayOptions:
     time_limit_factor: float = 3.0  # give up after this many straight-line flight times
     budget_ms: float = 200.0
     workdir: Path | None = None  # keep the processes' logs and files here
+    planner: str = "improved-astar"  # the daemon's planner.name (one of registry.ALGORITHMS)
     planner_weights: dict | None = None  # the daemon's planner.weights (eq. 18 cost weights)
     planner_isolation: str = "process"  # the daemon's planner.isolation: process | thread
     startup_s: float = 10.0  # wall s before the vehicle clock starts: the daemon starts, hears
@@ -208,7 +209,7 @@ def daemon_config_for(sc: Scenario, port: int, opts: ReplayOptions, workdir: Pat
         "logs": {"tlog": str(opts.tlog) if opts.tlog else None,
                  "missions_dir": str(workdir / "missions")},
     }
-    cfg["planner"] = {"isolation": opts.planner_isolation}
+    cfg["planner"] = {"name": opts.planner, "isolation": opts.planner_isolation}
     if opts.planner_weights:
         cfg["planner"]["weights"] = dict(opts.planner_weights)
     if opts.signing_key is not None:
