@@ -9,12 +9,40 @@ import pytest
 
 from stealth_onboard.analysis.evaluate import evaluate_points, read_route_csv
 from stealth_onboard.cli import main
+from stealth_onboard.mission.items import (
+    MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION,
+    MAV_CMD_NAV_WAYPOINT,
+)
 from stealth_onboard.mission.qgc_plan import read_plan
 from stealth_onboard.mission.qgc_wpl import read_wpl
+from stealth_onboard.mission.threat_zones import worst_case_rcs_m2
+from stealth_onboard.physics.radar import accumulated_detection, instantaneous_detection
 from stealth_onboard.scenario import load_scenario, problem_from_scenario
 from tests.mission._mavwp_probe import mavwp_load
 
 MISSIONS = Path(__file__).resolve().parent.parent / "missions"
+
+
+def _route(d) -> np.ndarray:
+    """The planned waypoints of ``plan --json``'s output, (N, 3) km."""
+    return np.array([[w["x_km"], w["y_km"], w["z_km"]] for w in d["plan"]["waypoints"]])
+
+
+def _enu_km(items, sc) -> np.ndarray:
+    """Mission items' positions (lat, lon, altitude AMSL) in the scenario's frame, (N, 3) km."""
+    from stealth_onboard.geo import geodetic_to_enu_km
+
+    return np.column_stack(geodetic_to_enu_km(np.array([it.lat_deg for it in items]),
+                                              np.array([it.lon_deg for it in items]),
+                                              np.array([it.alt_m for it in items]), sc.origin))
+
+
+def _lat_lon(threat, sc) -> tuple[float, float]:
+    """Where a threat is (lat, lon deg): a fence circle's centre carries no altitude."""
+    from stealth_onboard.geo import enu_km_to_geodetic
+
+    lat, lon, _ = enu_km_to_geodetic(threat.x_km, threat.y_km, threat.z_km, sc.origin)
+    return float(lat), float(lon)
 
 
 @pytest.mark.parametrize("algorithm", ["improved-astar", "sas"])
@@ -39,21 +67,44 @@ def test_plan_json_out_and_export(tmp_path, capsys, algorithm):
     xyz, heading, roll = read_route_csv(out)
     ev = evaluate_points(sc, xyz, heading, roll)
     assert ev.p_h == pytest.approx(d["summary"]["p_h"], abs=1e-5)
-    # the .plan has every planned waypoint, start included (home is separate), and a fence
-    # circle per known threat
+    # the evaluation is of the route planned: its track from the start to the goal
+    np.testing.assert_allclose(pts[0], sc.start_km, atol=1e-9)
+    np.testing.assert_allclose(pts[-1], sc.goal_km, atol=1e-9)
+    # the .plan: the planned waypoints, start included (home is separate), and an exclusion
+    # circle per known threat (pop-ups are not known at the start), centred on it, of the
+    # range at which that radar detects the vehicle's worst-case RCS with P_D = 0.5
     plan = read_plan(plan_file)
-    assert len(plan.mission) == len(wps)
-    assert len(plan.fence) == sum(not t.popup for t in sc.threats)
+    np.testing.assert_allclose(_enu_km(plan.mission, sc), _route(d), atol=1e-3)
+    assert all(it.command == MAV_CMD_NAV_WAYPOINT for it in plan.mission)
+    known = [t for t in sc.threats if not t.popup]
+    assert len(plan.fence) == len(known)
+    sigma = worst_case_rcs_m2(sc.rcs, sc.limits.max_roll_rad)
+    for circle, t in zip(plan.fence, known, strict=True):
+        assert circle.command == MAV_CMD_NAV_FENCE_CIRCLE_EXCLUSION
+        assert (circle.lat_deg, circle.lon_deg) == pytest.approx(_lat_lon(t, sc), abs=1e-7)
+        p_t = instantaneous_detection(circle.param1, sigma, t.c1, t.c2)
+        assert float(accumulated_detection(p_t, sc.scans)) == pytest.approx(0.5, abs=1e-6)
 
 
-def test_plan_waypoints_export_loads_in_pymavlink(tmp_path):
+def test_plan_waypoints_export_loads_in_pymavlink(tmp_path, capsys):
+    """The QGC WPL export is home (item 0, the scenario origin) then the planned waypoints,
+    and pymavlink's mavwp loads the same items from it."""
     path = tmp_path / "route.waypoints"
-    assert main(["plan", str(MISSIONS / "scenario2.yaml"), "--export", str(path)]) == 0
+    assert main(["plan", str(MISSIONS / "scenario2.yaml"), "--json", "--export",
+                 str(path)]) == 0
+    route = _route(json.loads(capsys.readouterr().out))
+    sc = load_scenario(MISSIONS / "scenario2.yaml")
     ours = read_wpl(path)
+    assert len(ours) == len(route) + 1
+    assert (ours[0].lat_deg, ours[0].lon_deg, ours[0].alt_m) == pytest.approx(
+        (sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m), abs=1e-7)
+    np.testing.assert_allclose(_enu_km(ours[1:], sc), route, atol=1e-3)
     count, loaded = mavwp_load(path)
     assert count == len(ours)
     for it, w in zip(ours, loaded, strict=True):
-        assert (w["x"], w["y"]) == pytest.approx((it.lat_deg, it.lon_deg), abs=1e-7)
+        assert (w["x"], w["y"], w["z"]) == pytest.approx((it.lat_deg, it.lon_deg, it.alt_m),
+                                                         abs=1e-6)
+        assert (w["seq"], w["command"], w["frame"]) == (it.seq, it.command, it.frame)
 
 
 def test_plan_rejects_bad_export_name_before_planning(tmp_path, capsys):
@@ -62,8 +113,6 @@ def test_plan_rejects_bad_export_name_before_planning(tmp_path, capsys):
     assert "unknown mission file extension" in capsys.readouterr().err
 
 
-def _route(d) -> np.ndarray:
-    return np.array([[w["x_km"], w["y_km"], w["z_km"]] for w in d["plan"]["waypoints"]])
 
 
 def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
@@ -71,7 +120,6 @@ def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
     refinement exactly as config.build_planner wraps it), --no-refine the bare search's; both
     flyable, the refined one no higher in peak, and the exported mission is the refined route."""
     from stealth_onboard.daemon.config import refined_planner
-    from stealth_onboard.geo import geodetic_to_enu_km
     from stealth_onboard.physics.limits import check_route
     from stealth_onboard.planning.registry import make_planner
 
@@ -100,13 +148,13 @@ def test_plan_refines_by_default_as_the_daemon_does(tmp_path, capsys):
                            start_course_rad=problem.start_course_rad) == []
     assert refined["summary"]["p_h"] <= bare["summary"]["p_h"] + 1e-9
 
-    # the exported mission carries the refined route, start included
+    # the exported mission carries the refined route, start included, and with --all-threats
+    # a fence circle for every threat, pop-ups too
     plan = read_plan(plan_file)
     assert all(it.frame == 0 for it in plan.mission)  # MAV_FRAME_GLOBAL: altitude AMSL
-    xyz = geodetic_to_enu_km(np.array([it.lat_deg for it in plan.mission]),
-                             np.array([it.lon_deg for it in plan.mission]),
-                             np.array([it.alt_m for it in plan.mission]), sc.origin)
-    np.testing.assert_allclose(np.column_stack(xyz), _route(refined), atol=1e-3)
+    np.testing.assert_allclose(_enu_km(plan.mission, sc), _route(refined), atol=1e-3)
+    np.testing.assert_allclose([(c.lat_deg, c.lon_deg) for c in plan.fence],
+                               [_lat_lon(t, sc) for t in sc.threats], rtol=0, atol=1e-7)
 
 
 def test_plan_text_says_whether_it_refined(capsys):
@@ -125,3 +173,20 @@ def test_plan_within_a_budget_that_the_search_misses_says_so(capsys):
     rc = main(["plan", scen, "--budget-ms", "1"])
     out = capsys.readouterr().out
     assert rc == 1 and "refined: no (the search ended best_so_far" in out, out
+
+
+def test_plan_text_lists_the_route_and_the_files_written(tmp_path, capsys):
+    """Without --json: a line per planned waypoint (the exported mission's points) and a line
+    for each file written, the track's with its number of points."""
+    scen = MISSIONS / "scenario1.yaml"
+    out, plan_file = tmp_path / "route.csv", tmp_path / "route.plan"
+    assert main(["plan", str(scen), "--no-refine", "--out", str(out), "--export",
+                 str(plan_file)]) == 0
+    text = capsys.readouterr().out
+    listed = [[float(v) for v in m.groups()] for m in re.finditer(
+        r"^  wp +\d+: \( *(-?[\d.]+), +(-?[\d.]+), +(-?[\d.]+)\) km$", text, re.M)]
+    sc = load_scenario(scen)
+    np.testing.assert_allclose(listed, _enu_km(read_plan(plan_file).mission, sc), atol=2e-3)
+    xyz, _, _ = read_route_csv(out)
+    assert f"track written to {out} ({len(xyz)} points every <= 0.1 km)" in text
+    assert f"mission written to {plan_file}" in text
