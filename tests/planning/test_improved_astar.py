@@ -307,6 +307,9 @@ def test_the_choice_prices_the_sequence_peak_below_the_soft_limit():
     _ok(pr, priced)
     assert route_peak_p_net(pr, priced.waypoints_km) < 0.1
     assert route_peak_p_net(pr, plain.waypoints_km) > 0.2
+    # the default rate is the problem's CostWeights.peak_rate (the one route trade-off)
+    zero = dataclasses.replace(pr, weights=dataclasses.replace(pr.weights, peak_rate=0.0))
+    np.testing.assert_array_equal(ImprovedAStar().plan(zero).waypoints_km, plain.waypoints_km)
     assert ImprovedAStar("paper").peak_rate == 0.0  # the paper's rule: eq. 20 as written
     with pytest.raises(ValueError, match="peak_rate"):
         ImprovedAStar(peak_rate=-1.0)

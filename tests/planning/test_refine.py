@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -76,6 +77,21 @@ def test_straight_route_past_a_radar_is_bent_away_and_gets_safer(scen1):
         return float(np.min(d + route[1:-1, 2]))
 
     assert clearance(out) > clearance(wp)
+
+
+def test_the_trade_off_is_the_problems_peak_rate(scen1):
+    """J = cost + peak_rate x peak with the problem's CostWeights.peak_rate (the one route
+    trade-off): at 0 only cost counts, at 1000 the peak does."""
+    problem = _problem(scen1, [(12.0, 14.0)])
+    wp = _line(problem.start_km, problem.goal_km, 6)
+    out = {}
+    for rate in (0.0, 1000.0):
+        q = dataclasses.replace(problem, weights=dataclasses.replace(problem.weights,
+                                                                     peak_rate=rate))
+        route, _ = refine_route(q, wp)
+        out[rate] = (route_cost(q, route), route_peak_p_net(q, route))
+    assert out[1000.0][1] < out[0.0][1] - 0.02  # lower peak ...
+    assert out[1000.0][0] > out[0.0][0] + 0.5  # ... bought with path
 
 
 def test_needless_waypoints_are_dropped_in_an_empty_sky(scen1):
