@@ -50,6 +50,7 @@ from stealth_onboard.clock import MONOTONIC, unix_s, wall_s
 from stealth_onboard.geo import geodetic_to_enu_km
 from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.messages import Attitude, GlobalPositionInt
+from stealth_onboard.physics.detection import HIGH_DETECTION
 from stealth_onboard.physics.kinematics import wrap_pi
 from stealth_onboard.physics.limits import VehicleLimits, check_track
 from stealth_onboard.physics.trajectory import Track
@@ -540,7 +541,8 @@ def _shift_events(summary: dict, t0_s: float) -> dict:
     return {**summary, "events": events}
 
 
-def _daemon_decided(log_path: Path, n_known: int, unsafe_p_net: float = 0.4) -> bool:
+def _daemon_decided(log_path: Path, n_known: int, unsafe_p_net: float = HIGH_DETECTION
+                    ) -> bool:
     """The daemon's log shows, after every known radar was heard, an accepted upload or a
     decision finding the flown mission safe: it has taken charge of the flight."""
     try:
