@@ -187,13 +187,21 @@ def first_ahead(waypoints_km, here_km, course_rad: float) -> int:
 
 def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq,
                  timeouts: MissionTimeouts | None = None, verify: bool = True,
-                 skip_seq0: bool = False) -> int:
+                 skip_seq0: bool = False, restart_leg: bool = False) -> int:
     """Upload ``mission``, set the current item to ``first_new_seq``, confirm, verify; the
     seq set current.
 
     ``first_new_seq``: a seq, or a function giving it, called once the upload is accepted
     (the vehicle has moved on meanwhile: :func:`first_ahead`). ``skip_seq0``: do not compare
     item 0 in the check (ArduPilot rewrites its home item).
+
+    ``restart_leg``: set it current a second time. ArduPlane (4.5.6) flies the leg to an item
+    set current by MAV_CMD_DO_SET_MISSION_CURRENT along the line from its previous target
+    when it has reached a waypoint since the last set-current (the handler clears its
+    cross-track flag only after starting the item): after a swap, a line from the old
+    mission's target, kilometres from the vehicle. The second set-current, the flag clear,
+    starts the leg at the vehicle, as the route was priced (docs/operations.md, "ArduPilot
+    Plane").
     """
     try:
         client.upload(mission.items, timeouts=timeouts)
@@ -203,6 +211,8 @@ def swap_mission(client: MissionClient, mission: VehicleMission, first_new_seq,
         first_new_seq = first_new_seq()
     try:
         client.set_current(first_new_seq, timeouts=timeouts)
+        if restart_leg:
+            client.set_current(first_new_seq, timeouts=timeouts)
     except MissionError as exc:
         raise SwapError("set_current", str(exc)) from exc
     if not verify:

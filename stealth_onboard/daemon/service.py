@@ -687,7 +687,8 @@ class Daemon:
         try:
             current_seq = swap_mission(self._mission_client(), new, first_seq,
                                        self.options.mission_timeouts,
-                                       skip_seq0=self._home_first)
+                                       skip_seq0=self._home_first,
+                                       restart_leg=self._home_first)
         except SwapError as exc:
             self.counters.uploads_failed += 1
             self.mission_dirty = True

@@ -11,6 +11,7 @@ first: it needs the plane on the operator's first leg, with R1 ahead.
 from __future__ import annotations
 
 import json
+import math
 import signal
 import subprocess
 import sys
@@ -209,3 +210,69 @@ def test_bank_limit_and_cruise_speed_read_and_set(plane):
         assert plane.link.get_param("ROLL_LIMIT_DEG") == pytest.approx(35.0)
     finally:
         relay.stop()
+
+
+def _first_leg_xtrack_m(plane: Plane, restart_leg: bool) -> tuple[float, float]:
+    """Mission A (a waypoint 1.5 km ahead, then 12 km on) flown until its first waypoint is
+    reached, then mission B, whose first waypoint lies 1 km ahead and 4 km to the left (short
+    of the finish line of the leg from A's second waypoint, past which ArduPlane starts a leg
+    at the plane), made current by the daemon's swap (``restart_leg``) or by one
+    DO_SET_MISSION_CURRENT: ``(|xtrack| m, |nav bearing - bearing to B1| deg)`` from
+    NAV_CONTROLLER_OUTPUT 2 autopilot seconds after the swap."""
+    from stealth_onboard.daemon.mission_swap import build_mission, swap_mission
+    from stealth_onboard.link.messages import MavCmd, MavResult, RawMessage
+
+    link, sc = plane.link, plane.sc
+    nav: dict = {}
+
+    def take(m) -> None:
+        if isinstance(m, RawMessage) and m.type == "NAV_CONTROLLER_OUTPUT":
+            nav.update(m.fields, t=link.boot_s)
+
+    link.on_message = take
+    link.stream(62, 10.0)  # NAV_CONTROLLER_OUTPUT
+    client = link.mission_client()
+    home = ap.home_of(sc)[:3]
+
+    def route(*offsets) -> np.ndarray:
+        p = ap.local_km(sc, link.position)
+        c = math.atan2(link.position.vx_m_s, link.position.vy_m_s)
+        u, n = np.array([math.cos(c), math.sin(c)]), np.array([-math.sin(c), math.cos(c)])
+        pts = [p] + [np.r_[p[:2] + a * u + s * n, sc.start_km[2]] for a, s in offsets]
+        return np.array(pts)
+
+    try:
+        a = build_mission(route((1.5, 0.0), (12.0, 0.0)), sc.origin, True, home)
+        swap_mission(client, a, 1, skip_seq0=True)
+        link.mission_seq = None  # the client took the MISSION_CURRENTs of the swap
+        _wait(plane, lambda: link.mission_seq == 2, 120.0, "mission A's first waypoint")
+        b_route = route((1.0, 4.0), (2.0, 10.0))
+        b = build_mission(b_route, sc.origin, True, home)
+        if restart_leg:  # the daemon's swap on ArduPilot
+            swap_mission(client, b, 1, skip_seq0=True, restart_leg=True)
+        else:  # one DO_SET_MISSION_CURRENT, sent once (a retry would be a second one)
+            client.upload(b.items)
+            assert link.command(MavCmd.DO_SET_MISSION_CURRENT, 1.0,
+                                autopilot_s=60.0) == MavResult.ACCEPTED
+        t0 = link.boot_s
+        _wait(plane, lambda: nav.get("t", 0.0) > t0 + 2.0, 20.0, "NAV_CONTROLLER_OUTPUT")
+        here, b1 = ap.local_km(sc, link.position), b_route[1]
+        to_b1 = math.degrees(math.atan2(b1[0] - here[0], b1[1] - here[1]))
+        off = abs((float(nav["nav_bearing"]) - to_b1 + 180.0) % 360.0 - 180.0)
+        return abs(float(nav["xtrack_error"])), off
+    finally:
+        link.on_message = None
+
+
+def test_swapped_mission_first_leg_flown_from_the_plane(plane):
+    """ArduPlane cross-tracks the leg to an item set current by MAV_CMD_DO_SET_MISSION_CURRENT
+    from its previous target once it has reached a waypoint since the last set-current
+    (``swap_mission``'s ``restart_leg``): with one set-current the swapped mission's first
+    leg is the line from mission A's old target, kilometres from the plane; with the daemon's
+    second one (what it does on ArduPilot) it starts at the plane, which heads for the first
+    waypoint as the route was priced. Runs last: it replaces the mission."""
+    xt_once, _ = _first_leg_xtrack_m(plane, restart_leg=False)
+    assert xt_once > 1000.0, xt_once  # the cross-track this guards against, still there
+    xt, off = _first_leg_xtrack_m(plane, restart_leg=True)
+    assert xt < 100.0, xt
+    assert off < 15.0, off
