@@ -148,7 +148,7 @@ class PlannerConfig:
 
     name: str = DEFAULT_ALGORITHM
     options: Any = None
-    weights: CostWeights = field(default_factory=CostWeights)  # eq. 18 (planning/cost.py)
+    weights: CostWeights = field(default_factory=CostWeights)  # eq. 18 (planning/weights.py)
     refine: RefineConfig = field(default_factory=RefineConfig)
     isolation: str = "process"  # process: the planner in a child process; thread: in ours
     process_timeout_s: float = 5.0  # no answer within max(3 x budget, this): process replaced
@@ -439,7 +439,8 @@ def _read_refine(f: Fields) -> RefineConfig:
 
 
 def _read_weights(f: Fields) -> CostWeights:
-    """``planner.weights``: the eq. 18 cost weights (planning/cost.py), each optional."""
+    """``planner.weights``: the eq. 18 cost weights and the route trade-off
+    (planning/weights.py), each optional."""
     base = CostWeights()
     values = {}
     for name in CostWeights.__dataclass_fields__:
