@@ -1,14 +1,13 @@
-"""The package's arrows point down: physics imports nothing of ours above it, planning only
-physics, only stealth_onboard/link imports pymavlink, and no two modules import each other in a
-cycle. Read from the source (every import statement, lazy and TYPE_CHECKING ones included:
-an arrow is an arrow), so it needs nothing installed."""
+"""The package's arrows point down (docs/architecture.md): physics imports nothing of ours
+above it, planning only physics and the clock, the on-board packages nothing of the offline
+tools, the CLI or the sim, only stealth_onboard/link imports pymavlink, and no two modules
+import each other in a cycle. Read from the source (every import statement, lazy and
+TYPE_CHECKING ones included: an arrow is an arrow), so it needs nothing installed."""
 
 from __future__ import annotations
 
 import ast
 from pathlib import Path
-
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "stealth_onboard"
@@ -50,18 +49,49 @@ def _ours(names: set[str], modules: set[str]) -> set[str]:
 
 MODULES = {_module_name(p): p for p in _sources(PKG, ROOT / "sim")}
 
+#: Leaf modules every layer may import: they import nothing of ours (checked below). The clock
+#: is one: every timed decision reads the injected clock (tests/test_clock_scan.py), the
+#: planners' deadlines included.
+LEAVES = ("stealth_onboard.clock",)
 
-@pytest.mark.xfail(strict=True, reason="issue 15, open: planning/problem.py imports Scenario; "
-                   "planning/replan.py and runner.py are flight harnesses for analysis/")
-def test_physics_and_planning_import_nothing_above_them():
-    allowed = {"physics": ("stealth_onboard.physics",),
-               "planning": ("stealth_onboard.physics", "stealth_onboard.planning")}
+
+def _within(name: str, prefixes) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in prefixes)
+
+
+def _breaches(layers: dict[str, tuple[str, ...]]) -> list[str]:
+    """``path imports name`` for each import of ours in a layer's folder outside its
+    allowed prefixes."""
     bad = []
-    for layer, ok in allowed.items():
+    for layer, ok in layers.items():
         for path in _sources(PKG / layer):
             for name in _ours(_imports(path), set(MODULES)):
-                if not name.startswith(ok):
+                if not _within(name, ok):
                     bad.append(f"{path.relative_to(ROOT)} imports {name}")
+    return bad
+
+
+def test_physics_and_planning_import_nothing_above_them():
+    bad = _breaches({"physics": ("stealth_onboard.physics", *LEAVES),
+                     "planning": ("stealth_onboard.physics", "stealth_onboard.planning",
+                                  *LEAVES)})
+    assert not bad, "\n".join(bad)
+
+
+def test_the_leaves_import_nothing_of_ours():
+    bad = {m: sorted(_ours(_imports(MODULES[m]), set(MODULES))) for m in LEAVES}
+    assert not any(bad.values()), bad
+
+
+def test_the_onboard_packages_import_no_tool_cli_or_sim():
+    """What flies (physics, planning, mission, link, daemon) never imports the offline tools
+    (analysis, campaign), the command line or the simulator."""
+    above = ("stealth_onboard.analysis", "stealth_onboard.campaign", "stealth_onboard.cli",
+             "sim")
+    bad = [f"{p.relative_to(ROOT)} imports {n}"
+           for pkg in ("physics", "planning", "mission", "link", "daemon")
+           for p in _sources(PKG / pkg)
+           for n in _ours(_imports(p), set(MODULES)) if _within(n, above)]
     assert not bad, "\n".join(bad)
 
 
@@ -72,14 +102,12 @@ def test_only_the_link_package_imports_pymavlink():
     assert not bad, bad
 
 
-@pytest.mark.xfail(strict=True, reason="issue 15, open: compare <-> cli <-> campaign.cli, "
-                   "cost <-> problem (TYPE_CHECKING)")
 def test_no_import_cycles():
     graph = {m: _ours(_imports(p), set(MODULES)) - {m} for m, p in MODULES.items()}
-    # a package's __init__ importing its own modules is not a cycle with them
+    # a module's own packages are imported before it anyway (``from . import sibling`` names
+    # the package): not an arrow of its own; a package's __init__ importing its modules is one
     for m in graph:
-        graph[m] = {n for n in graph[m] if not (MODULES[m].name == "__init__.py"
-                                                 and n.startswith(m + "."))}
+        graph[m] = {n for n in graph[m] if not m.startswith(n + ".")}
     state: dict[str, int] = {}
     stack: list[str] = []
     cycles = []
@@ -106,4 +134,6 @@ def test_the_checks_see_imports():
     link = _imports(PKG / "link" / "dialect" / "__init__.py")
     assert any(n.startswith("pymavlink") for n in link)
     assert "stealth_onboard.physics.detection" in _imports(PKG / "planning" / "problem.py")
+    assert "stealth_onboard.clock" in _imports(PKG / "planning" / "termination.py")
+    assert "stealth_onboard.analysis.evaluate" in _imports(ROOT / "sim" / "replay.py")
     assert len(MODULES) > 50
