@@ -27,20 +27,27 @@ import json
 import logging
 import math
 import threading
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from ..clock import MONOTONIC, SteppedClock
-from .config import DaemonConfig
+from ..link.connection import Connection
 from ..link.errors import LinkError, LinkTimeout
 from ..link.lockstep import LockstepParticipant
-from ..link.connection import Connection
-from ..link.messages import LockstepStep, MavSeverity, MavType, Message, ThreatReport
-from ..link.mission_client import MissionClient, MissionTimeouts
+from ..link.messages import (
+    GlobalPositionInt,
+    LockstepStep,
+    MavSeverity,
+    MavType,
+    Message,
+    ThreatReport,
+)
+from ..link.mission_client import MissionClient, MissionError, MissionTimeout, MissionTimeouts
 from ..physics import kernel
 from ..planning.result import PlannerStatus
+from .config import DaemonConfig
 from .decision import Act, DecisionMemory, Situation, decide
 from .handshake import Handshake, StartupError
 from .lockstep import LockstepWorker
@@ -51,6 +58,7 @@ from .mission_swap import (
     build_mission,
     entry_corner,
     first_ahead,
+    mission_from_items,
     start_worth_keeping,
     swap_mission,
 )
@@ -70,6 +78,11 @@ EARLY_CYCLE_S = 0.25
 better route found yet starts a cycle at once, but not sooner than this after the last."""
 UPLOAD_ALLOWANCE_S = 0.3
 """Daemon seconds allowed for uploading a mission, setting its current item and confirming."""
+SAME_WAYPOINT_KM = 1e-3
+"""A downloaded waypoint within this of one sent is that one (lat/lon travel as 1e-7 deg)."""
+MIN_LINK_WAIT_S = 0.15
+"""Daemon seconds a mission-protocol wait is never shorter than, however fast the vehicle's
+clock runs (a loaded machine's scheduling, a relay's hop)."""
 
 
 @dataclass
@@ -103,6 +116,8 @@ class DaemonOptions:
     summary_path: Path | None = None  # --summary: a JSON summary written at exit
     vehicle_timeout_s: float = 30.0  # wait this long for the first vehicle heartbeat
     heartbeat_timeout_s: float = 3.0  # the vehicle is lost after this long without one
+    # vehicle seconds: against a simulator k times faster than real time each wait is 1/k as
+    # long (at least MIN_LINK_WAIT_S), as the autopilot's own mission timers are
     mission_timeouts: MissionTimeouts = field(default_factory=lambda: MissionTimeouts(
         response_s=1.0, item_s=1.0, max_retries=5, operation_s=15.0))
     swap_margin_s: float = 3.0  # vehicle seconds short of its target needed to swap
@@ -146,6 +161,8 @@ class Daemon:
         self._last_cycle_s = -math.inf
         self._was_alive = False
         self.goal_reached = False
+        self.closest_to_goal_km = math.inf  # the vehicle's fixes' nearest to the goal (3D)
+        self._goal_missed_seq: int | None = None  # the last waypoint passed off the goal
         self._picture_changed = False  # a report changed the picture since the last cycle
         # where an unfinished (best-so-far) plan started: planning resumes from the same
         # state next cycle while the vehicle has not reached it, so a route too long for one
@@ -365,7 +382,17 @@ class Daemon:
         if isinstance(msg, ThreatReport):
             self._ingest(msg, now)
             return
-        self.vehicle.update(msg, now)
+        if self.vehicle.update(msg, now) and isinstance(msg, GlobalPositionInt):
+            self._track_goal_distance()
+
+    def _track_goal_distance(self) -> None:
+        """The nearest the vehicle's fixes have come to the goal (what 'reached' is judged by:
+        an autopilot reports its last waypoint reached when abeam, however far off)."""
+        goal = self.config.goal
+        if goal is None or self.origin is None:
+            return
+        d = float(np.linalg.norm(self.vehicle.local_km(self.origin) - np.array(goal.xyz_km)))
+        self.closest_to_goal_km = min(self.closest_to_goal_km, d)
 
     def _ingest(self, report: ThreatReport, now: float) -> None:
         if self.store is None:
@@ -414,7 +441,19 @@ class Daemon:
     def _mission_client(self) -> MissionClient:
         return MissionClient(self.conn, target_system=self.vehicle.sysid,
                              target_component=self.vehicle.compid,
-                             timeouts=self.options.mission_timeouts)
+                             timeouts=self._mission_timeouts())
+
+    def _mission_timeouts(self) -> MissionTimeouts:
+        """The mission protocol's timeouts (vehicle seconds) as daemon seconds: divided by the
+        vehicle's time scale when its clock runs faster (a simulator's speed-up, whose mission
+        timers run on that clock too), never below MIN_LINK_WAIT_S. At x10 a lost datagram
+        then costs the vehicle the second of flight it costs a real one, not ten."""
+        t, k = self.options.mission_timeouts, self.vehicle.time_scale
+        if k <= 1.0:
+            return t
+        return replace(t, response_s=max(t.response_s / k, MIN_LINK_WAIT_S),
+                       item_s=max(t.item_s / k, MIN_LINK_WAIT_S),
+                       operation_s=max(t.operation_s / k, 20.0 * MIN_LINK_WAIT_S))
 
     @property
     def _home_first(self) -> bool:
@@ -471,16 +510,37 @@ class Daemon:
                 and self.vehicle.has_position and self.mission is not None
                 and not self.mission_dirty and not self.goal_reached)
 
+    def _last_seq_reached(self) -> bool:
+        """The vehicle reported the known mission's last waypoint reached (it now loiters
+        there)."""
+        m = self.mission
+        return (m is not None and not self.mission_dirty and len(m.waypoints_km) > 0
+                and self.vehicle.reached_seq == m.first_seq + len(m.waypoints_km) - 1)
+
+    def _mission_over(self) -> bool:
+        """The flown mission is over and the goal was not reached: its last waypoint was
+        passed abeam off the goal (a set-current onto it from too close to turn in), and the
+        vehicle circles there. Nothing is left of it to keep: any valid route is uploaded."""
+        return self._goal_missed_seq is not None and self._last_seq_reached()
+
     def _at_goal(self) -> bool:
-        """The vehicle reached the mission's last waypoint, at the goal: nothing left to plan."""
+        """The vehicle reached the mission's last waypoint, at the goal: nothing left to plan.
+        Reached means a fix within the goal radius, not only the waypoint reported reached."""
         if self.goal_reached:
             return True
         m = self.mission
-        if (m is None or self.mission_dirty or not len(m.waypoints_km)
-                or self.vehicle.reached_seq != m.first_seq + len(m.waypoints_km) - 1):
+        if not self._last_seq_reached():
             return False
         if (np.linalg.norm(m.waypoints_km[-1] - np.array(self.config.goal.xyz_km))
                 > self.config.goal.radius_km):
+            return False
+        if self.closest_to_goal_km > self.config.goal.radius_km:
+            if self._goal_missed_seq != self.vehicle.reached_seq:
+                self._goal_missed_seq = self.vehicle.reached_seq
+                log.warning("event=goal_missed closest_km=%.3f radius_km=%.3f",
+                            self.closest_to_goal_km, self.config.goal.radius_km)
+                self._event("goal_missed", closest_km=round(self.closest_to_goal_km, 3))
+                self._say("GOAL missed: planning on", MavSeverity.WARNING)
             return False
         self.goal_reached = True
         log.info("event=goal_reached")
@@ -538,7 +598,7 @@ class Daemon:
         """The mission being flown as a route: where its current leg began, then the
         waypoints still to fly (None when no mission is known). Offered to the planner
         (``planner.offer``), so a candidate is never worse than flying on."""
-        if self.mission is None or self.mission_dirty:
+        if self.mission is None or self.mission_dirty or self._mission_over():
             return None
         seq = self.vehicle.mission_seq
         rest = self.mission.remaining_km(seq)
@@ -603,7 +663,7 @@ class Daemon:
         """Hand a usable result to :func:`.decision.decide`, then carry out its action."""
         result = outcome.result
         problem = outcome.request.problem
-        current = (None if self.mission is None or self.mission_dirty
+        current = (None if self.mission is None or self.mission_dirty or self._mission_over()
                    else self.mission.remaining_km(self.vehicle.mission_seq))
         if log.isEnabledFor(logging.DEBUG):  # formatting whole routes costs, every cycle
             log.debug("event=candidate_route current=%s candidate=%s",
@@ -684,22 +744,27 @@ class Daemon:
             return new.first_seq + first_ahead(new.waypoints_km, now_km,
                                                self.vehicle.course_rad())
 
+        failure: SwapError | None = None
         try:
             current_seq = swap_mission(self._mission_client(), new, first_seq,
-                                       self.options.mission_timeouts,
-                                       skip_seq0=self._home_first,
-                                       restart_leg=self._home_first)
+                                       self._mission_timeouts(),
+                                       skip_seq0=self._home_first)
         except SwapError as exc:
+            failure = exc
+            current_seq = self._finish_unacknowledged(exc, new, first_seq)
+        if current_seq is None:
             self.counters.uploads_failed += 1
             self.mission_dirty = True
             self._record_mission(new.waypoints_km, "failed")
-            log.warning("event=upload_failed step=%s detail=%r", exc.step, exc.detail)
-            self._event("upload_failed", step=exc.step, detail=exc.detail)
-            self._say(f"UPLOAD failed at {exc.step}: retrying", MavSeverity.ERROR)
+            log.warning("event=upload_failed step=%s detail=%r", failure.step, failure.detail)
+            self._event("upload_failed", step=failure.step, detail=failure.detail)
+            self._say(f"UPLOAD failed at {failure.step}: retrying", MavSeverity.ERROR)
             return False
         self.mission = new
         self.mission_dirty = False
         self.vehicle.mission_seq = current_seq
+        self.vehicle.reached_seq = None  # a seq of the mission replaced
+        self._goal_missed_seq = None
         self.counters.uploads_ok += 1
         log.info("event=upload_ok reason=%s waypoints=%d seconds=%.3f", reason,
                  len(new.waypoints_km), self.clock() - t0)
@@ -708,6 +773,32 @@ class Daemon:
         self._say(f"NEW ROUTE {len(new.waypoints_km)} wp ({reason})", MavSeverity.INFO)
         self._record_mission(new.waypoints_km, "ok")
         return True
+
+    def _finish_unacknowledged(self, exc: SwapError, new: VehicleMission,
+                               first_seq) -> int | None:
+        """An upload that timed out may still have been accepted: the vehicle's final ACK was
+        lost, and a vehicle does not ACK a repeated last item again. When the mission
+        downloaded now is the one sent, the swap is finished (current item set, confirmed)
+        and its seq returned; None when it is not (or the link fails again)."""
+        if exc.step != "upload" or not isinstance(exc.__cause__, MissionTimeout):
+            return None
+        client = self._mission_client()
+        try:
+            got = mission_from_items(client.download(), self.origin, self._home_first)
+            if (len(got.items) != len(new.items)
+                    or got.waypoints_km.shape != new.waypoints_km.shape
+                    or not np.allclose(got.waypoints_km, new.waypoints_km, rtol=0.0,
+                                       atol=SAME_WAYPOINT_KM)):
+                return None
+            seq = first_seq()
+            client.set_current(seq)
+            if self._home_first:  # as swap_mission's restart_leg (ArduPlane)
+                client.set_current(seq)
+        except MissionError as exc2:
+            log.info("event=upload_check_failed detail=%r", str(exc2))
+            return None
+        log.info("event=upload_unacknowledged_but_on_board waypoints=%d", len(new.waypoints_km))
+        return seq
 
     def _record_mission(self, waypoints_km, outcome: str) -> None:
         """Every upload attempt as a QGC WPL file: ``upload-NNNN-ok`` or ``-failed``."""
