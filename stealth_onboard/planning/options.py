@@ -128,7 +128,7 @@ def or_auto(inner: Check) -> Check:
     expected = f"'auto' or {inner.expected}"
 
     def check(v):
-        return "auto" if v == "auto" else _inner(inner, v, expected)
+        return "auto" if isinstance(v, str) and v == "auto" else _inner(inner, v, expected)
     check.expected = expected
     return check
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 
 from stealth_onboard.planning.dstar import DStar, DStarOptions
@@ -103,6 +104,8 @@ def test_the_objects_store_typed_values():
     o = ImprovedAStarOptions(climbs_km=[0, 1], horizon=3.0, step_rule={"min_km": 3})
     assert o.climbs_km == (0.0, 1.0) and type(o.horizon) is int
     assert o.step_rule == StepRule(min_km=3.0)
+    arr = ImprovedAStarOptions(turns_deg=np.array([-30.0, 0.0, 30.0]))  # any sequence of numbers
+    assert arr.turns_deg == (-30.0, 0.0, 30.0)
 
 
 def test_fields_are_checked_one_at_a_time_against_each_planners_options():
