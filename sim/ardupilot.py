@@ -573,3 +573,71 @@ def straight_items(sc: Scenario, n_waypoints: int = 4) -> list[MissionItemInt]:
     pts = [s + (g - s) * (i / n_waypoints) for i in range(1, n_waypoints + 1)]
     return [home_item(sc)] + [_item(sc, i + 1, MavCmd.NAV_WAYPOINT, p)
                               for i, p in enumerate(pts)]
+
+
+def daemon_threats_heard(log_path: Path) -> int:
+    """Radars the daemon has logged as added (``event=threat change=added``) so far."""
+    try:
+        text = Path(log_path).read_text(errors="replace")
+    except OSError:
+        return 0
+    return text.count("event=threat change=added")
+
+
+class PopupPacer:
+    """Real time for the daemon's answer to each pop-up, as for the hand-over.
+
+    The daemon plans on wall time: at ``--speedup`` N each wall second it takes to answer a
+    new radar is N seconds of flight (a cycle over its budget on a loaded machine, x5: 200 m
+    of the jet's). :meth:`update` sets SIM_SPEEDUP 1 from ``lead_s`` of scenario time before
+    each time trigger (or as soon as the daemon logs a radar it has not answered: range
+    triggers) until ``answered(n)`` holds for the radars heard by then (the replay's test:
+    an accepted upload, or the flown mission judged safe, after the n-th radar), or after
+    ``max_wall_s``; then N again. While the daemon thinks, the plane flies what it would on a
+    real aircraft. ``windows``: (scenario t from, to, wall s) of each real-time stretch.
+    ``LEAD_S``: the SITL needs a few passes of the monitor loop to slow down.
+    """
+
+    LEAD_S = 3.0
+    MAX_WALL_S = 60.0
+
+    def __init__(self, link: GroundLink, speedup: float, time_triggers_s, log_path: Path,
+                 answered: Callable[[int], bool], n_known: int, lead_s: float = LEAD_S,
+                 max_wall_s: float = MAX_WALL_S, say: Callable[[str], None] = lambda _m: None):
+        self.link, self.speedup, self.log_path = link, float(speedup), Path(log_path)
+        self.pending = sorted(float(t) for t in time_triggers_s)
+        self.answered, self.done = answered, int(n_known)
+        self.lead_s, self.max_wall_s, self.say = float(lead_s), float(max_wall_s), say
+        self.windows: list[tuple[float, float, float]] = []
+        self._slow: tuple[float, float, int] | None = None  # (t from, wall from, radars)
+
+    @property
+    def slow_wall_s(self) -> float:
+        """Wall seconds spent at real time so far (the open stretch included)."""
+        open_s = time.monotonic() - self._slow[1] if self._slow else 0.0
+        return sum(w for _, _, w in self.windows) + open_s
+
+    def update(self, t_s: float) -> None:
+        """Call with the scenario time of the latest fix, every pass of the monitor loop."""
+        if self._slow is None:
+            due = [x for x in self.pending if x - self.lead_s <= t_s]
+            heard = daemon_threats_heard(self.log_path)
+            if not due and heard <= self.done:
+                return
+            self.pending = [x for x in self.pending if x - self.lead_s > t_s]
+            self.link.set_param("SIM_SPEEDUP", 1.0)
+            self._slow = (t_s, time.monotonic(), max(self.done + len(due), heard))
+            self.say(f"ardupilot: real time at t = {t_s:.1f} s for the daemon's answer to "
+                     f"radar {self._slow[2]}")
+            return
+        t_from, wall_from, n = self._slow
+        wall = time.monotonic() - wall_from
+        n = max(n, daemon_threats_heard(self.log_path))
+        self._slow = (t_from, wall_from, n)
+        if not self.answered(n) and wall < self.max_wall_s:
+            return
+        self.link.set_param("SIM_SPEEDUP", self.speedup)
+        self.windows.append((t_from, t_s, round(wall, 2)))
+        self.done, self._slow = n, None
+        self.say(f"ardupilot: daemon answered radar {n} at t = {t_s:.1f} s "
+                 f"({wall:.1f} s of wall time); x{self.speedup:g} again")

@@ -597,7 +597,9 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     limits = replace(sc.limits, max_roll_deg=interp.roll_limit_deg,
                      max_pitch_deg=interp.pitch_limit_deg)
     p_daemon, p_monitor, p_emit_vehicle = free_udp_port(), free_udp_port(), free_udp_port()
-    cfg_path = daemon_config_for(sc, p_daemon, opts, workdir, limits=limits)
+    # a budget of planning work, not of wall ms (docs/sim.md, "ArduPlane in the loop"): the
+    # daemon's answers do not depend on the machine's load; PopupPacer times them
+    cfg_path = daemon_config_for(sc, p_daemon, opts, workdir, limits=limits, lockstep=True)
     summary_path = workdir / "daemon-summary.json"
     straight_s = float(np.linalg.norm(np.subtract(sc.goal_km, sc.start_km))) * 1000.0 / \
         sc.limits.speed_m_s
@@ -610,6 +612,7 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     py = sys.executable
     flown = _Flown()
     t0_box = [math.inf]
+    pacer_windows: list = []  # the real-time stretches for the daemon's answers (the report)
     recording = [True]  # the flown track ends with the flight (not with the read-back after)
 
     def record(m) -> None:
@@ -681,10 +684,15 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
                  else "not in charge yet")
         say(f"ardupilot: daemon {state} at t = {link.boot_s - t0_box[0]:.1f} s; x{speedup:g} "
             f"from here")
+        pacer = ap.PopupPacer(link, speedup, [th.trigger.at_time_s for th in sc.threats
+                                              if th.popup and th.trigger.at_time_s is not None],
+                              workdir / "daemon.log",
+                              lambda n: _daemon_decided(workdir / "daemon.log", n), n_known,
+                              say=say)
         goal = np.asarray(sc.goal_km, dtype=float)
         last_say = MONOTONIC.now()
         wall_limit = MONOTONIC.now() + 3.0 * limit_s / speedup + 120.0
-        while MONOTONIC.now() < wall_limit:
+        while MONOTONIC.now() < wall_limit + pacer.slow_wall_s:
             link.pump(0.2)
             if not sitl.alive() or procs.dead():
                 say(f"process ended early: {', '.join(procs.dead()) or 'arduplane'}")
@@ -692,12 +700,14 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
             if not flown.t_s:
                 continue
             p, t = flown.xyz[-1], flown.t_s[-1]
+            pacer.update(t)
             if _flight_over(flown, p, t, goal, sc.goal_radius_km, limit_s, say):
                 break
             if MONOTONIC.now() - last_say > 5.0:
                 last_say = MONOTONIC.now()
                 say(_progress(t, p, goal))
         recording[0] = False
+        pacer_windows = [list(w) for w in pacer.windows]
         code = procs.stop("daemon", 15.0)
         if sitl.alive():  # what the daemon left on the autopilot, for the tests and a look
             on_board = _autopilot_state(link)
@@ -713,5 +723,7 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     report.autopilot = "ardupilot"
     report.airframe = {**interp.describe(), "set_roll_limit_deg": summary.get("bank_limit_deg"),
                        "daemon_cruise_m_s": summary.get("cruise_speed_m_s"),
-                       "t0_boot_s": t0_box[0]}
+                       "t0_boot_s": t0_box[0], "realtime_windows": pacer_windows,
+                       "budget_work": lockstep_work(opts),
+                       "work_units_per_ms": opts.work_units_per_ms}
     return report

@@ -92,3 +92,21 @@ def test_roll_from_attitude_stays_within_the_limit(flight):
     assert report.max_roll_deg > report.airframe["roll_limit_deg"] - 10.0  # it did turn
     assert report.max_roll_deg <= limit + ROLL_ALLOWANCE_DEG, report.max_roll_deg
     assert [v for v in report.violations if v["kind"] != "roll"] == []
+
+
+def test_the_daemon_answers_the_popup_at_real_time(flight):
+    """The replay runs ArduPlane at real time from just before P1's trigger until the daemon
+    has answered it (``sim.ardupilot.PopupPacer``): one stretch, covering the trigger, ended
+    by the daemon's answer (not by the pacer's 60 s wall bound), lasting about as long in
+    wall time as in autopilot time. The plane flew meanwhile what it would on a real
+    aircraft."""
+    from sim.ardupilot import PopupPacer
+
+    report, _, _ = flight
+    windows = report.airframe["realtime_windows"]
+    assert len(windows) == 1, windows
+    t_from, t_to, wall_s = windows[0]
+    pop = report.popups[0]
+    assert t_from <= pop["trigger_s"] < t_to, (windows, pop)
+    assert wall_s < PopupPacer.MAX_WALL_S, windows
+    assert wall_s >= 0.5 * (t_to - t_from), windows
