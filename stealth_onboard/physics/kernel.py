@@ -55,6 +55,7 @@ _EZ_MAX = math.exp(_Z_MAX)
 _backend: str | None = None
 _warned = False
 _warm_s: float | None = None
+_warm_hooks: list = []
 
 
 def _njit(fn):
@@ -593,9 +594,18 @@ def new_tails(k_max: int, n: int) -> np.ndarray:
     return tail
 
 
+def on_warm_up(fn) -> None:
+    """Have :func:`warm_up` also call ``fn()`` (the compiled kernels of the layers above this
+    one, which it cannot import); called at once if the warm-up is already done."""
+    _warm_hooks.append(fn)
+    if _warm_s is not None and numba is not None:
+        fn()
+
+
 def warm_up() -> float:
     """Compile, or load from numba's cache, every specialisation the planners use, on tiny
-    inputs; the seconds it took. Once done in this process (or without numba): 0.0 at once."""
+    inputs (and the kernels registered by :func:`on_warm_up`); the seconds it took. Once done
+    in this process (or without numba): 0.0 at once."""
     global _warm_s
     if numba is None:
         return 0.0
@@ -619,5 +629,7 @@ def warm_up() -> float:
     for order in "CF":
         fuse(np.full((3, 2), 0.5, order=order), None, k0s)
         fuse(np.full((3, 2), 0.5, order=order), np.array([[True, False]] * 3), k0s)
+    for fn in _warm_hooks:
+        fn()
     _warm_s = time.perf_counter() - t  # wall: (see above)
     return _warm_s

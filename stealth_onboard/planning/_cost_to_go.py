@@ -10,11 +10,32 @@ the docs say. Computed once per threat picture and goal (the planner caches it).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..physics import kernel
 from ..physics.turns import lead_km
+from . import _cost_kernel
+
+
+@dataclass(frozen=True)
+class _LatticeGraph:
+    """The snapped moves of one lattice geometry (see :meth:`LatticeCostToGo._graph`)."""
+
+    tgt: np.ndarray  # (moves, nodes) target state, -1 off the region
+    smp: np.ndarray  # (moves, nodes, 3) sample nodes
+    mk2: np.ndarray  # per move: the course bin it ends on
+    mkt: np.ndarray  # the course bin half-way through its turn
+    m_left: np.ndarray  # a left turn (the left-wing-down table)
+    m_in_turn: np.ndarray  # (moves, 3) which samples are in the turn
+    indptr: np.ndarray  # moves grouped by target state (reverse_csr)
+    move: np.ndarray
+    node: np.ndarray
+    src: np.ndarray
+    free: np.ndarray  # the threat-free cost-to-go of every state
 
 # 16-connected moves: the 8 king moves and the 8 knight moves (finer course resolution)
 _MOVES = np.array([(1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1),
@@ -109,7 +130,9 @@ class LatticeCostToGo:
     whose ceiling is safer than the goal's altitude steered the search into the corridor that
     was best at that altitude:
     from a takeover at 2 km the improved A* chose a route peaking at 0.79 after refinement,
-    while the corridor it found from 2.5 or 3 km peaked at 0.36-0.43.
+    while the corridor it found from 2.5 or 3 km peaked at 0.36-0.43. When every active radar
+    is at or below the lowest of these altitudes, P_Net falls with altitude everywhere and only
+    the highest is tabled (the same envelope, a third of the P_Net work).
 
     ``values`` is the *threat excess*: the lattice cost-to-go minus the same lattice's
     threat-free cost-to-go (a second Dijkstra on the same moves priced by length only). The
@@ -122,8 +145,9 @@ class LatticeCostToGo:
 
     def __init__(self, problem, step_km: float, turns, ref_course: float, n_bins: int = 12,
                  cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5,
-                 levels: int = 0, pd_cache=None):
-        region, w, lim = problem.region, problem.weights, problem.limits
+                 levels: int = 0, pd_cache=None, graph_cache: dict | None = None,
+                 backend: str | None = None):
+        region, lim = problem.region, problem.limits
         lo, hi = region.lo, region.hi
         ext = max(hi[0] - lo[0], hi[1] - lo[1])
         cell = max(cell_km, ext / max_cells)
@@ -145,7 +169,16 @@ class LatticeCostToGo:
         self.altitudes = np.unique(np.concatenate(
             [[z], np.linspace(lo[2], hi[2], levels) if levels >= 2 else []]))
         level = left = right = None
-        for alt in self.altitudes:  # the lower envelope over the altitudes (see the docstring)
+        tabled = self.altitudes
+        z_radar = [st.z_km for st, on in zip(problem.net.sites, problem.active, strict=True)
+                   if on]
+        if not z_radar or max(z_radar) <= tabled[0]:
+            # every radar at or below the lowest altitude: P_Net falls with altitude at every
+            # node and course (only the range depends on it, eq. 1-2 and 7; P_Net rises with
+            # each P_D), so the envelope is the highest altitude's table
+            tabled = tabled[-1:]
+        self.tabled = tabled  # the altitudes whose P_Net was tabled
+        for alt in tabled:  # the lower envelope over the altitudes (see the docstring)
             at = nodes.copy()
             at[:, 2] = alt
             pts = np.broadcast_to(at, (n_bins, n, 3)).reshape(-1, 3)
@@ -161,8 +194,25 @@ class LatticeCostToGo:
             else:
                 level, left, right = (np.minimum(a, b) for a, b in
                                       zip((level, left, right), tables, strict=True))
-        r_min = lim.min_turn_radius_km
         turn_bins = np.rint(np.asarray(turns, dtype=float) / self.bin).astype(int)
+        d_goal = np.hypot(nodes[:, 0] - problem.goal_km[0], nodes[:, 1] - problem.goal_km[1])
+        near = np.flatnonzero(d_goal <= max(goal_reach_km, 0.75 * max(self.dx, self.dy)))
+        args = (problem, nodes, courses, turn_bins, step_km, (level, left, right), d_goal, near)
+        if kernel.backend(backend) == "numba":
+            full, free = self._search_compiled(*args, graph_cache)
+        else:
+            full, free = self._search_numpy(*args)
+        with np.errstate(invalid="ignore"):
+            excess = np.where(np.isfinite(full) & np.isfinite(free), full - free, 1e12)
+        self.values = np.maximum(excess, 0.0).reshape(nx, ny, n_bins)
+
+    def _search_numpy(self, problem, nodes, courses, turn_bins, step_km, tables, d_goal, near):
+        """The moves' eq. 18 costs and the two backward Dijkstras (threat and length only) on
+        scipy's sparse graphs: the reference of :meth:`_search_compiled`."""
+        w, lo, hi = problem.weights, problem.region.lo, problem.region.hi
+        level, left, right = tables
+        n_bins, nx, ny = self.nb, self.nx, self.ny
+        r_min = problem.limits.min_turn_radius_km
         rows, cols, vals, lens = [], [], [], []
         f = np.array([1 / 6, 1 / 2, 5 / 6])
         for k in range(n_bins):
@@ -198,9 +248,7 @@ class LatticeCostToGo:
                 cols.append(v)
                 vals.append(cost)
                 lens.append(np.full(len(u), w.length * step_km))
-        sink = n * n_bins
-        d_goal = np.hypot(nodes[:, 0] - problem.goal_km[0], nodes[:, 1] - problem.goal_km[1])
-        near = np.flatnonzero(d_goal <= max(goal_reach_km, 0.75 * max(self.dx, self.dy)))
+        sink = len(nodes) * n_bins
         for k in range(n_bins):
             rows.append(near * n_bins + k)
             cols.append(np.full(len(near), sink))
@@ -211,10 +259,76 @@ class LatticeCostToGo:
         for weights in (np.concatenate(vals), np.concatenate(lens)):
             graph = csr_matrix((weights, (cols, rows)), shape=(sink + 1, sink + 1))  # reversed
             out.append(dijkstra(graph, directed=True, indices=sink)[:sink])
-        full, free = out
-        with np.errstate(invalid="ignore"):
-            excess = np.where(np.isfinite(full) & np.isfinite(free), full - free, 1e12)
-        self.values = np.maximum(excess, 0.0).reshape(nx, ny, n_bins)
+        return out[0], out[1]
+
+    def _search_compiled(self, problem, nodes, courses, turn_bins, step_km, tables, d_goal,
+                         near, graph_cache):
+        """:meth:`_search_numpy` compiled (planning/_cost_kernel.py): the moves snapped once
+        per geometry (kept in ``graph_cache`` with the threat-free cost-to-go, which a new
+        picture does not change), then the moves priced from the tables and one backward
+        Dijkstra. Equal to the reference (same sums, same graph; tests/planning/
+        test_cost_kernel.py)."""
+        w, lo, hi = problem.weights, problem.region.lo, problem.region.hi
+        nb, n = self.nb, len(nodes)
+        near_w = w.length * d_goal[near] + 1e-6
+        key = (tuple(lo), tuple(hi), self.nx, self.ny, nb, self.ref, step_km,
+               tuple(turn_bins.tolist()), float(nodes[0, 2]), tuple(problem.goal_km),
+               near.tobytes(), w.length, problem.limits.min_turn_radius_km)
+        graph = None if graph_cache is None else graph_cache.get(key)
+        if graph is None:
+            graph = self._graph(problem, nodes, courses, turn_bins, step_km, near, near_w)
+            if graph_cache is not None:
+                if len(graph_cache) >= 2:
+                    graph_cache.pop(next(iter(graph_cache)))
+                graph_cache[key] = graph
+        level, left, right = (np.ascontiguousarray(t) for t in tables)
+        b1 = np.sum((nodes - problem.goal_km) ** 2, axis=1)
+        weights = _cost_kernel.lattice_weights(
+            graph.move, graph.node, graph.smp, graph.mk2, graph.mkt, graph.m_left,
+            graph.m_in_turn, level, left, right, b1, graph.tgt, w.length * step_km,
+            step_km / w.l_ref_km, float(w.goal_distance), float(w.threat), float(w.peak),
+            float(w.p_limit))
+        full = _cost_kernel.backward_dijkstra(graph.indptr, graph.src, nb, weights, near,
+                                              near_w, n * nb)
+        return full, graph.free
+
+    def _graph(self, problem, nodes, courses, turn_bins, step_km, near, near_w):
+        """The lattice's moves snapped to nodes (as :meth:`_search_numpy` snaps them), grouped
+        by target, and the threat-free cost-to-go over them."""
+        r_min = problem.limits.min_turn_radius_km
+        lo, hi = problem.region.lo, problem.region.hi
+        nb = self.nb
+        f = np.array([1 / 6, 1 / 2, 5 / 6])
+        mk, mk2, mkt, m_left, m_in = [], [], [], [], []
+        ex_off, ey_off, sx_off, sy_off = [], [], [], []
+        for k in range(nb):
+            for tb in np.unique(turn_bins):
+                k2 = (k + tb) % nb
+                turn = tb * self.bin
+                c = courses[k2]
+                mk.append(k)
+                mk2.append(k2)
+                mkt.append((k + tb // 2) % nb if tb else k2)
+                m_left.append(turn > 0)
+                m_in.append(f * step_km < lead_km(r_min, turn))
+                ex_off.append(step_km * np.cos(c))
+                ey_off.append(step_km * np.sin(c))
+                sx_off.append(f * step_km * np.cos(c))
+                sy_off.append(f * step_km * np.sin(c))
+        ints = lambda a: np.asarray(a, dtype=np.int64)  # noqa: E731
+        mk, mk2, mkt = ints(mk), ints(mk2), ints(mkt)
+        tgt, smp = _cost_kernel.lattice_moves(
+            np.ascontiguousarray(nodes[:, 0]), np.ascontiguousarray(nodes[:, 1]), float(lo[0]),
+            float(lo[1]), float(hi[0]), float(hi[1]), float(self.dx), float(self.dy),
+            self.nx, self.ny, nb, mk, mk2, np.asarray(ex_off, float), np.asarray(ey_off, float),
+            np.asarray(sx_off, float), np.asarray(sy_off, float))
+        n_states = len(nodes) * nb
+        indptr, move, node, src = _cost_kernel.reverse_csr(tgt, mk, nb, n_states)
+        free = _cost_kernel.backward_dijkstra(indptr, src, nb,
+                                              np.full(len(move), problem.weights.length
+                                                      * step_km), near, near_w, n_states)
+        return _LatticeGraph(tgt, smp, mk2, mkt, np.asarray(m_left, dtype=np.bool_),
+                             np.asarray(m_in, dtype=np.bool_), indptr, move, node, src, free)
 
     def __call__(self, xyz_km, course_rad) -> np.ndarray:
         """Cost-to-go at states: bilinear in position, nearest course bin."""

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ..physics import kernel
 from ..physics.kinematics import wrap_pi
 from ..physics.trajectory import sample_route
 from ..physics.turns import (
@@ -37,6 +38,7 @@ from ..physics.turns import (
     radius_for_lead_km,
     start_arc,
 )
+from . import _cost_kernel
 
 if TYPE_CHECKING:
     from .problem import PlanningProblem
@@ -68,14 +70,19 @@ class StartEdgeCosts:
 class CostModel:
     """Vectorised eq. 18 over many edges of one :class:`PlanningProblem`."""
 
-    def __init__(self, problem):
+    def __init__(self, problem, backend: str | None = None):
+        """``backend``: "numba" prices edges with the compiled geometry (planning/
+        _cost_kernel.py), "numpy" with the reference code below; None: the detection
+        kernel's default (:func:`..physics.kernel.backend`)."""
         self.problem = problem
+        self.compiled = kernel.backend(backend) == "numba"
         self.w = problem.weights
         lim = problem.limits
         self.speed = lim.speed_m_s
         self.r_min_km = lim.min_turn_radius_km
         self.bank = lim.max_roll_rad
         self.evaluated = 0  # edges evaluated so far (a statistic)
+        self._goal = np.ascontiguousarray(problem.goal_km, dtype=float)
 
     def samples_for(self, length_km: float) -> int:
         return max(3, int(np.ceil(length_km * self.w.samples_per_km)))
@@ -89,6 +96,35 @@ class CostModel:
         straight part after it (default: ``samples_per_km`` over l_ref, the same for every
         edge, so an edge's cost never depends on the other edges priced with it).
         """
+        if self.compiled:
+            return self._edges_compiled(p0, p1, course_in, n_samples)
+        return self.edges_numpy(p0, p1, course_in, n_samples)
+
+    def _edges_compiled(self, p0, p1, course_in, n_samples) -> EdgeCosts:
+        """:meth:`edges_numpy`'s formulas in two compiled loops around one P_Net call."""
+        p0 = np.ascontiguousarray(p0, dtype=float).reshape(-1, 3)
+        p1 = np.ascontiguousarray(p1, dtype=float).reshape(-1, 3)
+        e = len(p0)
+        c_in = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(course_in, dtype=float).reshape(-1), (e,)))
+        k = n_samples or self.samples_for(self.w.l_ref_km)
+        s = TURN_SAMPLES + k
+        pts, crs, rll = np.empty((e * s, 3)), np.empty(e * s), np.empty(e * s)
+        geo = np.empty((e, 5))
+        _cost_kernel.edge_samples(p0, p1, c_in, float(self.r_min_km), float(self.bank), int(k),
+                                  TURN_SAMPLES, pts, crs, rll, geo)
+        p = self.problem.p_net(pts, crs, rll).reshape(e, s)
+        w = self.w
+        cost, p_mean, p_max = np.empty(e), np.empty(e), np.empty(e)
+        _cost_kernel.edge_reduce(p, geo, p1, self._goal, TURN_SAMPLES, float(w.length),
+                                 float(w.goal_distance), float(w.threat), float(w.peak),
+                                 float(w.p_limit), float(w.control), float(w.l_ref_km),
+                                 float(self.speed), cost, p_mean, p_max)
+        self.evaluated += e
+        return EdgeCosts(cost, geo[:, 0].copy(), geo[:, 2].copy(), p_mean, p_max)
+
+    def edges_numpy(self, p0, p1, course_in, n_samples: int | None = None) -> EdgeCosts:
+        """:meth:`edges` in numpy: the reference the compiled path is tested against."""
         p0 = np.asarray(p0, dtype=float).reshape(-1, 3)
         p1 = np.asarray(p1, dtype=float).reshape(-1, 3)
         e = len(p0)

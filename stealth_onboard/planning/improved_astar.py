@@ -29,12 +29,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from itertools import repeat
 
 import numpy as np
 
 from ..clock import wall_s
 from ..physics.kinematics import wrap_pi
 from ..physics.turns import start_arc, turn_fits
+from . import _cost_kernel
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
 from .cost import CostModel, route_cost
@@ -180,6 +182,7 @@ PAPER = ImprovedAStarOptions(
 PRESETS = {"improved": IMPROVED, "paper": PAPER}
 
 _BIN_BIAS = 1e-7  # rad: see _HTable.keys
+_UNPRICED = (math.nan, math.nan)  # an edge not in the edge cache
 _COARSE_CUTS = 2  # loops cut per coarse loop key and trial (loop_cell_km)
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
@@ -352,6 +355,7 @@ class ImprovedAStar:
         self.max_expansions = opt.max_expansions
         self._grid_cache: dict = {}
         self._pd_cache = PdCache()  # the lattice h's P_D per radar: a pop-up adds one column
+        self._lattice_graphs: dict = {}  # the lattice h's snapped moves, per geometry
         # per problem (_adopt): the cost model, edge cache, resolved peak terms, initial h
         self._problem: PlanningProblem | None = None
         self._model: CostModel | None = None
@@ -488,7 +492,7 @@ class ImprovedAStar:
                                             step, 2 * math.pi / nb)
             field = LatticeCostToGo(problem, step, turns, self.table.ref, nb,
                                     self.h_grid_km, levels=self.h_levels,
-                                    pd_cache=self._pd_cache)
+                                    pd_cache=self._pd_cache, graph_cache=self._lattice_graphs)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
         return field
 
@@ -497,13 +501,31 @@ class ImprovedAStar:
         return self.table.keys(pos, course)
 
     def _h(self, pos, course) -> np.ndarray:
-        """h = max(initial h, learned h) at states (P, 3), (P,)."""
+        """h = max(initial h, learned h) at states (P, 3), (P,); the lattice h compiled in one
+        pass (``_cost_kernel.state_h``) when the cost model is."""
+        if self.initial_h == "lattice" and self._model.compiled:
+            return self._h_compiled(pos, course)
         h0 = self._model.heuristic(pos)
         if self.initial_h == "grid":
             h0 = np.maximum(h0, self.h_grid_weight * self._h_grid(pos))
         elif self.initial_h == "lattice":  # straight-line bound + the lattice's threat excess
             h0 = h0 + self.h_grid_weight * self._h_grid(pos, course)
         return np.maximum(h0, self.table.values[self._keys(pos, course)])
+
+    def _h_compiled(self, pos, course) -> np.ndarray:
+        prob, w, f, t = self._problem, self._problem.weights, self._h_grid, self.table
+        pos = np.ascontiguousarray(pos, dtype=float).reshape(-1, 3)
+        course = np.ascontiguousarray(np.broadcast_to(
+            np.asarray(course, dtype=float).reshape(-1), (len(pos),)))
+        out = np.empty(len(pos))
+        _cost_kernel.state_h(pos, course, self._model._goal, float(prob.goal_radius_km),
+                             float(w.length), float(w.goal_distance), float(w.l_ref_km),
+                             float(w.l_ref_km), float(self.h_grid_weight), f.values,
+                             float(f.lo[0]), float(f.lo[1]), float(f.dx), float(f.dy),
+                             float(f.ref), float(f.bin), t.values, t.lo, float(t.cell),
+                             float(t.cell_z), int(t.n[0]), int(t.n[1]), int(t.n[2]),
+                             float(t.bin), float(t.ref), _BIN_BIAS, out)
+        return out
 
     def learned_h(self, pos, course) -> np.ndarray:
         """The learned part of h at states (for tests and reports): -inf where unlearned."""
@@ -650,7 +672,9 @@ class ImprovedAStar:
                  elapsed_s=wall_s() - t0, variant=self.variant,
                  h_init_s=self._h_init_s,
                  learned_states=int(np.isfinite(self.table.values).sum()))
-        return make_result(problem, self.name, status, wp, s, message)
+        best = self._best  # its eq. 18 cost is known: not priced again
+        cost = best[0] if best is not None and wp is best[1] else None
+        return make_result(problem, self.name, status, wp, s, message, cost=cost)
 
     # ------------------------------------------------------------------ the look-ahead
     def _controls(self, dist_goal_km: float, extra_km=()):
@@ -666,24 +690,20 @@ class ImprovedAStar:
         """(cost, p_max) of edges, each priced once per picture by ``CostModel.edges``: the
         look-ahead from the next state re-walks most of this state's tree (same start, course
         and end of an edge give the same eq. 18 cost), so the cache saves most P_Net calls."""
-        q = np.round(np.column_stack([p0, course_in, p1]) * 1e7).astype(np.int64)
-        keys = [r.tobytes() for r in q]
+        q = np.ascontiguousarray(
+            np.round(np.column_stack([p0, course_in, p1]) * 1e7).astype(np.int64))
+        keys = q.view(np.dtype((np.void, q.shape[1] * 8))).ravel().tolist()  # a bytes per row
         cache = self._edge_cache.setdefault(n_samples, {})
-        got = [cache.get(k) for k in keys]
-        miss = [i for i, g in enumerate(got) if g is None]
-        cost = np.empty(len(keys))
-        p_max = np.empty(len(keys))
-        if len(miss) < len(keys):
-            hit = np.array([g for g in got if g is not None])
-            hm = np.array([g is not None for g in got])
-            cost[hm], p_max[hm] = hit[:, 0], hit[:, 1]
-        if miss:
-            m = np.asarray(miss)
+        got = np.array(list(map(cache.get, keys, repeat(_UNPRICED))), dtype=float
+                       ).reshape(len(keys), 2)
+        cost, p_max = got[:, 0].copy(), got[:, 1].copy()
+        m = np.flatnonzero(np.isnan(cost))
+        if len(m):
             e = self._model.edges(np.asarray(p0)[m], np.asarray(p1)[m],
                                   np.asarray(course_in)[m], n_samples=n_samples)
             cost[m], p_max[m] = e.cost, e.p_max
-            for i, c, pm in zip(m.tolist(), e.cost.tolist(), e.p_max.tolist(), strict=True):
-                cache[keys[i]] = (c, pm)
+            cache.update(zip([keys[i] for i in m.tolist()],
+                             zip(e.cost.tolist(), e.p_max.tolist(), strict=True), strict=True))
         return _Priced(cost, p_max)
 
     def _start_edges(self, p0, course0: float, p1, courses) -> _Priced:

@@ -102,7 +102,8 @@ def test_lattice_h_with_the_cache_equals_without():
     got = LatticeCostToGo(popped, *args, levels=2, pd_cache=cache)
     fresh = LatticeCostToGo(popped, *args, levels=2)
     np.testing.assert_allclose(got.values, fresh.values, rtol=1e-12, atol=1e-9)
-    n_sets = 3 * len(got.altitudes)  # three rolls per altitude
+    n_sets = 3 * len(got.tabled)  # three rolls per tabled altitude (the top one: ground radars)
+    assert len(got.tabled) == 1
     assert cache.stats.columns_computed - before == 3 * n_sets  # the three pop-ups only
 
 

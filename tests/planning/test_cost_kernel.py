@@ -1,0 +1,163 @@
+"""The compiled cost model, lattice h and search h (planning/_cost_kernel.py) against their
+numpy reference paths."""
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from stealth_onboard.physics import kernel
+from stealth_onboard.planning._cost_to_go import LatticeCostToGo
+from stealth_onboard.planning.cost import CostModel
+from stealth_onboard.planning.improved_astar import ImprovedAStar
+from stealth_onboard.planning.pd_cache import PdCache
+from stealth_onboard.scenario import load_scenario, problem_from_scenario
+
+pytestmark = pytest.mark.skipif(not kernel.available(), reason="numba not importable")
+
+MISSIONS = Path(__file__).resolve().parents[2] / "missions"
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
+
+
+def _rel(a, b, rel=1e-12):
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    bad = np.abs(a - b) > rel * np.maximum(np.abs(a), np.abs(b)) + 1e-300
+    assert not bad.any(), f"{bad.sum()} of {bad.size} differ: {a[bad][:3]} vs {b[bad][:3]}"
+
+
+def _edges(n=600, seed=0):
+    """Edges of every kind: turns both ways up to 170 deg, straight on (and within the 0.5 deg
+    of it), zero and short lengths, climbs, from inside and outside the net."""
+    rng = np.random.default_rng(seed)
+    p0 = np.c_[rng.uniform(-2, 27, (n, 2)), rng.uniform(0.5, 3, n)]
+    leg = rng.uniform(-math.pi, math.pi, n)
+    length = rng.uniform(0.05, 6.0, n)
+    length[:8] = 0.0
+    p1 = p0 + np.c_[length * np.cos(leg), length * np.sin(leg), rng.uniform(-0.6, 0.6, n)]
+    turn = rng.choice([0.0, 0.004, -0.004, 0.26, -0.52, 1.05, -1.05, 2.97], n)
+    turn = turn + rng.uniform(-0.05, 0.05, n) * (turn != 0)
+    return p0, p1, leg - turn
+
+
+@pytest.mark.parametrize("n_samples", [None, 3, 11])
+def test_compiled_edges_equal_the_numpy_reference(problem, n_samples):
+    model = CostModel(problem, backend="numba")
+    assert model.compiled and not CostModel(problem, backend="numpy").compiled
+    p0, p1, c_in = _edges()
+    got = model.edges(p0, p1, c_in, n_samples=n_samples)
+    ref = model.edges_numpy(p0, p1, c_in, n_samples=n_samples)
+    for f in ("cost", "length_km", "turn_rad", "p_mean", "p_max"):
+        _rel(getattr(got, f), getattr(ref, f))
+    assert (ref.p_max > 0.4).any() and (ref.p_max < 1e-6).any()  # near and far from radars
+
+
+def test_compiled_start_edges_and_goal_distance_term_equal_the_reference(problem):
+    weighted = dataclasses.replace(problem, weights=dataclasses.replace(
+        problem.weights, goal_distance=0.01))
+    p0, p1, _ = _edges(200, seed=3)
+    for prob in (problem, weighted):
+        got = CostModel(prob, backend="numba").start_edges(p0[0], 0.3, p1)
+        ref = CostModel(prob, backend="numpy").start_edges(p0[0], 0.3, p1)
+        _rel(got.cost, ref.cost)
+        _rel(got.p_max, ref.p_max)
+
+
+def test_compiled_edges_of_an_empty_batch(problem):
+    e = CostModel(problem, backend="numba").edges(np.empty((0, 3)), np.empty((0, 3)), [])
+    assert e.cost.shape == (0,)
+
+
+def _lattice(problem, **kw):
+    return LatticeCostToGo(problem, 3.0, np.deg2rad([-60, -30, 0, 30, 60]), 0.2, 12, 1.0,
+                           levels=2, **kw)
+
+
+def test_compiled_lattice_equals_the_scipy_reference(problem):
+    graphs = {}
+    got = _lattice(problem, backend="numba", graph_cache=graphs)
+    ref = _lattice(problem, backend="numpy")
+    assert np.array_equal(got.values, ref.values)  # the same sums on the same graph
+    assert len(graphs) == 1
+    # a pop-up: the kept graph (moves, threat-free cost-to-go) serves the new picture
+    act = np.ones(len(problem.net), dtype=bool)
+    popped = dataclasses.replace(problem, active=act)
+    again = _lattice(popped, backend="numba", graph_cache=graphs, pd_cache=PdCache())
+    assert len(graphs) == 1
+    assert np.array_equal(again.values, _lattice(popped, backend="numpy").values)
+    assert not np.array_equal(again.values, got.values)
+
+
+def test_lattice_tables_only_the_top_altitude_when_the_radars_are_below(problem):
+    """Radars on the ground: P_Net falls with altitude, so the envelope is the top table; a
+    radar above the lowest altitude keeps every altitude tabled."""
+    calls = []
+
+    class Counting:
+        def __getattr__(self, name):
+            return getattr(problem, name)
+
+        def p_net(self, pts, crs, roll):
+            calls.append(float(pts[0, 2]))
+            return problem.p_net(pts, crs, roll)
+
+    _lattice(Counting(), backend="numba")
+    assert sorted(set(calls)) == [3.0]
+    # the same envelope as every altitude's minimum
+    top = _lattice(problem, backend="numba")
+    sites = list(problem.net.sites)
+    sites[0] = dataclasses.replace(sites[0], z_km=0.5)
+    net = type(problem.net)(tuple(sites), problem.net.rcs, problem.net.scans,
+                            problem.net.fusion)
+    raised = dataclasses.replace(problem, net=net)
+    calls.clear()
+
+    class CountingRaised(Counting):
+        def __getattr__(self, name):
+            return getattr(raised, name)
+
+        def p_net(self, pts, crs, roll):
+            calls.append(float(pts[0, 2]))
+            return raised.p_net(pts, crs, roll)
+
+    _lattice(CountingRaised(), backend="numba")
+    assert sorted(set(calls)) == [0.0, 2.0, 3.0]
+    # on the ground net: the top table equals the minimum over the three altitudes
+    rng = np.random.default_rng(5)
+    xy = rng.uniform(0, 25, (3000, 2))
+    crs, roll = rng.uniform(-3, 3, 3000), rng.choice([0.0, 0.78, -0.78], 3000)
+    p = [problem.p_net(np.c_[xy, np.full(3000, z)], crs, roll) for z in (0.0, 2.0, 3.0)]
+    assert np.array_equal(np.minimum(np.minimum(p[0], p[1]), p[2]), p[2])
+    assert top.values.shape == (26, 26, 12)
+
+
+def test_compiled_search_h_equals_the_numpy_h(problem):
+    planner = ImprovedAStar()
+    planner.plan(problem)
+    assert planner._model.compiled
+    rng = np.random.default_rng(2)
+    pos = np.c_[rng.uniform(-1, 26, (2000, 2)), rng.uniform(0, 3.2, 2000)]
+    course = rng.uniform(-7, 7, 2000)
+    got = planner._h(pos, course)
+    planner._model.compiled = False
+    ref = planner._h(pos, course)
+    _rel(got, ref)
+    assert np.isfinite(planner.learned_h(pos, course)).any()  # the learned h is in play
+
+
+def test_compiled_and_numpy_plans_agree(problem):
+    """The whole search on both paths: the same route (the compiled path's ulps do not tip
+    a choice on scenario 3)."""
+    kernel.set_backend("numpy")
+    try:
+        ref = ImprovedAStar().plan(problem)
+    finally:
+        kernel.set_backend(None)
+    got = ImprovedAStar().plan(problem)
+    assert np.allclose(got.waypoints_km, ref.waypoints_km, atol=1e-9)
+    _rel(got.cost, ref.cost, rel=1e-9)
