@@ -143,12 +143,13 @@ def _wait(plane: Plane, cond, autopilot_s: float, what: str) -> None:
 
 def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     """The daemon's first swap (R1-R3 lie on the operator's straight line) is cut after three
-    MISSION_ITEM_INTs for 2 s of wall time (20 s of autopilot time at x10: ArduPlane gives up
-    on a transfer after 8). ArduPlane writes in place, so the cut leaves a mix of the two
-    missions on it; once the link is back the daemon must leave a whole mission there: one of
-    those it uploaded and saw accepted, or the operator's."""
+    MISSION_ITEM_INTs for 5 s of wall time (50 s of autopilot time at x10: ArduPlane gives up
+    on a transfer after 8). ArduPlane writes in place: downloaded on SERIAL0 during the cut,
+    it holds a mix of the two missions (the cut upload's first items, then the operator's).
+    Once the link is back the daemon leaves a whole mission there: one of those it uploaded
+    and saw accepted, or the operator's, and the one it believes is there."""
     relay = CuttingRelay(plane.p_serial1, free_udp_port(), after_items=3, min_count=4,
-                         cut_s=2.0).start()
+                         cut_s=5.0).start()
     assert plane.link.mission_seq == 1  # the first test: still on the operator's first leg
     try:
         d = plane.daemon("cut", 40.0, relay.to[1])
@@ -160,8 +161,15 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
         with d:
             _wait(plane, lambda: relay.cut_at is not None or not d.alive(), 120.0,
                   "an upload to cut")
+            cut_boot_s = plane.link.boot_s
             plane.link.set_param("SIM_SPEEDUP", SPEEDUP)
             assert relay.cut_at is not None, "the daemon ended before uploading"
+            # ArduPlane gives up on an upload 8 s (its clock) after the last item: what it
+            # holds then, read on SERIAL0 while the companion link is still cut
+            _wait(plane, lambda: plane.link.boot_s > cut_boot_s + 10.0 or not relay.cutting(),
+                  30.0, "ArduPlane's upload timeout")
+            assert relay.cutting(), "the cut ended before ArduPlane gave up (a slow SITL)"
+            during = plane.download()
             _wait(plane, lambda: not relay.cutting() and (
                 d.log_has("event=upload_failed", "event=upload_ok") or not d.alive()), 900.0,
                 "an accepted upload after the cut")
@@ -185,6 +193,16 @@ def test_upload_cut_mid_transfer_leaves_a_whole_mission(plane):
     assert any(same(on_board, w) for w in whole), (on_board, whole)
     # and it is the daemon's last accepted upload: what it flies by
     assert same(on_board, whole[-1])
+    # during the cut ArduPlane held neither: MISSION_COUNT truncates, each item is written
+    # as it arrives, so the first items of the cut upload stand before the operator's rest
+    cut = [(m.lat_deg, m.lon_deg) for m in read_wpl(sorted(
+        (plane.tmp / "cut" / "missions").glob("upload-*-failed.waypoints"))[0])]
+    operator = [(m.lat_deg, m.lon_deg) for m in plane.operator_items]
+    mid = [(m.lat_deg, m.lon_deg) for m in during]
+    k = relay.items_before_cut  # seq 0 .. k - 1 reached ArduPlane
+    assert len(mid) == min(len(cut), len(operator)), (mid, cut, operator)
+    assert same(mid[1:], cut[1:k] + operator[k:len(mid)]), (mid, cut, operator)
+    assert not same(mid[1:], operator[1:]) and not same(mid[1:], cut[1:])
 
 
 def test_bank_limit_and_cruise_speed_read_and_set(plane):
