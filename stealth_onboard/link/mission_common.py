@@ -11,14 +11,15 @@ from dataclasses import replace
 
 from stealth_onboard.link.messages import MavFrame, MissionItemInt, MissionItemLegacy
 
-__all__ = ["normalized", "to_item_int", "to_item_legacy"]
+__all__ = ["INT_FRAME", "normalized", "to_item_int", "to_item_legacy"]
 
-_TO_INT_FRAME = {
+#: The global frames of MISSION_ITEM and their MISSION_ITEM_INT counterparts.
+INT_FRAME: dict[MavFrame, MavFrame] = {
     MavFrame.GLOBAL: MavFrame.GLOBAL_INT,
     MavFrame.GLOBAL_RELATIVE_ALT: MavFrame.GLOBAL_RELATIVE_ALT_INT,
     MavFrame.GLOBAL_TERRAIN_ALT: MavFrame.GLOBAL_TERRAIN_ALT_INT,
 }
-_TO_LEGACY_FRAME = {v: k for k, v in _TO_INT_FRAME.items()}
+_TO_LEGACY_FRAME = {v: k for k, v in INT_FRAME.items()}
 _ITEM_FIELDS = ("target_system", "target_component", "seq", "command", "current",
                 "autocontinue", "param1", "param2", "param3", "param4", "alt_m",
                 "mission_type")
@@ -30,7 +31,7 @@ def to_item_int(item: MissionItemLegacy | MissionItemInt) -> MissionItemInt:
         return item
     return MissionItemInt(
         src_system=item.src_system, src_component=item.src_component,
-        frame=_TO_INT_FRAME.get(item.frame, item.frame),
+        frame=INT_FRAME.get(item.frame, item.frame),
         lat_deg=round(item.lat_deg * 1e7) / 1e7, lon_deg=round(item.lon_deg * 1e7) / 1e7,
         **{f: getattr(item, f) for f in _ITEM_FIELDS})
 

@@ -1,10 +1,12 @@
 """Mission items in the project's own terms, and builders from a planned route and threats.
 
-A :class:`MissionItem` is one MAVLink mission item (the fields of MISSION_ITEM_INT, with units in
-the names and latitude / longitude in degrees, not degE7). The builders turn a route planned in
-the local frame (km, x east, y north, z up) into NAV_WAYPOINT items, and threats into fence
-circle-exclusion items. The file formats (:mod:`.qgc_plan`, :mod:`.qgc_wpl`) and the link layer
-take these items; nothing here imports pymavlink.
+A :class:`MissionItem` is one mission item as the project handles it (the fields of
+MISSION_ITEM_INT, with units in the names and latitude / longitude in degrees, not degE7). It is
+not a wire message: :func:`to_mission_item_int` and :func:`from_mission_item_int` convert to and
+from the link layer's :class:`~stealth_onboard.link.messages.MissionItemInt`. The builders turn a
+route planned in the local frame (km, x east, y north, z up) into NAV_WAYPOINT items, and threats
+into fence circle-exclusion items; the file formats (:mod:`.qgc_plan`, :mod:`.qgc_wpl`) read and
+write these items. Nothing here imports pymavlink.
 
 Latitudes and longitudes built here are rounded to 1e-7 degree (about 1.1 cm): that is what
 MISSION_ITEM_INT carries and what the autopilot stores, so every format and every upload gives
@@ -21,6 +23,7 @@ import numpy as np
 
 from ..geo import GeodeticOrigin, enu_km_to_geodetic
 from ..link.messages import MavCmd, MavFrame, MavMissionType, MissionItemInt
+from ..link.mission_common import INT_FRAME
 
 __all__ = [
     "ALTITUDE_FRAMES",
@@ -61,11 +64,8 @@ ALTITUDE_FRAMES: dict[str, tuple[int, int]] = {
     "relative": (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT),
 }
 
-_NON_INT = {
-    int(MavFrame.GLOBAL_INT): int(MavFrame.GLOBAL),
-    int(MavFrame.GLOBAL_RELATIVE_ALT_INT): int(MavFrame.GLOBAL_RELATIVE_ALT),
-    int(MavFrame.GLOBAL_TERRAIN_ALT_INT): int(MavFrame.GLOBAL_TERRAIN_ALT),
-}
+_INT = {int(k): int(v) for k, v in INT_FRAME.items()}
+_NON_INT = {v: k for k, v in _INT.items()}
 _REFERENCE = {
     int(MavFrame.GLOBAL): "amsl",
     int(MavFrame.GLOBAL_RELATIVE_ALT): "relative",
@@ -75,7 +75,7 @@ _REFERENCE = {
 
 @dataclass(frozen=True, kw_only=True, slots=True)
 class MissionItem:
-    """One mission item (MISSION_ITEM_INT's fields, lat/lon in degrees).
+    """One mission item in the project's terms (MISSION_ITEM_INT's fields, lat/lon in degrees).
 
     ``seq`` is the index in its list (mission or fence), ``command`` a MAV_CMD, ``frame`` a
     MAV_FRAME. For NAV_WAYPOINT: ``param1`` hold time (s), ``param2`` acceptance radius (m, 0 =
@@ -113,8 +113,7 @@ def non_int_frame(frame: int) -> int:
 
 def int_frame(frame: int) -> int:
     """The MISSION_ITEM_INT frame for a MISSION_ITEM one (0 -> 5, 3 -> 6, 10 -> 11)."""
-    to_int = {v: k for k, v in _NON_INT.items()}
-    return to_int.get(int(frame), int(frame))
+    return _INT.get(int(frame), int(frame))
 
 
 def altitude_reference(frame: int) -> str | None:
