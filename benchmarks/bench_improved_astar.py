@@ -11,7 +11,8 @@ of the first pop-up's replan, from the vehicle's state on the original route's f
 (the turn from its course there included) as ``fly_with_replanning`` asks it, with the part of
 each spent building the initial h (the lattice, once per threat picture), the step the
 planner used, and the targets (scenario 3: plan 40 ms, replan 20 ms; 40 radars: plan 200 ms,
-replan 100 ms). Never asserts.
+replan 100 ms). The compiled kernels' warm-up (compiling them, or loading them from numba's
+cache) is done and printed first, outside every timing. Never asserts.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from stealth_onboard import layouts
+from stealth_onboard.physics import kernel
 from stealth_onboard.physics.limits import VehicleLimits
 from stealth_onboard.physics.trajectory import sample_route
 from stealth_onboard.planning.improved_astar import ImprovedAStar
@@ -99,6 +101,8 @@ def main() -> None:
     ap.add_argument("--variant", default="improved", choices=("improved", "paper"))
     ap.add_argument("--seed", type=int, default=2026, help="the 40-radar net's seed")
     args = ap.parse_args()
+    warm = kernel.warm_up()  # the compiled kernels, loaded or compiled before any timing
+    print(f"kernel.warm_up(): {warm:.2f} s (backend {kernel.backend()}; not in the timings)")
     rows = [(n, load_scenario(MISSIONS / f"{n}.yaml")) for n in PAPER_S]
     rows += [("dense40", dense40(args.seed)), ("fast700", dense40(args.seed, 700.0, 30.0))]
     print(f"improved A* ({args.variant}), median of {args.runs} runs (one core: taskset -c 0)")

@@ -126,6 +126,9 @@ class ImprovedAStarOptions:
     - ``max_trial_steps`` None: a trial's step cap before it restarts (None: 4 x the region's
       diagonal in steps + 20).
     - ``max_expansions`` 200000: give up (APPROXIMATE) after so many look-aheads in one call.
+    - ``pd_cache_mib`` 128: memory bound of the lattice h's per-radar P_D cache
+      (planning/pd_cache.py: a pop-up prices only its new radar at the lattice's nodes); 0
+      turns the cache off (every picture's tables priced whole).
     """
 
     step_km: float | str = option("auto", or_auto(_POS))
@@ -164,6 +167,7 @@ class ImprovedAStarOptions:
     course_bin_deg: float = option(30.0, number(above=0.0, max=360.0))
     max_trial_steps: int | None = option(None, or_none(number(min=1, integer=True)))
     max_expansions: int = option(200_000, number(min=1, integer=True))
+    pd_cache_mib: float = option(128.0, _NONNEG)
 
     def __post_init__(self):
         check_fields(self)
@@ -354,7 +358,8 @@ class ImprovedAStar:
         self.max_trial_steps = opt.max_trial_steps
         self.max_expansions = opt.max_expansions
         self._grid_cache: dict = {}
-        self._pd_cache = PdCache()  # the lattice h's P_D per radar: a pop-up adds one column
+        # the lattice h's P_D per radar (a pop-up adds one column); None: off
+        self._pd_cache = PdCache(opt.pd_cache_mib) if opt.pd_cache_mib > 0 else None
         self._lattice_graphs: dict = {}  # the lattice h's snapped moves, per geometry
         # per problem (_adopt): the cost model, edge cache, resolved peak terms, initial h
         self._problem: PlanningProblem | None = None

@@ -120,3 +120,25 @@ def test_improved_astar_prices_only_the_pop_up_in_its_h_field():
     assert r.status.name == "EXACT"
     sets = computed // int((~sc.popup_mask).sum())
     assert stats.columns_computed - computed == sets  # one new column per sample set
+
+
+def test_improved_astar_without_the_cache_plans_the_same_routes():
+    """``pd_cache_mib=0`` turns the cache off: every picture's tables priced whole (the P_D
+    work counted by physics/work.py grows), the same plan and replan."""
+    from stealth_onboard.physics import work
+
+    sc = load_scenario(MISSIONS / "scenario3.yaml")
+    pr = problem_from_scenario(sc)
+    popped = pr.moved_to(pr.start_km + [2.0, 2.0, 0.0], pr.start_course_rad,
+                         active=pr.active | (np.arange(len(pr.net)) == 10), picture_id=1)
+    routes, pairs = [], []
+    for mib in (128.0, 0.0):
+        planner = ImprovedAStar("improved", pd_cache_mib=mib)
+        assert (planner._pd_cache is None) == (mib == 0)
+        planner.plan(pr)
+        before = work.done()
+        routes.append((planner.replan(popped).waypoints_km, planner._h_grid.values))
+        pairs.append(work.done() - before)
+    np.testing.assert_allclose(routes[0][0], routes[1][0], atol=1e-9)
+    np.testing.assert_allclose(routes[0][1], routes[1][1], rtol=1e-12, atol=1e-9)
+    assert pairs[1] > pairs[0]  # without the cache the replan's h prices every radar again
