@@ -38,9 +38,9 @@ from ..scenario import Scenario, load_scenario
 SITUATIONS = ("original", "replanning")
 REPLAY = "replay"
 """The situation of a lock-step SITL replay task (``campaign --replay``)."""
-REPLAY_ALGORITHMS = ("improved-astar",)
-"""What a replay task's daemon can plan with: sim.replay.ReplayOptions has no planner choice,
-so its daemon runs the configuration's default planner (docs/campaigns.md, "--replay")."""
+REPLAY_ALGORITHMS = ALGORITHMS
+"""What a replay task's daemon can plan with (ReplayOptions.planner, the daemon's
+planner.name): every onboard planner; not the reference, which is no onboard planner."""
 
 DEFAULT_BUDGETS: dict[str, int] = {
     # Counted expansions per planner call (what each planner passes to Termination.count).
@@ -169,16 +169,16 @@ def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
 
 def make_replay_tasks(paths, algorithms=REPLAY_ALGORITHMS, seeds: int = 1,
                       deadline_s: float | None = None) -> list[Task]:
-    """One lock-step replay task per (layout, algorithm, seed), situation :data:`REPLAY`. The
-    budget is the replay's work budget per planning cycle (``sim.replay.lockstep_work`` of the
-    default options: what ``stealth-onboard replay`` uses), so it is part of the key."""
+    """One lock-step replay task per (layout, algorithm, seed), situation :data:`REPLAY`, its
+    daemon planning with that algorithm. The budget is the replay's work budget per planning
+    cycle (``sim.replay.lockstep_work`` of the default options: what ``stealth-onboard
+    replay`` uses), so it is part of the key."""
     from sim.replay import ReplayOptions, lockstep_work
 
     for a in algorithms:
         if a not in REPLAY_ALGORITHMS:
-            raise TaskError(f"--replay: the replay's daemon plans with "
-                            f"{', '.join(REPLAY_ALGORITHMS)} only (the replay has no planner "
-                            f"option), got {a!r}")
+            raise TaskError(f"--replay: the replay's daemon plans with one of "
+                            f"{', '.join(REPLAY_ALGORITHMS)}, got {a!r}")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise TaskError(f"seeds must be a positive integer, got {seeds!r}")
     budget = int(lockstep_work(ReplayOptions()))
@@ -333,9 +333,11 @@ def run_task(task: Task) -> dict:
 
 def run_replay_task(task: Task) -> dict:
     """Replay ``task``'s layout in lock-step SITL as ``stealth-onboard replay LAYOUT --seed
-    SEED`` does (vehicle, emitter and daemon as processes on free 127.0.0.1 ports); one flat
-    row. The processes' files go to a temporary folder, removed afterwards. Errors are the
-    row's ``status="error"``, as in :func:`run_task`."""
+    SEED`` does (vehicle, emitter and daemon as processes on free 127.0.0.1 ports), the
+    daemon planning with ``task.algorithm``; one flat row. The processes' files go to a
+    temporary folder, removed afterwards. Errors are the row's ``status="error"``, as in
+    :func:`run_task`.
+    """
     t0 = time.perf_counter()  # wall: the row's wall_s, reported only
     row = base_row(task)
     try:
@@ -353,7 +355,7 @@ def run_replay_task(task: Task) -> dict:
                 p.write_text(task.layout_text, encoding="utf-8")
             row.update(features(load_scenario(p)))
             rep = replay(p, ReplayOptions(seed=task.seed, budget_work=float(task.budget),
-                                          workdir=Path(d) / "run"))
+                                          planner=task.algorithm, workdir=Path(d) / "run"))
         row.update(replay_figures(rep))
         row["status"] = "ok"
         row["error"] = None

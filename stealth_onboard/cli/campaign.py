@@ -120,8 +120,10 @@ def cmd_campaign(args) -> int:
     try:
         from ..campaign.runner import run_tasks
 
+        made: dict[str, str] = {}  # task key -> the code version of the row this run made
         prog = run_tasks(tasks, store, workers=workers, address=args.address,
-                         any_version=args.resume_any_version)
+                         any_version=args.resume_any_version,
+                         on_row=lambda r: made.__setitem__(r["task_key"], r.get("code_version")))
         store.compact()
     finally:
         signal.signal(signal.SIGTERM, old_term)
@@ -129,7 +131,10 @@ def cmd_campaign(args) -> int:
     from ..campaign.store import pick_rows
     from ..campaign.tasks import task_version
 
-    rows = pick_rows(store.read().to_pylist(), {t.key: task_version(t) for t in tasks},
+    # the rows this run made (a worker's code may have changed since this process started),
+    # else the stored rows of this code version
+    rows = pick_rows(store.read().to_pylist(),
+                     {t.key: made.get(t.key, task_version(t)) for t in tasks},
                      args.resume_any_version)
     print(f"{len(rows)} of {len(tasks)} task results in {args.out} ({prog.skipped} from "
           f"before, {prog.done} now; {prog.failed} errors, {prog.deadline} past the deadline)",
@@ -165,7 +170,7 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--algorithms", type=lambda t: _names(t, ALGORITHMS, "algorithms"),
                    default=None, metavar="A,B",
                    help=f"comma-separated subset of {', '.join(ALGORITHMS)} (default: all; "
-                   "--replay: improved-astar, the only one a replay's daemon runs)")
+                   "--replay: the planner each replay's daemon runs)")
     c.add_argument("--situations", type=lambda t: _names(t, SITUATIONS, "situations"),
                    default=None, metavar="S,T",
                    help="original and/or replanning (default: both; not with --replay)")

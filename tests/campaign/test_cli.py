@@ -23,8 +23,6 @@ def _err(capsys, argv) -> str:
 
 def test_bad_requests_are_messages(layouts, tmp_path, capsys):
     out = str(tmp_path / "r.parquet")
-    assert "improved-astar only" in _err(capsys, ["campaign", str(layouts), "--replay",
-                                                  "--algorithms", "sas", "--out", out])
     assert "--reference apply to compare's flights only" in _err(
         capsys, ["campaign", str(layouts), "--replay", "--reference", "--out", out])
     assert "no such file or folder" in _err(capsys, ["campaign", str(tmp_path / "nope"),

@@ -186,6 +186,26 @@ def test_resume_reruns_rows_of_another_code_version(tmp_path, monkeypatch):
         ("a|x", "0.0.2+111111111111"), ("b|x", version.code_version())]
 
 
+def test_the_summary_holds_the_rows_this_run_made_whatever_their_version(tmp_path, monkeypatch,
+                                                                        capsys):
+    """A worker whose code changed after the command started (another version) still gives
+    the rows of this run's summary; the next run does not reuse them."""
+    import json
+
+    from stealth_onboard.cli import main
+
+    d = tmp_path / "layouts"
+    write_layouts(d, generate("paper", 2, seed=4))
+    ran = _fake_runner(monkeypatch)
+    monkeypatch.setattr(_FakeRay, "version", OLD)
+    argv = ["campaign", str(d), "--algorithms", "sas", "--situations", "original",
+            "--out", str(tmp_path / "r.parquet"), "--json"]
+    assert main(argv) == 0
+    assert len(ran) == 2 and json.loads(capsys.readouterr().out)["rows"] == 2
+    assert main(argv) == 0
+    assert len(ran) == 4  # the OLD rows were made again
+
+
 def test_code_version_follows_the_planning_source_only(tmp_path):
     root = tmp_path / "proj"
     for rel in ("stealth_onboard/planning/sas.py", "stealth_onboard/physics/rcs.py",
@@ -217,6 +237,8 @@ class _FakeRay:
         class RayError(Exception):
             pass
 
+    version = None  # the code version of the rows it makes (None: this process's)
+
     def __init__(self, ran):
         self.ran = ran
 
@@ -229,7 +251,7 @@ class _FakeRay:
                 def remote(task):
                     fake.ran.append(task.key)
                     return _Ref({"task_key": task.key, "status": "ok",
-                                 "code_version": version.code_version(),
+                                 "code_version": fake.version or version.code_version(),
                                  "algorithm": task.algorithm, "situation": task.situation})
             return R
         return wrap
