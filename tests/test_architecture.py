@@ -1,8 +1,9 @@
 """The package's arrows point down (docs/architecture.md): physics imports nothing of ours
 above it, planning only physics and the clock, the on-board packages nothing of the offline
-tools, the CLI or the sim, only stealth_onboard/link imports pymavlink, and no two modules
-import each other in a cycle. Read from the source (every import statement, lazy and
-TYPE_CHECKING ones included: an arrow is an arrow), so it needs nothing installed."""
+tools, the CLI or the sim, only stealth_onboard/link imports pymavlink, only the CLI package
+imports argparse, and no two modules import each other in a cycle. Read from the source
+(every import statement, lazy and TYPE_CHECKING ones included: an arrow is an arrow), so it
+needs nothing installed."""
 
 from __future__ import annotations
 
@@ -99,6 +100,14 @@ def test_only_the_link_package_imports_pymavlink():
     bad = [f"{p.relative_to(ROOT)}" for p in _sources(PKG, ROOT / "sim")
            if any(n == "pymavlink" or n.startswith("pymavlink.") for n in _imports(p))
            and PKG / "link" not in p.parents]
+    assert not bad, bad
+
+
+def test_argument_parsing_only_in_the_cli_package():
+    """All of the package's argument parsing is in stealth_onboard/cli (sim/__main__.py parses
+    the sim processes' own options)."""
+    bad = [f"{p.relative_to(ROOT)}" for p in _sources(PKG)
+           if "argparse" in _imports(p) and PKG / "cli" not in p.parents]
     assert not bad, bad
 
 
