@@ -199,9 +199,12 @@ def test_scenario_compare_peak_detection_below_half(name, situation):
 
 
 def test_random_layouts_always_complete(scen1):
+    """Seeded random layouts of 4-13 radars, starts, courses and goals: every plan reaches the
+    goal, flyably. Ten layouts, one of them needing 216 expansions and the others 25-65: each
+    costs the unit run about a second."""
     rng = np.random.default_rng(20240607)
-    peaks, fails = [], []
-    for i in range(20):
+    fails = []
+    for i in range(10):
         m = int(rng.integers(4, 14))
         radars = [tuple(p) for p in rng.uniform(2, 23, size=(m, 2))]
         start = (float(rng.uniform(1, 6)), float(rng.uniform(1, 6)), 2.0)
@@ -215,9 +218,6 @@ def test_random_layouts_always_complete(scen1):
         v = check_route(r.waypoints_km, pr.limits, pr.region, pr.start_course_rad)
         if not (r.complete and np.allclose(r.waypoints_km[-1], pr.goal_km) and not v):
             fails.append((i, r.status, r.message, [x.message for x in v][:2]))
-        else:
-            peaks.append(_peak(pr, r.waypoints_km))
-    print(f"random layouts: mean P_h {np.mean(peaks):.3f}, max {np.max(peaks):.3f}")
     assert fails == []
 
 

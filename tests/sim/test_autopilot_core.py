@@ -49,12 +49,20 @@ def make(scenario, flavour="ardupilot"):
     return SimAutopilot(scenario, flavour=flavour, clock=clock, record=True), clock
 
 
-def run(ap, clock, seconds, dt=0.5):
+def run(ap, clock, seconds, dt=0.5, until=None):
+    """The messages of ``seconds`` of sim time in steps of ``dt``; stops early once
+    ``until()`` holds (a flight's end: the rest would be loitering, at the cost of flying)."""
     out = []
     for _ in range(int(seconds / dt)):
         clock.advance(dt)
         out += [m for _, m in ap.advance_to(clock.now())]
+        if until is not None and until():
+            break
     return out
+
+
+def flown(ap):
+    return ap.guidance.complete
 
 
 def of(out, cls):
@@ -67,13 +75,15 @@ def test_straight_mission_flown_item_by_item(scenario, flavour):
     items = straight_mission(scenario, flavour, 4)
     assert len(items) == (5 if flavour == "ardupilot" else 4)
     ap.preload(items)
-    out = run(ap, clock, 260)
+    out = run(ap, clock, 260, until=lambda: flown(ap))
     first = 1 if flavour == "ardupilot" else 0
     assert [m.seq for m in of(out, MissionItemReached)] == list(range(first, first + 4))
     assert ap.guidance.complete
     # telemetry rates in sim time: 10 Hz position, 1 Hz heartbeat
-    assert len(of(out, GlobalPositionInt)) == pytest.approx(2600, abs=3)
-    assert len(of(out, Heartbeat)) == pytest.approx(260, abs=2)
+    t = clock.now()
+    assert t > 150.0  # the 28 km to the goal, flown at 139 m/s
+    assert len(of(out, GlobalPositionInt)) == pytest.approx(10 * t, abs=3)
+    assert len(of(out, Heartbeat)) == pytest.approx(t, abs=2)
     hb = of(out, Heartbeat)[-1]
     assert hb.autopilot == (MavAutopilot.ARDUPILOTMEGA if flavour == "ardupilot"
                             else MavAutopilot.PX4)
@@ -120,7 +130,7 @@ def test_set_current_in_flight(scenario, legacy):
             command=MavCmd.DO_SET_MISSION_CURRENT, param1=3, **PEER))]
         assert of(reply, CommandAck)[0].result == MavResult.ACCEPTED
     assert of(reply, MissionCurrent)[-1].seq == 3
-    out = run(ap, clock, 200)
+    out = run(ap, clock, 200, until=lambda: flown(ap))
     assert [m.seq for m in of(out, MissionItemReached)] == [3, 4]
 
 
@@ -176,9 +186,9 @@ def test_parameters(scenario, flavour):
     assert ap.limits.max_roll_deg == pytest.approx(25.0)
     assert ap.limits.max_pitch_deg == pytest.approx(30.0)
     assert read(param_id=cruise)[0].param_value == pytest.approx(lim.speed_m_s)
-    # and it flies by them: the route's turns at the new roll limit
+    # and it flies by them: the route's first turn (56 deg, 40 s in) at the new roll limit
     ap.preload(waypoint_items(scenario, ROUTE_KM, flavour))
-    out = run(ap, clock, 150)
+    out = run(ap, clock, 60)
     rolls = [abs(m.roll_rad) for m in of(out, Attitude)]
     assert max(rolls) == pytest.approx(math.radians(25.0), abs=1e-6)
 
