@@ -224,6 +224,7 @@ def test_bad_inputs(monkeypatch, capsys, tmp_path):
         cmp.compare([MISSIONS / "scenario1.yaml"], ["astar"])
 
 
+@pytest.mark.sil  # starts a Python process
 def test_matplotlib_is_imported_only_for_plots():
     code = ("import sys, stealth_onboard.analysis.compare; "
             "print('matplotlib' in sys.modules, 'stealth_onboard.analysis.plots' in sys.modules)")

@@ -98,6 +98,7 @@ def test_evaluate_without_all_threats_counts_popups_from_trigger(tmp_path, capsy
     assert out["radars"][3]["active_from_s"] == 50.0  # the time trigger, after the route ends
 
 
+@pytest.mark.sil  # starts a Python process
 def test_evaluate_table_and_derived_attitude(tmp_path):
     path = tmp_path / "r.csv"
     path.write_text("x_km,y_km,z_km\n5,5,2\n10,8,2.5\n15,9,3\n25,25,2\n")

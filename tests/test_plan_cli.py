@@ -86,9 +86,8 @@ def test_plan_json_out_and_export(tmp_path, capsys, algorithm):
         assert float(accumulated_detection(p_t, sc.scans)) == pytest.approx(0.5, abs=1e-6)
 
 
-def test_plan_waypoints_export_loads_in_pymavlink(tmp_path, capsys):
-    """The QGC WPL export is home (item 0, the scenario origin) then the planned waypoints,
-    and pymavlink's mavwp loads the same items from it."""
+def test_plan_waypoints_export_is_home_then_the_route(tmp_path, capsys):
+    """The QGC WPL export: home (item 0, the scenario origin), then the planned waypoints."""
     path = tmp_path / "route.waypoints"
     assert main(["plan", str(MISSIONS / "scenario2.yaml"), "--json", "--export",
                  str(path)]) == 0
@@ -99,6 +98,15 @@ def test_plan_waypoints_export_loads_in_pymavlink(tmp_path, capsys):
     assert (ours[0].lat_deg, ours[0].lon_deg, ours[0].alt_m) == pytest.approx(
         (sc.origin.lat_deg, sc.origin.lon_deg, sc.origin.alt_m), abs=1e-7)
     np.testing.assert_allclose(_enu_km(ours[1:], sc), route, atol=1e-3)
+
+
+@pytest.mark.sil  # starts a Python process: mavwp in a fresh MAVLink-1 interpreter
+def test_plan_waypoints_export_loads_in_pymavlink(tmp_path):
+    """pymavlink's mavwp loads the same items from the export as our reader."""
+    path = tmp_path / "route.waypoints"
+    assert main(["plan", str(MISSIONS / "scenario2.yaml"), "--no-refine", "--export",
+                 str(path)]) == 0
+    ours = read_wpl(path)
     count, loaded = mavwp_load(path)
     assert count == len(ours)
     for it, w in zip(ours, loaded, strict=True):

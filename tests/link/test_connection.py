@@ -254,6 +254,7 @@ def test_send_is_safe_from_two_threads(tmp_path, free_udp_port):
     assert all((b - a) % 256 == 1 for a, b in itertools.pairwise(seqs)), "frames out of order"
 
 
+@pytest.mark.sil  # starts a Python process
 def test_tlog_is_readable_by_pymavlink(tmp_path, free_udp_port):
     port = free_udp_port()
     tlog = tmp_path / "flight.tlog"

@@ -66,6 +66,7 @@ def test_current_threat_picture_can_be_given(tmp_path, scenario, route_km):
         detection_radius_for(scenario, p_d=0.9)(scenario.threats[0]))
 
 
+@pytest.mark.sil  # starts a Python process
 @pytest.mark.parametrize("name", ["route.waypoints", "route.txt"])
 def test_wpl_export_loads_in_pymavlink(tmp_path, scenario, route_km, name):
     result = export_mission(tmp_path / name, route_km, scenario, frame="relative")
@@ -81,6 +82,7 @@ def test_wpl_export_loads_in_pymavlink(tmp_path, scenario, route_km, name):
     assert result.mission_items[0].frame == 0 and result.mission_items[1].frame == 3
 
 
+@pytest.mark.sil  # starts a Python process
 def test_wpl_fence_file_loads_in_pymavlink_fence_loader(tmp_path, scenario, route_km):
     result = export_mission(tmp_path / "route.waypoints", route_km, scenario,
                             fence_path=tmp_path / "threats.waypoints")

@@ -157,6 +157,7 @@ def test_worst_case_rcs():
     assert worst_case_rcs_m2(ell, roll) > float(ell(np.pi / 2, 0.0))
 
 
+@pytest.mark.sil  # starts a Python process
 def test_items_module_does_not_import_pymavlink():
     code = ("import sys, stealth_onboard.mission, stealth_onboard.mission.export; "
             "sys.exit('pymavlink' in sys.modules)")

@@ -47,6 +47,7 @@ def test_odd_values_round_trip(tmp_path):
     assert back[1] == dataclasses.replace(items[1], param4=back[1].param4)
 
 
+@pytest.mark.sil  # starts a Python process
 def test_pymavlink_loads_our_file_with_the_same_items(tmp_path, items):
     path = write_wpl(tmp_path / "route.waypoints", items)
     count, loaded = mavwp_load(path)
@@ -62,6 +63,7 @@ def test_pymavlink_loads_our_file_with_the_same_items(tmp_path, items):
         assert w["z"] == pytest.approx(it.alt_m, abs=1e-6)
 
 
+@pytest.mark.sil  # starts a Python process
 def test_we_read_what_pymavlink_writes(tmp_path, items):
     path = write_wpl(tmp_path / "ours.waypoints", items)
     theirs = tmp_path / "theirs.waypoints"
