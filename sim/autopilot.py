@@ -803,17 +803,23 @@ def run_vehicle(config: VehicleConfig, stop: threading.Event | None = None) -> i
 
 
 LOCKSTEP_RESEND_WALL_S = 0.5
-"""Wall seconds without LOCKSTEP_DONE after which a LOCKSTEP_STEP is sent again (a lost
-datagram); the participant answers a repeated step again."""
+"""Wall seconds without LOCKSTEP_DONE after which a LOCKSTEP_STEP is sent again at most (a
+lost datagram); the participant answers a repeated step again."""
+LOCKSTEP_FIRST_RESEND_WALL_S = 0.02
+"""... and the first re-send, after which the wait doubles up to LOCKSTEP_RESEND_WALL_S: on a
+lossy link a lost STEP or DONE then costs tens of ms, not half a second (2400 steps of a
+replay at 20 % loss lose some 800), while a participant busy planning gets a few copies."""
 
 
 def _lockstep_loop(config: VehicleConfig, stop: threading.Event, ap: SimAutopilot,
                    clock: ManualClock, conns, send) -> int:
     """The vehicle as the owner of the lock-step clock: at each step it flies to the step's
     time (frozen at the start before t = 0, sending its heartbeat and position every sim
-    second), sends the telemetry due, then LOCKSTEP_STEP to each participant in
-    ``config.lockstep`` order, answering every request (mission protocol, parameters,
-    commands) while it waits for that participant's LOCKSTEP_DONE."""
+    second), sends the telemetry due, then LOCKSTEP_STEP to the participants of
+    ``config.lockstep``, answering every request (mission protocol, parameters, commands)
+    while it waits for their LOCKSTEP_DONE. Once each has answered a step, all are stepped at
+    once (the step takes the slowest one's time, not the sum); until then one at a time, in
+    order (a participant's start-up exchange reads its link: docs/protocol.md)."""
     from stealth_onboard.clock import MONOTONIC
     from stealth_onboard.link.errors import LinkTimeout
     from stealth_onboard.link.messages import LockstepDone, LockstepStep
@@ -822,6 +828,36 @@ def _lockstep_loop(config: VehicleConfig, stop: threading.Event, ap: SimAutopilo
     k = 0
     next_beat = -math.inf
     joined: set[int] = set()  # participants that have answered a step
+
+    def step_all(links: list[int], step: LockstepStep) -> None:
+        for link in links:
+            conns[link].send(step)
+        sent = MONOTONIC.now()  # wall: the re-send timer of the links
+        resend_s = LOCKSTEP_FIRST_RESEND_WALL_S
+        waiting = list(links)
+        while waiting and not stop.is_set():
+            link = waiting[0]  # wait on one link (the daemon's first), read them all
+            try:
+                first = [conns[link].recv(0.01)]
+            except LinkTimeout:
+                first = []
+            for i, c in enumerate(conns):
+                for m in (first if i == link else []) + c.poll():
+                    if isinstance(m, LockstepDone):
+                        if m.step == step.step and i in waiting:
+                            waiting.remove(i)
+                        continue
+                    send(ap.handle(m, i))
+            send(ap.tick())
+            if waiting and MONOTONIC.now() - sent > resend_s:
+                for w in waiting:
+                    conns[w].send(step)
+                if not joined.issuperset(waiting):  # still starting: looks for the vehicle
+                    send([(None, m) for m in (ap.heartbeat(), *ap.position_report())])
+                sent = MONOTONIC.now()
+                resend_s = min(2.0 * resend_s, LOCKSTEP_RESEND_WALL_S)
+        joined.update(links)
+
     while not stop.is_set():
         t = t0 + k * dt
         clock.set(max(t, clock.now()))
@@ -832,29 +868,12 @@ def _lockstep_loop(config: VehicleConfig, stop: threading.Event, ap: SimAutopilo
         else:
             send(ap.advance_to(t))
         send(ap.tick())
-        for link in config.lockstep:
-            step = LockstepStep(time_usec=round(t * 1e6), step=k)
-            conns[link].send(step)
-            sent = MONOTONIC.now()  # wall: the re-send timer of a link
-            done = False
-            while not done and not stop.is_set():
-                try:
-                    first = [conns[link].recv(0.01)]
-                except LinkTimeout:
-                    first = []
-                for i, c in enumerate(conns):
-                    for m in (first if i == link else []) + c.poll():
-                        if isinstance(m, LockstepDone):
-                            done = done or (i == link and m.step == k)
-                            continue
-                        send(ap.handle(m, i))
-                send(ap.tick())
-                if not done and MONOTONIC.now() - sent > LOCKSTEP_RESEND_WALL_S:
-                    conns[link].send(step)
-                    if link not in joined:  # still starting: it looks for the vehicle
-                        send([(None, m) for m in (ap.heartbeat(), *ap.position_report())])
-                    sent = MONOTONIC.now()
-            joined.add(link)
+        step = LockstepStep(time_usec=round(t * 1e6), step=k)
+        if joined.issuperset(config.lockstep):
+            step_all(list(config.lockstep), step)
+        else:
+            for link in config.lockstep:
+                step_all([link], step)
         if config.duration_s is not None and t >= config.duration_s:
             break
         k += 1

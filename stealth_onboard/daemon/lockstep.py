@@ -1,11 +1,12 @@
 """The daemon's planner worker in a lock-step simulation (docs/sim.md, "Lock-step replay").
 
 :class:`LockstepWorker` wraps a planner worker (thread or process) so that planning costs
-simulation time, not wall time: a request submitted at simulation time t is planned at once
-(the simulation does not move on meanwhile: :meth:`settle` is called before each step is
-answered) and its outcome is handed to the cycle only at ``t + charge_s`` (the cycle's budget:
-the time the same work takes on the machine the work budget is stated for). A request
-submitted while another is still due waits, as it would behind a running plan.
+simulation time, not wall time: a request submitted at simulation time t is handed to the
+cycle only at ``t + charge_s`` (the cycle's budget: the time the same work takes on the
+machine the work budget is stated for). The simulation moves on while the planner plans, up
+to that time: the first step at or after it waits for the planner's answer (:meth:`ready`),
+so what the cycle gets, and when, does not depend on the machine. A request submitted while
+another is still due waits, as it would behind a running plan.
 """
 
 from __future__ import annotations
@@ -53,8 +54,7 @@ class LockstepWorker:
         self._due_s = at_s + self.charge_s
 
     def settle(self) -> None:
-        """Block until the planner has answered what was submitted (before the step is
-        answered, so the simulation never moves on while the planner plans)."""
+        """Block until the planner has answered what was submitted."""
         if not self._in_flight:
             return
         out = self.inner.wait(SETTLE_TIMEOUT_S)
@@ -65,7 +65,12 @@ class LockstepWorker:
         self._held = out
 
     def ready(self) -> bool:
-        return self._held is not None and self._now() >= self._due_s - 1e-9
+        """A plan is due: its time has come, and its answer is in (waited for here if the
+        planner is still at it: the simulation never passes a plan's due time unanswered)."""
+        if not (self._in_flight or self._held is not None) or self._now() < self._due_s - 1e-9:
+            return False
+        self.settle()
+        return self._held is not None
 
     def poll(self) -> PlanOutcome | None:
         if not self.ready():

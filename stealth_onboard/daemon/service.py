@@ -83,6 +83,11 @@ SAME_WAYPOINT_KM = 1e-3
 MIN_LINK_WAIT_S = 0.15
 """Daemon seconds a mission-protocol wait is never shorter than, however fast the vehicle's
 clock runs (a loaded machine's scheduling, a relay's hop)."""
+LOCKSTEP_LINK_WAIT_S = 0.25
+"""Wall seconds of a mission-protocol wait in lock-step: the simulation stands still while
+the daemon waits (a lost datagram costs no simulation time), so a short wait only saves wall
+time; it is still far longer than a loopback answer takes (a late answer taken for a lost
+one sends a copy more, which the lossy relay draws for as a copy of its own)."""
 
 
 @dataclass
@@ -352,8 +357,8 @@ class Daemon:
 
     def _pump(self, timeout_s: float) -> None:
         """Receive and dispatch what arrives within ``timeout_s`` (then all that is queued).
-        In lock-step: answer the step just worked (once the planner has answered), then
-        dispatch everything up to the next LOCKSTEP_STEP, whose time is then the clock's."""
+        In lock-step: answer the step just worked, then dispatch everything up to the next
+        LOCKSTEP_STEP, whose time is then the clock's."""
         if self.lockstep is not None:
             self._next_step()
             return
@@ -363,8 +368,7 @@ class Daemon:
     def _next_step(self) -> None:
         ls = self.lockstep
         if ls.open is not None and self._step_worked:  # the loop has done this step's work
-            self.worker.settle()  # the simulation never moves on while the planner plans
-            ls.finish()
+            ls.finish()  # a plan due at this step was waited for (LockstepWorker.ready)
         while ls.open is None and not self.stop_requested.is_set():
             try:
                 self._dispatch(self.conn.recv(0.1))
@@ -447,8 +451,12 @@ class Daemon:
         """The mission protocol's timeouts (vehicle seconds) as daemon seconds: divided by the
         vehicle's time scale when its clock runs faster (a simulator's speed-up, whose mission
         timers run on that clock too), never below MIN_LINK_WAIT_S. At x10 a lost datagram
-        then costs the vehicle the second of flight it costs a real one, not ten."""
+        then costs the vehicle the second of flight it costs a real one, not ten. In
+        lock-step (no flight time passes while it waits): LOCKSTEP_LINK_WAIT_S."""
         t, k = self.options.mission_timeouts, self.vehicle.time_scale
+        if self.lockstep is not None:
+            return replace(t, response_s=min(t.response_s, LOCKSTEP_LINK_WAIT_S),
+                           item_s=min(t.item_s, LOCKSTEP_LINK_WAIT_S))
         if k <= 1.0:
             return t
         return replace(t, response_s=max(t.response_s / k, MIN_LINK_WAIT_S),
@@ -748,7 +756,8 @@ class Daemon:
         try:
             current_seq = swap_mission(self._mission_client(), new, first_seq,
                                        self._mission_timeouts(),
-                                       skip_seq0=self._home_first)
+                                       skip_seq0=self._home_first,
+                                       restart_leg=self._home_first)
         except SwapError as exc:
             failure = exc
             current_seq = self._finish_unacknowledged(exc, new, first_seq)

@@ -9,10 +9,12 @@ from __future__ import annotations
 import csv
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
+
+if TYPE_CHECKING:  # imported where a table is built: it is 1-2 s of every process's start
+    from scipy.interpolate import RegularGridInterpolator
 
 
 class RcsModel(Protocol):
@@ -108,6 +110,8 @@ class TableRcs:
     _interp: RegularGridInterpolator = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
+        from scipy.interpolate import RegularGridInterpolator
+
         aspect = np.asarray(self.aspect_deg, dtype=float)
         roll = np.asarray(self.roll_deg, dtype=float)
         values = np.asarray(self.rcs_m2, dtype=float)

@@ -12,7 +12,12 @@ import numpy as np
 
 from stealth_onboard.daemon.config import load_config
 from stealth_onboard.daemon.mission_swap import VehicleMission
-from stealth_onboard.daemon.service import MIN_LINK_WAIT_S, Daemon, DaemonOptions
+from stealth_onboard.daemon.service import (
+    LOCKSTEP_LINK_WAIT_S,
+    MIN_LINK_WAIT_S,
+    Daemon,
+    DaemonOptions,
+)
 from stealth_onboard.geo import enu_km_to_geodetic
 from stealth_onboard.link.messages import GlobalPositionInt, Heartbeat, MissionItemReached
 
@@ -82,3 +87,13 @@ def test_mission_timeouts_run_on_the_vehicle_clock():
     assert fast.item_s == max(t.item_s / 10.0, MIN_LINK_WAIT_S)
     assert fast.operation_s < t.operation_s and fast.max_retries == t.max_retries
     assert d._mission_client().timeouts == fast
+
+
+def test_mission_timeouts_in_lock_step_are_short_wall_waits():
+    """In lock-step the simulation stands still while the daemon waits for the vehicle: a
+    wait only costs wall time, so it is LOCKSTEP_LINK_WAIT_S at most."""
+    d = Daemon(load_config(EXAMPLE), DaemonOptions(lockstep=True))
+    t, got = d.options.mission_timeouts, d._mission_timeouts()
+    assert got.response_s == min(t.response_s, LOCKSTEP_LINK_WAIT_S) < t.response_s
+    assert got.item_s == min(t.item_s, LOCKSTEP_LINK_WAIT_S) < t.item_s
+    assert got.max_retries == t.max_retries

@@ -46,3 +46,20 @@ def test_a_plan_comes_due_its_charge_after_its_request():
         clock.set(10.4)
         out = w.poll()
         assert out is not None and out.picture_id == 1 and not w.busy
+
+
+def test_the_simulation_moves_on_while_planning_up_to_the_plans_due_time():
+    """Before its due time a plan in progress is not waited for (the other participants'
+    steps overlap the planning); at that time ready() waits for the answer, so the cycle gets
+    it at the same simulation time whatever the machine's speed."""
+    clock = SteppedClock()
+    clock.set(10.0)
+    with PlannerWorker(Toy(), 0.2) as inner:  # plans until its 0.2 s deadline (t0_s > 0)
+        w = LockstepWorker(inner, clock.now, charge_s=0.2)
+        w.submit(PlanRequest.of(toy_problem(1.0), request_s=10.0))
+        clock.set(10.1)
+        assert not w.ready() and w._in_flight  # not due: not waited for
+        clock.set(10.2)
+        assert w.ready()  # due: waited for
+        out = w.poll()
+        assert out is not None and out.request_s == 10.0 and not w.busy

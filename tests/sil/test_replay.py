@@ -1,9 +1,10 @@
 """End-to-end: `stealth-onboard replay` flies the paper scenarios in SITL with the daemon
 replanning, everything on 127.0.0.1 (the replay starts and stops every process itself).
 
-The paper-scenario replays run in lock-step (the default: one simulation clock, the planner
-stopped by a work budget), so what they fly does not depend on the machine's speed or load;
-the lossy-link and CLI ones in real time at x10. Nothing here depends on timing luck: the
+The paper-scenario and lossy-link replays run in lock-step (the default: one simulation
+clock, the planner stopped by a work budget, the relay's choices seeded per datagram), so
+what they fly does not depend on the machine's speed or load; the PX4 and CLI ones in real
+time at x10. Nothing here depends on timing luck: the
 assertions are on what was flown (the vehicle's own telemetry) and on the daemon's records.
 """
 
@@ -134,14 +135,15 @@ def _missions_sent(workdir: Path):
 
 
 def test_lossy_link_never_leaves_a_mixed_mission(tmp_path):
-    """20 % of the vehicle-daemon packets dropped, duplicated and reordered: every mission the
+    """20 % of the vehicle-daemon packets dropped, duplicated and reordered, in lock-step (the
+    relay's choices seeded per datagram: the same flight on any machine): every mission the
     vehicle accepted is the operator's or one the daemon sent whole (an upload the daemon
     counts as failed can still have been accepted, when the final ACK was lost), never a mix;
     the flight still reaches the goal."""
     work = tmp_path / "work"
     report = replay(MISSIONS / "scenario2.yaml",
-                    ReplayOptions(speedup=10, loss=0.2, seed=3, workdir=work,
-                                  clock="realtime"))
+                    ReplayOptions(loss=0.2, seed=3, workdir=work))
+    assert report.clock == "lockstep"
     assert report.reached_goal, report.to_dict()
     sent = _missions_sent(work)
     assert sent, "the daemon uploaded nothing"
