@@ -528,10 +528,12 @@ upload while the plane flies the last of its approach, as the built-in replay's 
 before its vehicle's clock starts."""
 MIN_STEP_KM = 0.001
 """ArduPlane fixes closer than this to the last one kept are not part of the flown track."""
-DAEMON_READY_WALL_S = 60.0
+DAEMON_READY_WALL_S = 150.0
 """Wall seconds the SITL stays at real time waiting for the daemon to take charge (its first
 upload, or the operator's mission judged safe). Its first route for scenario 3 took 18 s of
-wall time on a loaded machine: at x5 the jet had flown 3.6 km into the radar net by then."""
+wall time on a loaded machine: at x5 the jet had flown 3.6 km into the radar net by then. A
+planner compiling its kernel and restarted once took 70 s; the daemon itself allows its
+planner 120 s to start (``planner.start_timeout_s``)."""
 
 
 def _shift_events(summary: dict, t0_s: float) -> dict:
