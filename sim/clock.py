@@ -20,6 +20,8 @@ import math
 import time
 from typing import Protocol
 
+from stealth_onboard.clock import MONOTONIC
+from stealth_onboard.clock import Clock as WallClock
 from stealth_onboard.clock import ManualClock as _ManualClock
 
 
@@ -49,14 +51,19 @@ class SimClock:
     """Sim time from the monotonic wall clock, ``speedup`` sim seconds per wall second.
 
     ``t0_unix`` (UNIX seconds) is the wall time of sim t = 0; default: now. Give the same value
-    to every process of one simulation.
+    to every process of one simulation. ``wall`` is the monotonic clock it runs on and
+    ``unix_now`` the UNIX time read once at start (defaults: the machine's; tests give
+    stepped ones).
     """
 
-    def __init__(self, speedup: float = 1.0, t0_unix: float | None = None) -> None:
+    def __init__(self, speedup: float = 1.0, t0_unix: float | None = None, *,
+                 wall: WallClock = MONOTONIC, unix_now: float | None = None) -> None:
         if not speedup > 0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
         self._speedup = float(speedup)
-        unix_now, mono_now = time.time(), time.monotonic()
+        self._wall = wall
+        unix_now = time.time() if unix_now is None else float(unix_now)
+        mono_now = wall.now()
         self.t0_unix = unix_now if t0_unix is None else float(t0_unix)
         # monotonic time at which sim t = 0 (may lie in the past or the future)
         self._mono0 = mono_now - (unix_now - self.t0_unix)
@@ -66,18 +73,14 @@ class SimClock:
         return self._speedup
 
     def now(self) -> float:
-        return (time.monotonic() - self._mono0) * self._speedup
+        return (self._wall.now() - self._mono0) * self._speedup
 
     def wall_s_until(self, t_sim_s: float) -> float:
         """Wall seconds until sim time ``t_sim_s`` (negative if it has passed)."""
         return (t_sim_s - self.now()) / self._speedup
 
     def sleep_until(self, t_sim_s: float) -> None:
-        while True:
-            wait = self.wall_s_until(t_sim_s)
-            if wait <= 0:
-                return
-            time.sleep(wait)
+        self._wall.sleep_until(self._mono0 + t_sim_s / self._speedup)
 
     def unix_s(self, t_sim_s: float | None = None) -> float:
         return self.t0_unix + (self.now() if t_sim_s is None else t_sim_s)
@@ -105,13 +108,15 @@ class FollowClock:
 
     Between observations it runs on at ``speedup`` from the last one; it never runs backwards
     (a late, older stamp is ignored). Before the first observation ``now()`` is 0 and
-    :attr:`synced` is False.
+    :attr:`synced` is False. ``wall`` is the monotonic clock it extrapolates on.
     """
 
-    def __init__(self, speedup: float = 1.0, t0_unix: float | None = None) -> None:
+    def __init__(self, speedup: float = 1.0, t0_unix: float | None = None, *,
+                 wall: WallClock = MONOTONIC) -> None:
         if not speedup > 0:
             raise ValueError(f"speedup must be > 0, got {speedup}")
         self._speedup = float(speedup)
+        self._wall = wall
         self.t0_unix = time.time() if t0_unix is None else float(t0_unix)
         self._ref_sim: float | None = None
         self._ref_mono = 0.0
@@ -129,18 +134,20 @@ class FollowClock:
         """A remote time stamp (sim seconds), e.g. ``time_boot_ms / 1000``."""
         if self._ref_sim is None or t_sim_s > self.now():
             self._ref_sim = float(t_sim_s)
-            self._ref_mono = time.monotonic()
+            self._ref_mono = self._wall.now()
 
     def now(self) -> float:
         if self._ref_sim is None:
             return 0.0
-        t = self._ref_sim + (time.monotonic() - self._ref_mono) * self._speedup
+        t = self._ref_sim + (self._wall.now() - self._ref_mono) * self._speedup
         self._last = max(self._last, t)
         return self._last
 
     def sleep_until(self, t_sim_s: float) -> None:
+        # in short steps, since an observation may move the remote clock meanwhile
         while self.now() < t_sim_s:
-            time.sleep(min(0.05, max((t_sim_s - self.now()) / self._speedup, 0.001)))
+            step = min(0.05, max((t_sim_s - self.now()) / self._speedup, 0.001))
+            self._wall.sleep_until(self._wall.now() + step)
 
     def unix_s(self, t_sim_s: float | None = None) -> float:
         return self.t0_unix + (self.now() if t_sim_s is None else t_sim_s)

@@ -1,36 +1,51 @@
-"""Sim clocks: speed-up, a shared epoch, manual stepping, following a remote clock."""
+"""Sim clocks: speed-up, a shared epoch, manual stepping, following a remote clock.
+
+The wall-clock based clocks run here on a stepped wall clock (the project's ManualClock as
+their monotonic source), so every figure is exact and no assert depends on the machine."""
 
 from __future__ import annotations
-
-import time
 
 import pytest
 
 from sim.clock import FollowClock, ManualClock, SimClock
+from stealth_onboard.clock import ManualClock as Wall
+
+UNIX = 1_800_000_000.0  # the UNIX time at the tests' start
 
 
 def test_sim_clock_runs_at_speedup():
-    clock = SimClock(speedup=20.0)
+    wall = Wall(500.0)
+    clock = SimClock(speedup=20.0, wall=wall, unix_now=UNIX)
     t0 = clock.now()
-    time.sleep(0.2)
-    assert clock.now() - t0 == pytest.approx(4.0, abs=0.6)
+    wall.advance(0.2)
+    assert clock.now() - t0 == pytest.approx(4.0, abs=1e-9)
 
 
 def test_two_clocks_with_the_same_epoch_agree():
-    t0 = time.time() - 3.0
-    a, b = SimClock(10.0, t0_unix=t0), SimClock(10.0, t0_unix=t0)
-    assert a.now() == pytest.approx(30.0, abs=0.5)
-    assert a.now() == pytest.approx(b.now(), abs=0.05)
+    """Two processes (two monotonic clocks with different origins, UNIX time read at
+    different moments) given one epoch read the same sim time."""
+    t0 = UNIX - 3.0
+    wall_a, wall_b = Wall(100.0), Wall(7000.0)
+    a = SimClock(10.0, t0_unix=t0, wall=wall_a, unix_now=UNIX)
+    wall_b.advance(0.5)
+    b = SimClock(10.0, t0_unix=t0, wall=wall_b, unix_now=UNIX + 0.5)
+    assert a.now() == pytest.approx(30.0, abs=1e-9)
+    assert b.now() == pytest.approx(35.0, abs=1e-9)
+    wall_a.advance(0.5)
+    assert a.now() == pytest.approx(b.now(), abs=1e-9)
     assert a.unix_s(5.0) == pytest.approx(t0 + 5.0)
+    assert a.unix_s() == pytest.approx(t0 + a.now())
 
 
 def test_sleep_until_waits_in_sim_time():
-    clock = SimClock(speedup=50.0)
+    wall = Wall(0.0)
+    clock = SimClock(speedup=50.0, wall=wall, unix_now=UNIX)
     target = clock.now() + 5.0  # 0.1 s of wall time
-    start = time.monotonic()
     clock.sleep_until(target)
-    assert clock.now() >= target
-    assert time.monotonic() - start == pytest.approx(0.1, abs=0.08)
+    assert clock.now() == pytest.approx(target, abs=1e-9)
+    assert wall.now() == pytest.approx(0.1, abs=1e-12)
+    clock.sleep_until(target - 1.0)  # in the past: returns at once
+    assert wall.now() == pytest.approx(0.1, abs=1e-12)
 
 
 def test_manual_clock_moves_only_when_told():
@@ -46,25 +61,37 @@ def test_manual_clock_moves_only_when_told():
 
 
 def test_follow_clock_tracks_observations_and_never_runs_back():
-    clock = FollowClock(speedup=10.0)
+    wall = Wall(10.0)
+    clock = FollowClock(speedup=10.0, wall=wall)
     assert not clock.synced and clock.now() == 0.0
     clock.observe(100.0)
     assert clock.synced
-    time.sleep(0.05)
-    assert clock.now() == pytest.approx(100.5, abs=0.3)
+    wall.advance(0.05)
+    assert clock.now() == pytest.approx(100.5, abs=1e-9)
     before = clock.now()
-    clock.observe(50.0)  # stale: ignored
-    assert clock.now() >= before
+    clock.observe(50.0)  # stale: ignored, the clock runs on from where it was
+    assert clock.now() == pytest.approx(before, abs=1e-9)
+    wall.advance(0.01)
+    before += 0.1
+    assert clock.now() == pytest.approx(before, abs=1e-9)
+    clock.observe(100.2)  # older than the extrapolation: never runs back
+    assert clock.now() == pytest.approx(before, abs=1e-9)
+    clock.observe(103.0)  # ahead: followed
+    assert clock.now() == pytest.approx(103.0, abs=1e-9)
+    clock.sleep_until(104.0)
+    assert clock.now() >= 104.0 and wall.now() == pytest.approx(10.16, abs=0.002)
 
 
 def test_follow_clock_runs_before_an_offset_epoch():
     """The emitter follows ArduPlane's time_boot minus the boot time of scenario t = 0:
     before it the clock reads negative (known threats are then sent every wall second)."""
-    clock = FollowClock(speedup=1.0)
+    wall = Wall(0.0)
+    clock = FollowClock(speedup=1.0, wall=wall)
     clock.observe(-30.0)
-    assert clock.now() == pytest.approx(-30.0, abs=0.2)
+    assert clock.now() == -30.0
+    wall.advance(1.0)
     clock.observe(-29.0)
-    assert clock.now() == pytest.approx(-29.0, abs=0.2)
+    assert clock.now() == pytest.approx(-29.0, abs=1e-9)
 
 
 def test_bad_speedup_is_refused():
