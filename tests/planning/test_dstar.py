@@ -6,7 +6,6 @@ only, P_h below the straight line's).
 from __future__ import annotations
 
 import itertools
-import time
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
 from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
+from tests._clocks import TickingClock
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 
@@ -230,11 +230,16 @@ def scenario3():
 
 def test_deadline_is_honoured(scenario3):
     p = problem_from_scenario(scenario3)
-    ds = DStar(res_xy_km=0.5)  # 51 x 51 x 7 nodes: pricing alone takes far more than 10 ms
-    t0 = time.monotonic()
-    r = ds.plan(p, Deadline(0.010))
-    assert time.monotonic() - t0 < 10.0  # stopped early, not run to the end, on any machine
-    assert r.status is PlannerStatus.APPROXIMATE
+    # on a clock that moves 1 s per reading (tests._clocks), a 10 s deadline has passed by
+    # the 10th check: pricing the 51 x 51 x 7 grid (far more chunks than that) stops there
+    ds = DStar(res_xy_km=0.5)
+    clock = TickingClock()
+    deadline = Deadline(10.0, clock=clock)
+    r = ds.plan(p, deadline)
+    assert clock.readings_from(deadline.deadline) <= 2  # its stop check and its report
+    assert r.status is PlannerStatus.APPROXIMATE and r.stats["stopped"] == deadline.reason
+    assert r.message == "stopped while pricing the new threat picture"
+    assert r.stats["expansions"] == 0
     assert np.allclose(r.waypoints_km[0], p.start_km)
 
 

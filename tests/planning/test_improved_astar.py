@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from stealth_onboard.planning.problem import PlanningProblem
 from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
 from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
+from tests._clocks import TickingClock
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
@@ -142,15 +142,18 @@ def test_replan_keeps_learned_h_and_removal_forgets(scen1):
 
 # ---------------------------------------------------------------- budgets
 def test_deadline_returns_best_so_far(scen1):
-    """A deadline far shorter than the search: the answer is APPROXIMATE, the route flown so
-    far from the start (flyable), and it comes back within a generous bound."""
+    """A deadline far shorter than the search: it stops at its first check past the
+    deadline, and the answer is APPROXIMATE, the route flown so far from the start
+    (flyable). The clock moves 1 s per reading (tests._clocks): a 5 s deadline has passed by
+    the 5th check, whatever the machine's speed (the first trial needs 10 look-aheads)."""
     pr = problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
     planner = ImprovedAStar(beam_width=None, trials=3)
     planner.plan(pr, ExpansionCap(1))  # the picture's initial h built outside the deadline
-    t = time.monotonic()
-    r = planner.replan(pr, Deadline(0.001))
-    elapsed = time.monotonic() - t
-    assert elapsed < 5.0  # one expansion past the deadline at most, on any machine
+    clock = TickingClock()
+    deadline = Deadline(5.0, clock=clock)
+    r = planner.replan(pr, deadline)
+    assert clock.readings_from(deadline.deadline) <= 2  # its stop check and its report
+    assert 0 < r.stats["expansions"] <= 5 and deadline.reason in r.message
     assert r.status is PlannerStatus.APPROXIMATE
     np.testing.assert_allclose(r.waypoints_km[0], pr.start_km)
     assert check_route(r.waypoints_km, pr.limits, pr.region, pr.start_course_rad) == []

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,6 +28,7 @@ from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.termination import Cancelled, Deadline, ExpansionCap, Never
 from stealth_onboard.planning.weights import CostWeights
 from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
+from tests._clocks import TickingClock
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
 REGION = Region((0.0, 25.0), (0.0, 25.0), (0.0, 3.0))
@@ -239,11 +239,14 @@ def test_an_offered_route_competes_once_and_answers_an_unfinished_search(scen1):
 def test_refinement_stops_at_its_deadline(scen1):
     problem = _problem(scen1, [(8.0, 12.5), (12.0, 7.5), (16.0, 12.5)])
     wp = _line(problem.start_km, problem.goal_km, 8)
-    t = time.monotonic()
-    _, stats = refine_route(problem, wp, Deadline(0.02), RefineParams(min_step_km=0.001))
-    # generous: the check is that it stops on its own, not how fast the machine is
-    assert time.monotonic() - t < 2.0
-    assert stats.stopped_early
+    # on a clock that moves 1 s per reading (tests._clocks), a 10 s deadline has passed by
+    # the 10th check (one per sweep and per waypoint tried): the 2nd of the many sweeps that
+    # a 1 m minimum step would take, whatever the machine's speed
+    clock = TickingClock()
+    deadline = Deadline(10.0, clock=clock)
+    _, stats = refine_route(problem, wp, deadline, RefineParams(min_step_km=0.001))
+    assert clock.readings_from(deadline.deadline) == 1  # it stopped at its first look
+    assert stats.stopped_early and stats.sweeps == 2
 
 
 @pytest.mark.parametrize(("kw", "word"), [

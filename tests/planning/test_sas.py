@@ -4,7 +4,6 @@ force, limits kept, termination, batch invariance, and the three paper scenarios
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ from stealth_onboard.planning.result import PlannerStatus
 from stealth_onboard.planning.sas import SparseAStar
 from stealth_onboard.planning.termination import Deadline, ExpansionCap
 from stealth_onboard.scenario import Region, load_scenario, problem_from_scenario
+from tests._clocks import TickingClock
 from tests._scenario1_flights import SAMPLED_PEAK_TOL
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -195,11 +195,15 @@ def scenario3():
 
 
 def test_deadline_is_honoured(scenario3):
+    # on a clock that moves 1 s per reading (tests._clocks), a 10 s deadline has passed by
+    # the 10th check: the search stops there, whatever the machine's speed
     p = problem_from_scenario(scenario3)
-    t0 = time.monotonic()
-    r = SparseAStar().plan(p, Deadline(0.010))
-    assert time.monotonic() - t0 < 0.5
-    assert r.status is PlannerStatus.APPROXIMATE
+    clock = TickingClock()
+    deadline = Deadline(10.0, clock=clock)
+    r = SparseAStar().plan(p, deadline)
+    assert clock.readings_from(deadline.deadline) <= 2  # its stop check and its report
+    assert r.status is PlannerStatus.APPROXIMATE and r.stats["stopped"] == deadline.reason
+    assert 0 < r.stats["expansions"] <= 10
     assert np.allclose(r.waypoints_km[0], p.start_km)
 
 
