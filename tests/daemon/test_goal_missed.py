@@ -48,15 +48,15 @@ def test_the_last_waypoint_passed_off_the_goal_is_not_the_goal_reached():
     goal = np.array(d.config.goal.xyz_km)
     _vehicle(d, _fix(d, goal + [1.5, -0.4, 0.0]))  # abeam, 1.55 km off
     _vehicle(d, MissionItemReached(seq=2))  # the mission's last waypoint (the goal)
-    assert not d._at_goal() and not d.goal_reached
-    assert d._mission_over()
+    assert not d.cycle.at_goal() and not d.goal_reached
+    assert d.cycle.mission_over()
     assert [e["event"] for e in d.events] == ["goal_missed"]
-    assert d._flown_route() is None  # nothing of the flown mission is offered or kept
-    assert not d._at_goal()
+    assert d.cycle.flown_route() is None  # nothing of the flown mission is offered or kept
+    assert not d.cycle.at_goal()
     assert [e["event"] for e in d.events] == ["goal_missed"]  # told once
     # circling there, it then passes within the radius: the goal is reached
     _vehicle(d, _fix(d, goal + [0.3, 0.2, 0.0], 1000))
-    assert d._at_goal() and d.goal_reached
+    assert d.cycle.at_goal() and d.goal_reached
     assert [e["event"] for e in d.events] == ["goal_missed", "goal_reached"]
 
 
@@ -67,7 +67,7 @@ def test_the_last_waypoint_reached_within_the_radius_is_the_goal():
     _vehicle(d, _fix(d, goal + [-0.2, -0.1, 0.0], 500))  # the nearest fix counts
     _vehicle(d, _fix(d, goal + [0.7, 0.7, 0.0], 1000))
     _vehicle(d, MissionItemReached(seq=2))
-    assert d._at_goal() and not d._mission_over()
+    assert d.cycle.at_goal() and not d.cycle.mission_over()
 
 
 def test_mission_timeouts_run_on_the_vehicle_clock():

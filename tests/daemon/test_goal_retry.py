@@ -31,10 +31,10 @@ def test_a_lost_start_up_download_is_tried_again_for_the_goal(monkeypatch):
         return answers.pop(0)
 
     monkeypatch.setattr(d.handshake, "load_mission", load_mission)
-    d.vehicle = SimpleNamespace(alive=lambda now: True, has_position=False)
-    d._was_alive = True
+    d.cycle.vehicle = SimpleNamespace(alive=lambda now: True, has_position=False)
+    d.cycle.was_alive = True
     for t in range(5):
-        d._cycle(float(t))
+        d.cycle.run(float(t))
     assert len(calls) == 3  # once per cycle until it came, then no more
     assert d.mission is mission
     np.testing.assert_allclose(d.config.goal.xyz_km, goal)

@@ -56,8 +56,8 @@ def _setup(on_board_route=None):
 
 def test_a_lost_final_ack_of_a_mission_on_board_finishes_the_swap():
     d, new, client = _setup()
-    seq = d._finish_unacknowledged(_failure(MissionTimeout("upload", "9/9 items")), new,
-                                   lambda: 2)
+    seq = d.cycle.finish_unacknowledged(_failure(MissionTimeout("upload", "9/9 items")), new,
+                                         lambda: 2)
     assert seq == 2 and client.downloads == 1
     assert client.current == [2, 2]  # set current (twice on ArduPlane, as a swap does)
 
@@ -65,12 +65,12 @@ def test_a_lost_final_ack_of_a_mission_on_board_finishes_the_swap():
 def test_another_mission_on_board_is_not_taken_for_the_one_sent():
     other = np.array([[5.0, 5.0, 2.0], [9.0, 6.0, 2.5], [14.0, 12.5, 2.5], [25.0, 25.0, 2.0]])
     d, new, client = _setup(on_board_route=other)  # one waypoint 500 m apart
-    assert d._finish_unacknowledged(_failure(MissionTimeout("upload")), new, lambda: 1) is None
+    assert d.cycle.finish_unacknowledged(_failure(MissionTimeout("upload")), new, lambda: 1) is None
     assert client.downloads == 1 and client.current == []
 
 
 def test_a_refused_upload_is_not_looked_for_on_board():
     d, new, client = _setup()
     refused = _failure(MissionError(MavMissionResult.DENIED, "upload"))
-    assert d._finish_unacknowledged(refused, new, lambda: 1) is None
+    assert d.cycle.finish_unacknowledged(refused, new, lambda: 1) is None
     assert client.downloads == 0 and client.current == []
