@@ -90,3 +90,32 @@ def slow_factory():
     """A factory that takes ten minutes to build its planner (a start that never ends)."""
     time.sleep(600.0)
     return Toy()
+
+
+class StandInWorker:
+    """The planner worker as a cycle uses it (``submit``, ``poll``, ``stats``), in process:
+    each request is planned at once by ``plan(problem) -> PlanResult``, taking 50 ms of the
+    request's clock, and its outcome is what the next ``poll`` returns."""
+
+    def __init__(self, plan):
+        from types import SimpleNamespace
+
+        self.plan = plan
+        self.requests: list = []
+        self.stats = SimpleNamespace(restarts=0, over_budget=0, errors=0)
+        self.last_restart = ""
+        self._outcome = None
+
+    def submit(self, request) -> None:
+        from stealth_onboard.daemon.planner_worker import PlanOutcome
+
+        self.requests.append(request)
+        self._outcome = PlanOutcome(request, self.plan(request.problem), request.request_s,
+                                    request.request_s + 0.05, over_budget=False)
+
+    def ready(self) -> bool:
+        return self._outcome is not None
+
+    def poll(self):
+        outcome, self._outcome = self._outcome, None
+        return outcome
