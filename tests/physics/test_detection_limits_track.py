@@ -47,6 +47,15 @@ def test_inactive_radars_neither_detect_nor_count():
     assert p[0] != pytest.approx(rank_k_bruteforce(d.p_d[0, :4], 4), rel=1e-3)
     assert p[0] != pytest.approx(rank_k_bruteforce(d.p_d[0], 3), rel=1e-3)
     assert net.p_net(pt, 0.0, 0.0, np.zeros(5, bool))[0] == 0.0
+    # farther off, the inactive radar detects now and then: a mask ignored altogether
+    # (it counted and detecting, K0 4 over five) gives another P_Net, which the sure
+    # detection above hides (P(>= 4 of 5) = P(>= 3 of 4) when one of the five is certain)
+    far = np.array([[12.0, 30.0, 2.0]])
+    d = net.detail(far, 0.0, 0.0)
+    assert 0.05 < d.p_d[0, 4] < 0.95 and d.k0[0] == 4
+    p = net.p_net(far, 0.0, 0.0, active)
+    assert p[0] == pytest.approx(rank_k_bruteforce(d.p_d[0, :4], 3), rel=1e-12)
+    assert p[0] != pytest.approx(rank_k_bruteforce(d.p_d[0], 4), rel=1e-3)
 
 
 def test_heading_change_and_pitch_violations_are_located():
