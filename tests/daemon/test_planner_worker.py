@@ -9,6 +9,7 @@ import time
 import numpy as np
 import pytest
 
+from stealth_onboard.clock import ManualClock
 from stealth_onboard.daemon.planner_worker import (
     PlannerWorker,
     PlanOutcome,
@@ -38,23 +39,38 @@ def problem(picture_id: int = 0, start=(5.0, 5.0, 2.0), goal=(20.0, 20.0, 2.0)):
 class StandIn:
     """Counts expansions until ``work`` (EXACT) or until told to stop (APPROXIMATE).
 
-    ``overrun_s`` sleeps after the termination says stop (a planner late to check it);
-    ``fail`` raises. Records every call and the problems it saw.
+    Each expansion takes ``step_s``: on ``clock`` (a ManualClock it advances, so the
+    worker's stamps and deadline are exact figures), or slept (1 ms) without one.
+    ``overrun_s`` is spent the same way after the termination says stop (a planner late to
+    check it); ``fail`` raises; ``gate`` (an Event the test sets) holds the first call until
+    it is set. Records every call and the problems it saw.
     """
 
     name = "stand-in"
 
-    def __init__(self, work: int = 10, overrun_s: float = 0.0, fail: bool = False):
+    def __init__(self, work: int = 10, overrun_s: float = 0.0, fail: bool = False, *,
+                 clock: ManualClock | None = None, step_s: float = 0.001,
+                 gate: threading.Event | None = None):
         self.work, self.overrun_s, self.fail = work, overrun_s, fail
+        self.clock, self.step_s, self.gate = clock, step_s, gate
         self.calls: list[str] = []
         self.seen: list[PlanningProblem] = []
         self.started = threading.Event()
         self.stopped_by = ""  # the termination's reason when it stopped the search
 
+    def _spend(self, seconds: float) -> None:
+        if self.clock is not None:
+            self.clock.advance(seconds)
+        else:
+            time.sleep(seconds)
+
     def _solve(self, kind, problem, termination):
         self.calls.append(kind)
         self.seen.append(problem)
         self.started.set()
+        if self.gate is not None:
+            assert self.gate.wait(60.0), "the test never opened the gate"
+            self.gate = None
         if self.fail:
             raise RuntimeError("stand-in failure")
         n = 0
@@ -64,9 +80,9 @@ class StandIn:
             if n >= self.work:
                 return make_result(problem, self.name, PlannerStatus.EXACT,
                                    [problem.start_km, problem.goal_km])
-            time.sleep(0.001)
+            self._spend(self.step_s)
         self.stopped_by = termination.reason
-        time.sleep(self.overrun_s)
+        self._spend(self.overrun_s)
         return make_result(problem, self.name, PlannerStatus.APPROXIMATE, [problem.start_km])
 
     def plan(self, problem, termination):
@@ -80,46 +96,54 @@ class StandIn:
 
 
 def test_exact_result_stamped_and_usable():
-    planner = StandIn(work=3)
-    with PlannerWorker(planner, budget_s=0.5) as w:
-        req = PlanRequest.of(problem(picture_id=4), cycle=9)
+    clock = ManualClock(100.0)  # the worker stamps with the clock it is given
+    planner = StandIn(work=3, clock=clock, step_s=0.125)
+    with PlannerWorker(planner, budget_s=0.5, clock=clock) as w:
+        req = PlanRequest.of(problem(picture_id=4), request_s=clock.now(), cycle=9)
         w.submit(req)
-        out = w.wait(5.0)
+        out = w.wait(30.0)
     assert isinstance(out, PlanOutcome) and out.request is req
     assert out.picture_id == 4 and out.request.cycle == 9 and out.request_s == req.request_s
     assert out.result.status is PlannerStatus.EXACT and not out.over_budget and not out.error
-    assert out.started_s >= req.request_s and out.elapsed_s < 0.5
-    assert judge(out, current_picture_id=4, now_s=time.monotonic(), max_age_s=1.0) \
+    # started when asked (nothing else moved the clock), finished after 2 steps of 0.125 s
+    assert out.started_s == req.request_s == 100.0 and out.elapsed_s == 0.25
+    assert judge(out, current_picture_id=4, now_s=clock.now(), max_age_s=1.0) \
         is Verdict.USABLE
 
 
 def test_budget_gives_approximate_which_is_never_usable():
-    planner = StandIn(work=10**9)
-    with PlannerWorker(planner, budget_s=0.1) as w:
-        w.submit(PlanRequest.of(problem()))
-        out = w.wait(5.0)
+    clock = ManualClock()
+    planner = StandIn(work=10**9, clock=clock, step_s=1 / 16)
+    with PlannerWorker(planner, budget_s=1.0, clock=clock) as w:
+        w.submit(PlanRequest.of(problem(), request_s=clock.now()))
+        out = w.wait(30.0)
         stats = w.stats
     assert out.result.status is PlannerStatus.APPROXIMATE
-    assert 0.085 <= out.elapsed_s < 0.5  # the planner's deadline: 85 % of the budget
+    # the planner's deadline is 85 % of the budget: in steps of 1/16 s the first check at or
+    # past 0.85 s is at 14/16 (a deadline at 80 % would stop at 13/16, at 90 % at 15/16)
+    assert out.elapsed_s == 14 / 16 and planner.stopped_by == "deadline of 850 ms"
     assert not out.over_budget and stats.over_budget == 0  # stopping at the deadline is fine
-    assert judge(out, 0, time.monotonic(), 1.0) is Verdict.APPROXIMATE
+    assert judge(out, 0, clock.now(), 1.0) is Verdict.APPROXIMATE
     assert stats.finished == 1 and stats.times.count == 1
 
 
 def test_over_budget_counted_and_cycle_times():
-    planner = StandIn(work=10**9, overrun_s=0.05)  # checks the deadline late
-    with PlannerWorker(planner, budget_s=0.02, tolerance_s=0.01) as w:
+    clock = ManualClock()
+    # deadline 0.85 x 0.25 s: stops after 4 steps of 1/16 s (0.25 s), then overruns 0.25 s:
+    # 0.5 s is more than the budget + tolerance (0.375 s)
+    planner = StandIn(work=10**9, overrun_s=0.25, clock=clock, step_s=1 / 16)
+    with PlannerWorker(planner, budget_s=0.25, tolerance_s=0.125, clock=clock) as w:
         for i in range(3):
-            w.submit(PlanRequest.of(problem(), cycle=i))
-            assert w.wait(5.0) is not None
+            w.submit(PlanRequest.of(problem(), request_s=clock.now(), cycle=i))
+            assert w.wait(30.0) is not None
         planner.overrun_s, planner.work = 0.0, 1
-        w.submit(PlanRequest.of(problem()))
-        fast = w.wait(5.0)
+        w.submit(PlanRequest.of(problem(), request_s=clock.now()))
+        fast = w.wait(30.0)
         stats = w.stats
-    assert not fast.over_budget
+    assert not fast.over_budget and fast.elapsed_s == 0.0
     assert stats.over_budget == 3 and stats.finished == 4
     t = stats.times
-    assert t.count == 4 and t.max_s >= 0.017 + 0.05 and t.p50_s <= t.p99_s <= t.max_s
+    assert t.count == 4 and t.max_s == 0.5 and t.p50_s <= t.p99_s <= t.max_s
 
 
 def test_judge_drops_stale_and_old_outcomes():
@@ -209,20 +233,34 @@ def test_request_is_a_copy():
 
 
 def test_submit_never_waits_and_newest_request_wins():
-    planner = StandIn(work=10**9)
-    with PlannerWorker(planner, budget_s=0.3) as w:
-        w.submit(PlanRequest.of(problem(0)))
-        assert planner.started.wait(5.0)
-        t0 = time.monotonic()
-        w.submit(PlanRequest.of(problem(1)))
-        w.submit(PlanRequest.of(problem(2)))
-        assert time.monotonic() - t0 < 0.1  # the loop is never held by the planner
-        assert w.busy
-        first = w.wait(5.0)
-        second = w.wait(5.0)
+    # the planner is held inside its first plan by a gate only this test opens; a loop (its
+    # own thread) must go through all its rounds of submit / poll / ready / busy / stats
+    # meanwhile: the loop is never held by the planner (a loop that waited would never end)
+    gate = threading.Event()
+    clock = ManualClock()
+    planner = StandIn(work=10**9, clock=clock, step_s=1 / 16, gate=gate)
+    rounds = []
+    with PlannerWorker(planner, budget_s=0.3, clock=clock) as w:
+        w.submit(PlanRequest.of(problem(0), request_s=0.0))
+        assert planner.started.wait(30.0)
+
+        def loop():
+            for i in (1, 2):
+                w.submit(PlanRequest.of(problem(i), request_s=0.0))
+                rounds.append((w.poll(), w.ready(), w.busy, w.stats.finished))
+
+        looping = threading.Thread(target=loop, daemon=True)
+        looping.start()
+        looping.join(30.0)  # generous: only a loop held by the planner takes longer
+        assert not looping.is_alive() and not gate.is_set()
+        assert rounds == [(None, False, True, 0)] * 2  # all while the planner was held
+        gate.set()
+        last = w.wait(30.0)
+        while last is not None and last.picture_id != 2:  # 0's outcome, if collected in time
+            last = w.wait(30.0)
         stats = w.stats
-    assert (first.picture_id, second.picture_id) == (0, 2)
-    assert stats.superseded == 1 and stats.submitted == 3
+    assert last is not None and [p.picture_id for p in planner.seen] == [0, 2]
+    assert stats.superseded == 1 and stats.submitted == 3 and stats.finished == 2
 
 
 def test_uncollected_outcome_replaced_by_newer():
@@ -247,7 +285,8 @@ def test_stop_is_bounded_and_cancels():
     w = PlannerWorker(planner, budget_s=30.0).start()
     w.submit(PlanRequest.of(problem()))
     assert planner.started.wait(5.0)
-    assert w.stop(timeout_s=2.0)  # joined within its bound: the planner was stopped, not waited
+    # joined within a generous bound, far below the 25.5 s deadline: stopped, not waited for
+    assert w.stop(timeout_s=20.0)
     assert planner.stopped_by == "cancelled"  # by the cancel (its budget is 30 s)
     with pytest.raises(RuntimeError, match="stopped"):
         w.submit(PlanRequest.of(problem()))
