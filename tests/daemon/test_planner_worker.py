@@ -147,12 +147,13 @@ def test_over_budget_counted_and_cycle_times():
 
 
 def test_judge_drops_stale_and_old_outcomes():
-    planner = StandIn(work=1)
-    with PlannerWorker(planner, budget_s=0.5) as w:
-        req = PlanRequest.of(problem(picture_id=1), request_s=time.monotonic())
+    clock = ManualClock(50.0)  # ages on the worker's clock: no luck in how long it took
+    planner = StandIn(work=1, clock=clock)
+    with PlannerWorker(planner, budget_s=0.5, clock=clock) as w:
+        req = PlanRequest.of(problem(picture_id=1), request_s=clock.now())
         w.submit(req)
-        out = w.wait(5.0)
-    now = time.monotonic()
+        out = w.wait(30.0)
+    now = clock.advance(0.5)
     assert judge(out, 1, now, 1.0) is Verdict.USABLE
     assert judge(out, 2, now, 1.0) is Verdict.STALE_PICTURE  # the picture moved on
     assert judge(out, 1, req.request_s + 1.5, 1.0) is Verdict.TOO_OLD  # older than its cycle
