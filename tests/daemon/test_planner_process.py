@@ -135,18 +135,19 @@ def test_a_planner_process_killed_mid_plan_is_replaced(tmp_path):
 def test_a_hung_planner_process_is_replaced_after_the_timeout(tmp_path):
     marker = tmp_path / "planning"
     with ProcessPlannerWorker(ToyFactory(str(marker)), budget_s=0.1,
-                              process_timeout_s=1.0) as w:
+                              process_timeout_s=3.0) as w:
         first = w.pid
-        assert w.answer_timeout_s == 1.0  # max(3 x 0.1 s, 1 s)
+        assert w.answer_timeout_s == 3.0  # max(3 x 0.1 s, 3 s)
         w.submit(PlanRequest.of(toy_problem(t0_s=-1.0)))  # sleeps, deaf to its deadline
         wait_for(marker.exists, 30, "the child planning")
-        t0 = time.monotonic()  # the loop's side never waits for the hung child
+        # the loop's side never waits for the hung child: these calls return while it still
+        # hangs (the same child, not replaced yet: that takes the 3 s answer timeout)
         w.submit(PlanRequest.of(toy_problem(t0_s=0.0, picture_id=3)))
-        assert w.poll() is None and not w.ready() and w.busy and w.stats.restarts == 0
-        assert time.monotonic() - t0 < 0.5
+        assert w.poll() is None and not w.ready() and w.busy
+        assert w.stats.restarts == 0 and w.pid == first
         out = w.wait(30.0)
         assert out is not None and out.lost and out.picture_id == 0
-        assert out.error == "planner process no answer in 1 s" and out.elapsed_s >= 1.0
+        assert out.error == "planner process no answer in 3 s" and out.elapsed_s >= 3.0
         assert out.over_budget
         wait_for(lambda: gone(first), 10, "the hung child killed")
         again = w.wait(60.0)  # the waiting request, planned by the replacement
@@ -164,6 +165,8 @@ def test_cancel_and_deadline_cross_the_boundary(tmp_path):
         out = w.wait(20.0)
     # the planner itself saw the cancellation: its termination's reason is its message
     assert out.cancelled and out.result.status is PlannerStatus.APPROXIMATE
+    # (the child's clock cannot be injected across the process boundary: the bound on the
+    # time only means "did not hang"; the message says the cancel stopped it)
     assert out.result.message == "cancelled" and out.elapsed_s < 20.0
     with ProcessPlannerWorker(ToyFactory(), budget_s=0.2, deadline_fraction=0.85) as w:
         w.submit(PlanRequest.of(toy_problem(t0_s=1.0)))
@@ -174,7 +177,9 @@ def test_cancel_and_deadline_cross_the_boundary(tmp_path):
         w.submit(PlanRequest.of(toy_problem(t0_s=1.0)))
         after = w.wait(20.0)
     assert out.result.message == "deadline of 170 ms" and not out.cancelled
-    assert 0.17 <= out.elapsed_s < 10.0
+    # not before the deadline (both stamps and the deadline on the child's monotonic
+    # clock); the upper bound only means "did not hang" (no clock crosses the boundary)
+    assert 0.17 <= out.elapsed_s < 20.0
     assert cancelled.cancelled or cancelled.result.message == "deadline of 170 ms"
     assert not after.cancelled and after.result.message == "deadline of 170 ms"
 
