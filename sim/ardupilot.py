@@ -614,7 +614,7 @@ class PopupPacer:
     @property
     def slow_wall_s(self) -> float:
         """Wall seconds spent at real time so far (the open stretch included)."""
-        open_s = time.monotonic() - self._slow[1] if self._slow else 0.0
+        open_s = time.monotonic() - self._slow[1] if self._slow else 0.0  # wall: a real-time span
         return sum(w for _, _, w in self.windows) + open_s
 
     def update(self, t_s: float) -> None:
@@ -626,12 +626,13 @@ class PopupPacer:
                 return
             self.pending = [x for x in self.pending if x - self.lead_s > t_s]
             self.link.set_param("SIM_SPEEDUP", 1.0)
-            self._slow = (t_s, time.monotonic(), max(self.done + len(due), heard))
+            wall_from = time.monotonic()  # wall: a window at SIM_SPEEDUP 1 is real time
+            self._slow = (t_s, wall_from, max(self.done + len(due), heard))
             self.say(f"ardupilot: real time at t = {t_s:.1f} s for the daemon's answer to "
                      f"radar {self._slow[2]}")
             return
         t_from, wall_from, n = self._slow
-        wall = time.monotonic() - wall_from
+        wall = time.monotonic() - wall_from  # wall: bounded by max_wall_s in real time
         n = max(n, daemon_threats_heard(self.log_path))
         self._slow = (t_from, wall_from, n)
         if not self.answered(n) and wall < self.max_wall_s:
