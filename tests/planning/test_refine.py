@@ -11,6 +11,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from stealth_onboard.clock import ManualClock
 from stealth_onboard.physics.detection import NettedRadar, RadarSite
 from stealth_onboard.physics.limits import VehicleLimits, check_route
 from stealth_onboard.planning.base import make_result
@@ -147,8 +148,11 @@ def test_refinement_of_planner_routes_on_a_paper_scenario_is_no_worse_and_often_
 def test_remaining_s_finds_the_earliest_deadline():
     assert remaining_s(None) == math.inf
     assert remaining_s(Never() | Cancelled()) == math.inf
-    t = remaining_s(Cancelled() | (Deadline(5.0) | Deadline(0.5)))
-    assert 0.0 < t <= 0.5
+    clock = ManualClock(3.0)
+    t = remaining_s(Cancelled() | (Deadline(5.0, clock=clock) | Deadline(0.5, clock=clock)))
+    assert t == 0.5
+    clock.advance(0.25)
+    assert remaining_s(Deadline(0.5, start=3.0, clock=clock)) == 0.25
 
 
 class _Inner:
@@ -173,8 +177,9 @@ def test_refined_planner_gives_the_inner_planner_its_share_and_refines_exact_rou
     inner = _Inner(wp=wp)
     planner = RefinedPlanner(inner, plan_share=0.5)
     assert planner.name == "fake+refine"
-    res = planner.replan(problem, Deadline(2.0))
-    assert 0.9 < inner.seen[0] <= 1.0  # half of the two seconds left
+    # on a clock that stands still: the share is exact, and the refinement is never cut
+    res = planner.replan(problem, Deadline(2.0, clock=ManualClock()))
+    assert inner.seen[0] == 1.0  # half of the two seconds left
     assert res.status is PlannerStatus.EXACT and res.algorithm == "fake+refine"
     assert res.stats["refine"]["peak_after"] < res.stats["refine"]["peak_before"]
     assert res.cost == pytest.approx(route_cost(problem, res.waypoints_km))
