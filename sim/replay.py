@@ -160,6 +160,7 @@ class ReplayReport:
     lockstep_steps: int | None = None  # steps the daemon answered (the last one or two
     # depend on when it is stopped: wall)
     elapsed_s: float = 0.0  # wall seconds the replay took
+    planner: str = "improved-astar"  # the daemon's planner.name: which planner flew
     track: Track | None = field(default=None, repr=False)
 
     def to_dict(self) -> dict:
@@ -516,7 +517,7 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
         clock=opts.clock, seed=opts.seed,
         budget_work=lockstep_work(opts) if opts.clock == "lockstep" else None,
         work_units_per_ms=opts.work_units_per_ms if opts.clock == "lockstep" else None,
-        lockstep_steps=summary.get("lockstep_steps"), track=track)
+        lockstep_steps=summary.get("lockstep_steps"), planner=opts.planner, track=track)
 
 
 # -- ArduPlane SITL in the loop ---------------------------------------------------------------

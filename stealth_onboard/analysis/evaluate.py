@@ -142,11 +142,13 @@ def derived_attitude(xyz_km, speed_m_s: float, g: float = G_M_S2):
 
 
 def evaluate_points(scenario: Scenario, xyz_km, heading_deg=None, roll_deg=None,
-                    all_threats: bool = False, t0_s: float = 0.0) -> Evaluation:
-    """Evaluate each point as given (a route CSV's rows), timed along them at the scenario speed.
+                    all_threats: bool = False, t0_s: float = 0.0, t_s=None) -> Evaluation:
+    """Evaluate each point as given (a route CSV's rows, or a flown track's).
 
-    ``heading_deg`` (compass) and ``roll_deg`` are used as they are when given; missing ones are
-    derived by :func:`derived_attitude`. Limits are checked point to point (eq. 3-5, region).
+    Timed by ``t_s`` when given (a flown track's own times), else along the points at the
+    scenario speed from ``t0_s``. ``heading_deg`` (compass) and ``roll_deg`` are used as they
+    are when given; missing ones are derived by :func:`derived_attitude`. Limits are checked
+    point to point (eq. 3-5, region): every breach is a violation in the result, none an error.
     """
     xyz = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
     course, pitch, roll = derived_attitude(xyz, scenario.limits.speed_m_s,
@@ -157,7 +159,8 @@ def evaluate_points(scenario: Scenario, xyz_km, heading_deg=None, roll_deg=None,
         roll = np.deg2rad(np.asarray(roll_deg, dtype=float))
     step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
-    t = t0_s + s * 1000.0 / scenario.limits.speed_m_s
+    t = (t0_s + s * 1000.0 / scenario.limits.speed_m_s if t_s is None
+         else np.asarray(t_s, dtype=float).reshape(-1))
     violations = check_track(xyz, roll, scenario.limits, scenario.region)
     return _evaluate(scenario, xyz, t, course, pitch, roll, all_threats, float(s[-1]),
                      violations)
@@ -191,15 +194,31 @@ def evaluate_route(scenario: Scenario, waypoints_km, all_threats: bool = False,
 
 
 ROUTE_COLUMNS = ("x_km", "y_km", "z_km")
-OPTIONAL_COLUMNS = ("heading_deg", "roll_deg")
+OPTIONAL_COLUMNS = ("heading_deg", "roll_deg", "t_s")
+FLOWN_OUTPUT_COLUMNS = ("active_radars", "p_net")
+"""Columns of a replay's ``flown-track.csv`` that are figures computed from the others:
+accepted and not read (evaluate computes them again)."""
 
 
 def read_route_csv(path: str | Path):
-    """Read a route CSV (``x_km,y_km,z_km`` and optionally ``heading_deg,roll_deg``).
+    """Read a route CSV (``x_km,y_km,z_km``, optionally ``heading_deg,roll_deg``).
 
     Returns (xyz (N, 3), heading_deg or None, roll_deg or None). Errors name file, line, column.
     """
+    xyz, heading, roll, _ = read_track_csv(path)
+    return xyz, heading, roll
+
+
+def read_track_csv(path: str | Path):
+    """Read a route CSV or a replay's flown track (``flown-track.csv``: ``t_s,x_km,y_km,z_km,
+    heading_deg,roll_deg,active_radars,p_net``).
+
+    Returns (xyz (N, 3), heading_deg, roll_deg, t_s), each of the last three None when its
+    column is absent; ``t_s`` must not decrease. ``active_radars`` and ``p_net`` are accepted
+    and ignored. Errors name file, line, column.
+    """
     path = Path(path)
+    known = ROUTE_COLUMNS + OPTIONAL_COLUMNS + FLOWN_OUTPUT_COLUMNS
     try:
         with path.open(newline="") as fh:
             reader = csv.DictReader(fh)
@@ -209,11 +228,11 @@ def read_route_csv(path: str | Path):
             if missing:
                 raise FieldError(str(path), "header", f"columns {', '.join(ROUTE_COLUMNS)}",
                                  detail=f"missing {', '.join(missing)}")
-            unknown = [c for c in header if c not in ROUTE_COLUMNS + OPTIONAL_COLUMNS]
+            unknown = [c for c in header if c not in known]
             if unknown:
                 raise FieldError(str(path), "header",
-                                 f"only {', '.join(ROUTE_COLUMNS + OPTIONAL_COLUMNS)}",
-                                 got=unknown[0])
+                                 f"only {', '.join(known)} (a route CSV or a replay's "
+                                 "flown-track.csv)", got=unknown[0])
             cols = [c for c in ROUTE_COLUMNS + OPTIONAL_COLUMNS if c in header]
             rows = []
             for line_no, row in enumerate(reader, start=2):
@@ -229,6 +248,11 @@ def read_route_csv(path: str | Path):
                         raise FieldError(str(path), f"line {line_no}, column {c}",
                                          "a finite number", got=text)
                     vals.append(v)
+                if "t_s" in cols and rows and vals[cols.index("t_s")] < rows[-1][
+                        cols.index("t_s")]:
+                    raise FieldError(str(path), f"line {line_no}, column t_s",
+                                     "a time no earlier than the line before",
+                                     got=row.get("t_s"))
                 rows.append(vals)
     except OSError as exc:
         raise FieldError(str(path), "", "a readable route CSV", detail=exc.strerror) from exc
@@ -237,7 +261,7 @@ def read_route_csv(path: str | Path):
     data = np.array(rows, dtype=float)
     get = {c: data[:, i] for i, c in enumerate(cols)}
     xyz = np.column_stack([get[c] for c in ROUTE_COLUMNS])
-    return xyz, get.get("heading_deg"), get.get("roll_deg")
+    return xyz, get.get("heading_deg"), get.get("roll_deg"), get.get("t_s")
 
 
 def write_route_csv(path: str | Path, xyz_km, course_rad=None, roll_rad=None) -> None:

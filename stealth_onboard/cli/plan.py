@@ -37,12 +37,12 @@ def print_evaluation_table(ev, out=None, max_rows: int | None = None) -> None:
 
 
 def cmd_evaluate(args) -> int:
-    from ..analysis.evaluate import evaluate_points, read_route_csv
+    from ..analysis.evaluate import evaluate_points, read_track_csv
     from ..scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
-    xyz, heading, roll = read_route_csv(args.route)
-    ev = evaluate_points(scenario, xyz, heading, roll, all_threats=args.all_threats)
+    xyz, heading, roll, t_s = read_track_csv(args.route)
+    ev = evaluate_points(scenario, xyz, heading, roll, all_threats=args.all_threats, t_s=t_s)
     if args.json:
         print_json(ev.to_dict())
     else:
@@ -130,9 +130,12 @@ def _refined_line(planned, args) -> str:
 def register_evaluate(sub) -> None:
     e = sub.add_parser("evaluate", help="detection figures of a route CSV (eq. 1-12)",
                        description="Evaluate each row of a route CSV (x_km,y_km,z_km and "
-                       "optionally heading_deg,roll_deg) against a scenario's radar net.")
+                       "optionally heading_deg,roll_deg,t_s), or of a replay's "
+                       "flown-track.csv, against a scenario's radar net. Breaches of the "
+                       "limits or the region are reported as violations, not refused.")
     e.add_argument("scenario", help="scenario YAML file")
-    e.add_argument("route", help="route CSV: x_km,y_km,z_km[,heading_deg,roll_deg]")
+    e.add_argument("route", help="route CSV: x_km,y_km,z_km[,heading_deg,roll_deg,t_s], or "
+                   "a replay's flown-track.csv")
     e.add_argument("--all-threats", action="store_true",
                    help="every pop-up active from the start (default: from its trigger on)")
     e.add_argument("--json", action="store_true", help="one JSON object on stdout")

@@ -34,6 +34,7 @@ def cmd_replay(args) -> int:
                          airframe=args.airframe,
                          clock="realtime" if args.realtime else "lockstep", seed=args.seed,
                          noise_m=args.noise_m, budget_work=args.budget_work,
+                         planner=args.planner,
                          **({"work_units_per_ms": args.work_units_per_ms}
                             if args.work_units_per_ms else {}))
     if args.autopilot == "ardupilot" and (args.loss or args.signing_key):
@@ -57,7 +58,8 @@ def cmd_replay(args) -> int:
         d = report.to_dict()
         w = d["wall"]
         pace = "lock-step" if d["clock"] == "lockstep" else f"x{w['speedup']:g}"
-        print(f"replay {d['scenario']} ({d['flavour']}, {pace}, seed {d['seed']}): goal "
+        print(f"replay {d['scenario']} ({d['planner']}, {d['flavour']}, {pace}, seed "
+              f"{d['seed']}): goal "
               f"{'reached' if d['reached_goal'] else 'NOT reached'} after "
               f"{d['flight_time_s']:.0f} s, {d['flown_distance_km']:.2f} km flown, "
               f"P_h {d['p_h']:.3f}")
@@ -79,6 +81,8 @@ def cmd_replay(args) -> int:
 
 
 def register_replay(sub) -> None:
+    from ..planning.registry import ALGORITHMS, DEFAULT_ALGORITHM
+
     r = sub.add_parser("replay", help="SITL replay: fly a scenario with the daemon replanning",
                        description="Start the SITL vehicle (holding a straight mission from "
                        "start to goal), the threat emitter and the daemon as separate "
@@ -104,6 +108,8 @@ def register_replay(sub) -> None:
     r.add_argument("--work-units-per-ms", type=positive, default=None, metavar="RATE",
                    help="lock-step: the stated machine's rate (stealth-onboard calibrate; "
                    "default sim.replay.REFERENCE_WORK_UNITS_PER_MS)")
+    r.add_argument("--planner", choices=ALGORITHMS, default=DEFAULT_ALGORITHM,
+                   help="the daemon's planner (its planner.name; default %(default)s)")
     r.add_argument("--flavour", choices=("ardupilot", "px4"), default="ardupilot")
     r.add_argument("--json", action="store_true", help="one JSON object on stdout")
     r.add_argument("--tlog", metavar="FILE", help="the daemon's telemetry log")

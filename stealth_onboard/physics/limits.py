@@ -225,6 +225,12 @@ def check_track(points_km, roll_rad, limits: VehicleLimits, region=None,
     return out
 
 
+def _distance(km: float) -> str:
+    """A distance as read: in m below 1 km (a flown track's few cm above the ceiling are not
+    "0.000 km"), else in km."""
+    return f"{km * 1000.0:.3g} m" if km < 1.0 else f"{km:.3f} km"
+
+
 def check_region(points_km, region, tol_km: float = 1e-6) -> list[Violation]:
     """A violation for every point more than ``tol_km`` outside ``region`` (None: no check)."""
     if region is None:
@@ -236,6 +242,6 @@ def check_region(points_km, region, tol_km: float = 1e-6) -> list[Violation]:
         dist = float(region.distance_outside(xyz[i]))
         x, y, z = (float(v) for v in xyz[i])
         out.append(Violation("region", int(i), dist, 0.0, dist, x, y, z,
-                             f"point {i} ({x:.3f}, {y:.3f}, {z:.3f}) km is {dist:.3f} km "
+                             f"point {i} ({x:.3f}, {y:.3f}, {z:.3f}) km is {_distance(dist)} "
                              f"outside the region {region.describe()}"))
     return out
