@@ -171,7 +171,7 @@ def _mavsdk_system(autopilot: int):
                                          mavlink2.MAV_STATE_STANDBY).pack(encoder)
     want = (mavsdk.Autopilot.ARDUPILOT if autopilot == mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA
             else mavsdk.Autopilot.PX4)
-    deadline = time.monotonic() + 5.0
+    deadline = time.monotonic() + 30.0  # generous: "did not hang", however loaded
     while time.monotonic() < deadline:
         sdk.pass_received_raw_bytes(heartbeat)
         # discovered *and* its autopilot type taken in: MAVSDK's import adds ArduPilot's home

@@ -56,16 +56,22 @@ def request_until(w, send, done, what, attempts=5, each_s=2.0):
     raise AssertionError(f"no answer: {what}")
 
 
+def _sim_span_s(w) -> float:
+    """Sim seconds between the first and the last ATTITUDE received (0 before two)."""
+    att = w.of(Attitude)
+    return (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000 if att else 0.0
+
+
 def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
     scen_path = write_scenario(tmp_path / "scenario_lowpitch.yaml",
                                max_pitch_deg=PITCH_LIMIT_DEG)
     scenario = load_scenario(scen_path)
     mission = tmp_path / "route.txt"
     write_wpl(mission, waypoint_items(scenario, LIMIT_ROUTE_KM, "ardupilot"))
-    wall_s = {1: 8.0, 10: 8.0, 50: 6.0}  # sim: 8 s (the first turn), 80 s, 300 s (all)
+    sim_s = {1: 8.0, 10: 80.0, 50: 300.0}  # flown: the first turn, 80 s, the whole route
     with contextlib.ExitStack() as stack:
         watchers = {}
-        for speedup in wall_s:
+        for speedup in sim_s:
             port = free_udp_port()
             watchers[speedup] = stack.enter_context(watcher(f"udpin:127.0.0.1:{port}"))
             stack.enter_context(sim_process(
@@ -74,12 +80,18 @@ def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
                 tmp_path / f"vehicle_x{speedup}.log"))
         for w in watchers.values():
             w.wait_for(lambda w: w.of(Attitude), 30, "first ATTITUDE")
-        start = time.monotonic()
-        time.sleep(max(wall_s.values()))
+        # each run is watched for as long as its sim time needs, however slowly a loaded
+        # machine runs it; the timeouts are generous and mean "did not hang" (x50's 300 s in
+        # under 120 s also shows --speedup in effect; the pace itself is tested exactly on a
+        # stepped wall clock in tests/sim/test_clock.py)
+        for speedup, w in watchers.items():
+            w.wait_for(lambda w, need=sim_s[speedup]: _sim_span_s(w) >= need, 120,
+                       f"x{speedup}: {sim_s[speedup]} s of sim time")
+        watchers[50].wait_for(lambda w: {m.seq for m in w.of(MissionItemReached)} >= {1, 2, 3},
+                              120, "x50: every waypoint reached")
         for speedup, w in watchers.items():
             att = w.of(Attitude)
             sim_span = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000
-            assert sim_span >= 0.8 * speedup * (time.monotonic() - start - 2), speedup
             roll = max_abs_deg(a.roll_rad for a in att)
             pitch = max_abs_deg(a.pitch_rad for a in att)
             assert roll <= 45.0 + ENC_TOL_DEG, f"x{speedup}: roll {roll:.4f} deg"
@@ -124,19 +136,20 @@ def test_bank_limit_parameter_changes_the_roll_flown(free_udp_port, tmp_path, fl
                                                       param_type=MavParamType.REAL32, **tgt)),
                       lambda w: values(w)[-1].param_value == pytest.approx(25.0),
                       f"{name} = 25")
-        set_at = time.monotonic()
         # a mission with sharp turns, flown after the change
         client = MissionClient(w.conn, **tgt, timeouts=MissionTimeouts(response_s=1.0,
                                                                          item_s=1.0))
         w.stop()  # from here on this test reads the link itself
         client.upload(waypoint_items(scenario, LIMIT_ROUTE_KM, flavour))
         att = []
-        while time.monotonic() < set_at + 5.0:  # 200 s of sim time: turns
+        give_up = time.monotonic() + 120.0  # generous: "did not hang", however loaded
+        # 200 s of sim time (the turns), however long the machine takes to fly them
+        while not att or att[-1].time_boot_ms - att[0].time_boot_ms < 200_000:
+            assert time.monotonic() < give_up, f"{len(att)} ATTITUDE, not 200 s of sim time"
             att += [m for m in w.conn.poll() if isinstance(m, Attitude)]
             time.sleep(0.01)
         # every sample here was received after the change was confirmed; roll is rate limited
         # (90 deg/s: 45 -> 25 deg in 0.22 s of sim time), so skip the first sim second
-        assert att, "no ATTITUDE"
         att = [a for a in att if a.time_boot_ms >= att[0].time_boot_ms + 1000]
         roll = max_abs_deg(a.roll_rad for a in att)
         assert roll <= 25.0 + ENC_TOL_DEG, roll

@@ -73,9 +73,10 @@ def test_emitter_process_time_trigger(free_udp_port, tmp_path):
         assert not [r for r in w.of(ThreatReport) if r.name == "T4"]
         # pop-up at 50 s sim = t0 + 2 s wall at x25
         w.wait_for(lambda w: any(r.name == "T4" for r in w.of(ThreatReport)), 20, "the pop-up")
-        got = time.time()
-        assert got >= t0 + 50 / 25 - 0.1
-        assert got <= t0 + 50 / 25 + 3.0  # generous: process start-up on a loaded machine
+        # not before its sim time (50 s = t0 + 2 s of wall at x25); the wait's 20 s bound only
+        # means "did not hang" (the process's clock cannot be injected; its sim-time stamp
+        # below is the exact check)
+        assert time.time() >= t0 + 50 / 25 - 0.1
         pop = next(r for r in w.of(ThreatReport) if r.name == "T4")
         assert pop.kind == ThreatKind.POPUP
         assert pop.time_observed_usec == pytest.approx((t0 + 50.0) * 1e6, abs=1e3)
