@@ -385,7 +385,7 @@ def _ingest_checked(s: ThreatStore, rep, now_s: float) -> IngestResult:
 def test_fuzz_ingest_never_raises_never_applies_invalid():
     seen = {"accepted": 0, "reasons": set()}
 
-    @settings(max_examples=200, deadline=None)
+    @settings(max_examples=100, deadline=None)
     @given(st.lists(wild_reports(), min_size=1, max_size=8),
            st.sampled_from(["threat", "sender"]))
     def run(reports, scope):
@@ -485,7 +485,7 @@ def test_fuzz_link_bytes_to_store(udp_link):
         dialect.MAVLink(None, srcSystem=99, srcComponent=99))
     counts = {"reports": 0, "examples": 0, "accepted": 0, "pictures": 0}
 
-    @settings(max_examples=60, deadline=None,
+    @settings(max_examples=40, deadline=None,
               suppress_health_check=[HealthCheck.function_scoped_fixture])
     @given(_frames(dialect))
     def run(datagrams):

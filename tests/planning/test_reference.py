@@ -1,6 +1,7 @@
 """The reference search (planning/reference.py) on a small wall-with-a-gap layout."""
 
 import dataclasses
+import functools
 import itertools
 
 import numpy as np
@@ -39,6 +40,16 @@ def wall_problem(speed_km_h: float, roll_deg: float) -> PlanningProblem:
     return problem_from_scenario(sc)
 
 
+@functools.cache
+def _level_plan(speed_km_h: float, roll_deg: float):
+    """The wall problem of this airframe and the one-level reference search's plan of it: the
+    two tests below check the same plan (it is deterministic, ``test_deterministic``), so it
+    is planned once per airframe. Callers must not change either."""
+    pr = wall_problem(speed_km_h, roll_deg)
+    planner = ReferencePlanner(altitudes_km=LEVEL)
+    return pr, planner, planner.plan(pr)
+
+
 def _crossing_y(wp) -> float:
     """Where the waypoint polyline crosses the wall's line x = 15."""
     for a, b in itertools.pairwise(wp):
@@ -49,10 +60,9 @@ def _crossing_y(wp) -> float:
 
 @pytest.mark.parametrize("speed_km_h, roll_deg", [(500.0, 45.0), (700.0, 30.0)])
 def test_flyable_detour_through_the_gap(speed_km_h, roll_deg):
-    pr = wall_problem(speed_km_h, roll_deg)
+    pr, _, res = _level_plan(speed_km_h, roll_deg)
     straight = np.array([pr.start_km, pr.goal_km])
     assert route_peak_p_net(pr, straight) > 0.9  # the straight line flies through the wall
-    res = ReferencePlanner(altitudes_km=LEVEL).plan(pr)
     assert res.status is PlannerStatus.EXACT
     wp = res.waypoints_km
     assert np.allclose(wp[0], pr.start_km) and np.allclose(wp[-1], pr.goal_km)
@@ -68,9 +78,7 @@ def test_flyable_detour_through_the_gap(speed_km_h, roll_deg):
 
 @pytest.mark.parametrize("speed_km_h, roll_deg", [(500.0, 45.0), (700.0, 30.0)])
 def test_peak_no_worse_than_improved_astar(speed_km_h, roll_deg):
-    pr = wall_problem(speed_km_h, roll_deg)
-    planner = ReferencePlanner(altitudes_km=LEVEL)
-    ref = planner.plan(pr)
+    pr, planner, ref = _level_plan(speed_km_h, roll_deg)
     ia = make_planner("improved-astar").plan(pr)
     # peaks within one peak_quantum count as equal (then the shorter route wins)
     assert (route_peak_p_net(pr, ref.waypoints_km)
