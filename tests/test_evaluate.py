@@ -1,5 +1,6 @@
 """`stealth-onboard evaluate`: every figure follows from the echoed inputs by the equations."""
 
+import functools
 import itertools
 import json
 import math
@@ -27,13 +28,19 @@ def _random_route(tmp_path, n=60, seed=7):
     return path
 
 
+@functools.cache
+def _outcomes(m: int) -> np.ndarray:
+    """Every detect / miss outcome of m radars, one row each (2^m, m) of 0/1."""
+    return np.array(list(itertools.product((0, 1), repeat=m)), dtype=bool)
+
+
 def _poisson_binomial_tail(p, k):
-    """Eq. 12 by enumeration: independent of the product's recursion."""
-    total = 0.0
-    for bits in itertools.product((0, 1), repeat=len(p)):
-        if sum(bits) >= k:
-            total += math.prod(pj if b else 1 - pj for pj, b in zip(p, bits, strict=True))
-    return total
+    """Eq. 12 by enumeration: independent of the product's recursion. The sum over every
+    outcome with at least k detections of its probability (the product over the radars)."""
+    bits = _outcomes(len(p))
+    p = np.asarray(p, dtype=float)
+    prob = np.where(bits, p, 1.0 - p).prod(axis=1)
+    return float(prob[bits.sum(axis=1) >= k].sum())
 
 
 def test_evaluate_json_follows_from_echoed_inputs(tmp_path, capsys):
