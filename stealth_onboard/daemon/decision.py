@@ -352,7 +352,8 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
     what it was accepted with, not only its re-judged figures:
 
     - unsafe: only if its peak grew by more than ``hold_slack_p_net`` since, or the candidate
-      is ``min_peak_gain`` below the accepted peak;
+      is ``unsafe_min_gain`` below the accepted peak (an unsafe mission is flown at risk: any
+      real gain on what it was accepted with counts, and each such swap lowers that figure);
     - clearly safer: only if the candidate is ``min_peak_gain`` below the accepted peak too;
     - clearly better: only if it is ``min_improvement`` cheaper than the accepted cost too,
       at no higher peak than the accepted one.
@@ -362,7 +363,7 @@ def held(a: Assessment, accepted: Accepted | None, picture_id: int,
     d = config or DecisionConfig()
     if a.reason is Reason.CURRENT_UNSAFE:
         return (a.current_peak_p_net <= accepted.peak_p_net + d.hold_slack_p_net
-                and a.candidate_peak_p_net > accepted.peak_p_net - d.min_peak_gain)
+                and a.candidate_peak_p_net > accepted.peak_p_net - d.unsafe_min_gain)
     if a.reason is Reason.CLEARLY_SAFER:
         return a.candidate_peak_p_net > accepted.peak_p_net - d.min_peak_gain
     if a.reason is Reason.CLEARLY_BETTER:

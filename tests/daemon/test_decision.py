@@ -190,14 +190,33 @@ def test_hysteresis_only_for_the_picture_the_mission_was_chosen_for():
     assert not held(dataclasses.replace(a, upload=False), acc, 7)  # nothing to hold
 
 
+def test_an_unsafe_mission_yields_to_a_real_gain_short_of_min_peak_gain():
+    # scenario 2, seed 2 (noise 100 m), after T7: accepted at 0.472 (unsafe), re-judged 0.473,
+    # a 0.416 candidate was held for not being min_peak_gain below 0.472, and the vehicle flew
+    # the 0.472 route at 0.541. A gain of unsafe_min_gain on the accepted figure is a swap.
+    cfg = DecisionConfig(min_peak_gain=0.1, unsafe_min_gain=0.02, hold_slack_p_net=0.15)
+    acc = Accepted(picture_id=7, peak_p_net=0.472, cost=40.0)
+    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.473, candidate_peak=0.416),
+                    acc, 7, cfg)
+    # within unsafe_min_gain of the accepted peak: the same mission judged again, held
+    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.473, candidate_peak=0.455), acc, 7,
+                cfg)
+    # the bar is the configured gain
+    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.473, candidate_peak=0.416), acc, 7,
+                dataclasses.replace(cfg, unsafe_min_gain=0.06))
+
+
 def test_hysteresis_thresholds_are_the_decision_config():
-    cfg = DecisionConfig(min_peak_gain=0.1, min_improvement=0.1, hold_slack_p_net=0.15)
+    cfg = DecisionConfig(min_peak_gain=0.1, min_improvement=0.1, hold_slack_p_net=0.15,
+                         unsafe_min_gain=0.02)
     acc = Accepted(picture_id=1, peak_p_net=0.25, cost=50.0)
     # unsafe: only when grown by more than the slack since it was accepted
-    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40), acc, 1, cfg)
-    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.41), acc, 1, cfg)
-    # ... or when the candidate is clearly safer than what was accepted
-    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40, candidate_peak=0.14), acc,
+    assert held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40, candidate_peak=0.24), acc, 1,
+                cfg)
+    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.41, candidate_peak=0.24), acc,
+                    1, cfg)
+    # ... or when the candidate is unsafe_min_gain below what was accepted
+    assert not held(_said(Reason.CURRENT_UNSAFE, current_peak=0.40, candidate_peak=0.22), acc,
                     1, cfg)
     # clearly safer: below the accepted peak by the gain as well
     assert held(_said(Reason.CLEARLY_SAFER, candidate_peak=0.16), acc, 1, cfg)
