@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import socket
 
 import pytest
@@ -18,6 +19,19 @@ OTHER_KEY = bytes(reversed(range(32)))
 def threat() -> ThreatReport:
     return ThreatReport(threat_id=1, seq=1, time_observed_usec=1, lat_deg=47.0, lon_deg=8.0,
                         alt_m=400.0, c1=0.5, c2_per_m2=0.0009765625)
+
+
+def read_until(vehicle, done, tries: int = 100) -> list:
+    """Read ``vehicle`` in 0.05 s waits until ``done(vehicle.stats)`` (at most ``tries``
+    waits); the messages it delivered meanwhile. Returns as soon as the frames sent are
+    counted, instead of waiting out a fixed time for messages that should not come."""
+    delivered = []
+    for _ in range(tries):
+        if done(vehicle.stats):
+            break
+        with contextlib.suppress(LinkTimeout):
+            delivered.append(vehicle.recv(0.05))
+    return delivered
 
 
 @pytest.fixture
@@ -47,8 +61,7 @@ def test_unsigned_is_rejected_and_counted(signed_vehicle):
                     source_component=191) as plain:
         plain.send(Heartbeat())
         plain.send(threat())
-        with pytest.raises(LinkTimeout):
-            vehicle.recv(0.5)
+        assert read_until(vehicle, lambda st: st.unsigned_rejected >= 2) == []
     assert vehicle.stats.unsigned_rejected == 2
     assert vehicle.stats.received == 0
 
@@ -59,8 +72,7 @@ def test_wrong_key_is_rejected_and_counted(signed_vehicle):
                     signing=SigningConfig(key=OTHER_KEY)) as forger:
         forger.send(StatusText(text="let me in"))
         forger.send(Heartbeat())
-        with pytest.raises(LinkTimeout):
-            vehicle.recv(0.5)
+        assert read_until(vehicle, lambda st: st.bad_signature >= 2) == []
     assert vehicle.stats.bad_signature == 2
     assert vehicle.stats.received == 0
 
@@ -72,8 +84,7 @@ def test_unknown_ids_are_checked_too(signed_vehicle):
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.sendto(frame, ("127.0.0.1", port))
         s.sendto(frame[:2] + b"\x01" + frame[3:] + bytes(13), ("127.0.0.1", port))
-    with pytest.raises(LinkTimeout):
-        vehicle.recv(0.5)
+    assert read_until(vehicle, lambda st: st.unsigned_rejected + st.bad_signature >= 2) == []
     assert vehicle.stats.unsigned_rejected == 1
     assert vehicle.stats.bad_signature == 1
 
