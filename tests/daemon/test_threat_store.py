@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -481,8 +482,8 @@ def test_fuzz_link_bytes_to_store(udp_link):
     from stealth_onboard.link.messages import Heartbeat
 
     dialect = conn.dialect
-    sentinel = dialect.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3).pack(
-        dialect.MAVLink(None, srcSystem=99, srcComponent=99))
+    marker = dialect.MAVLink(None, srcSystem=99, srcComponent=99)
+    tags = itertools.count(1)
     counts = {"reports": 0, "examples": 0, "accepted": 0, "pictures": 0}
 
     @settings(max_examples=40, deadline=None,
@@ -493,12 +494,20 @@ def test_fuzz_link_bytes_to_store(udp_link):
         fed = 0
         for d in datagrams:
             sock.sendto(d, ("127.0.0.1", port))
-        # A clean HEARTBEAT marks the end; resent in case garbage swallowed it.
+        # A clean HEARTBEAT marks the end, tagged with this example's number in custom_mode
+        # (one resent for an earlier example is not this one's end); resent in case garbage
+        # swallowed it. Reading stops at it, not at a silence.
+        tag = next(tags)
+        sentinel = dialect.MAVLink_heartbeat_message(18, 8, 0, tag, 4, 3).pack(marker)
+
+        def is_end(msg):
+            return isinstance(msg, Heartbeat) and msg.src_system == 99 and msg.custom_mode == tag
+
         for _ in range(20):
             sock.sendto(sentinel, ("127.0.0.1", port))
             got_sentinel = False
-            for msg in _drain(conn):
-                if isinstance(msg, Heartbeat) and msg.src_system == 99:
+            for msg in _drain(conn, until=is_end):
+                if is_end(msg):
                     got_sentinel = True
                 elif isinstance(msg, ThreatReport):
                     _ingest_checked(s, msg, 0.0)
@@ -520,7 +529,9 @@ def test_fuzz_link_bytes_to_store(udp_link):
     assert counts["accepted"] >= 5 and counts["pictures"] >= 5, counts
 
 
-def _drain(conn, wait_s: float = 0.05):
+def _drain(conn, wait_s: float = 0.05, until=None):
+    """What ``conn`` delivers until ``wait_s`` of silence, or up to the first message that
+    ``until`` accepts."""
     from stealth_onboard.link.errors import LinkTimeout
 
     out = []
@@ -528,4 +539,6 @@ def _drain(conn, wait_s: float = 0.05):
         try:
             out.append(conn.recv(wait_s))
         except LinkTimeout:
+            return out
+        if until is not None and until(out[-1]):
             return out
