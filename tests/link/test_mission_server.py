@@ -12,7 +12,6 @@ import pytest
 from _link_helpers import ServedMission
 
 from stealth_onboard.link.connection import Connection
-from stealth_onboard.link.errors import LinkTimeout
 from stealth_onboard.link.messages import (
     CommandAck,
     CommandLong,
@@ -28,6 +27,7 @@ from stealth_onboard.link.messages import (
     MissionItemLegacy,
     MissionRequest,
     MissionRequestInt,
+    MissionRequestList,
     MissionSetCurrent,
 )
 from stealth_onboard.link.mission_common import normalized
@@ -276,6 +276,9 @@ def test_misbehaving_client_over_udp(flavour, free_udp_port):
         assert wait_ack(bad).result == MavMissionResult.NO_SPACE
         assert list(served.call(lambda s: s.mission())) == before
 
-        # And nothing stray is left pending for the good client.
-        with pytest.raises(LinkTimeout):
-            wait_ack(bad, 0.3)
+        # And nothing stray is left pending: the server answers in order, so the first
+        # MISSION_ACK or MISSION_COUNT after a download request is that request's count
+        bad.send(MissionRequestList(**TO_VEHICLE))
+        first = bad.recv_match((MissionAck, MissionCount), 5.0,
+                               lambda m: m.target_system == bad.source_system)
+        assert isinstance(first, MissionCount) and first.count == len(before), first
