@@ -231,6 +231,20 @@ def lattice_weights(move, node, smp, mk2, mkt, m_left, m_in_turn, level, left, r
 
 
 @_njit
+def _heap_push(hk, hv, size, key, value):
+    """Push (key, value) on the binary min-heap held in hk[:size], hv[:size]; the new size."""
+    i = size
+    while i > 0:
+        par = (i - 1) >> 1
+        if hk[par] <= key:
+            break
+        hk[i], hv[i] = hk[par], hv[par]
+        i = par
+    hk[i], hv[i] = key, value
+    return size + 1
+
+
+@_njit
 def backward_dijkstra(indptr, src, nb, weights, near, near_w, n_states):
     """Cost-to-go of every state to the goal sink: the goal is reached from the states of
     the nodes ``near`` (every bin) at ``near_w``; then each state's reversed moves (the
@@ -250,16 +264,7 @@ def backward_dijkstra(indptr, src, nb, weights, near, near_w, n_states):
             d = 0.0 + near_w[j]
             if d < dist[s]:
                 dist[s] = d
-                # push
-                i = size
-                size += 1
-                while i > 0:
-                    par = (i - 1) >> 1
-                    if hk[par] <= d:
-                        break
-                    hk[i], hv[i] = hk[par], hv[par]
-                    i = par
-                hk[i], hv[i] = d, s
+                size = _heap_push(hk, hv, size, d, s)
     while size > 0:
         d, v = hk[0], hv[0]
         # pop
@@ -286,15 +291,7 @@ def backward_dijkstra(indptr, src, nb, weights, near, near_w, n_states):
             nd = d + weights[e]
             if nd < dist[u]:
                 dist[u] = nd
-                i = size
-                size += 1
-                while i > 0:
-                    par = (i - 1) >> 1
-                    if hk[par] <= nd:
-                        break
-                    hk[i], hv[i] = hk[par], hv[par]
-                    i = par
-                hk[i], hv[i] = nd, u
+                size = _heap_push(hk, hv, size, nd, u)
     return dist
 
 
