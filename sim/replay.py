@@ -282,6 +282,19 @@ def _decision(event: dict | None) -> dict | None:
                                       "candidate_peak")}
 
 
+def _compile_kernels(say: Callable[[str], None]) -> None:
+    """Compile the planners' numba kernels into numba's on-disk cache here, before any clock
+    starts: the daemon and its planner process then load them in about a second. Otherwise
+    a fresh checkout's first real-time replay flies its first minute (the compilation) with
+    no daemon in charge."""
+    from stealth_onboard.daemon.planner_process import warm_up_kernel
+    from stealth_onboard.planning import registry  # noqa: F401  (registers their kernels)
+
+    took = warm_up_kernel()
+    if took > 2.0:
+        say(f"compiled the planning kernels in {took:.0f} s (cached for later runs)")
+
+
 def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
            progress: Callable[[str], None] | None = None) -> ReplayReport:
     """Fly ``scenario_path`` in SITL with the daemon replanning; see the module docstring."""
@@ -292,6 +305,7 @@ def replay(scenario_path: str | Path, options: ReplayOptions | None = None,
     say = progress or (lambda _msg: None)
     if opts.clock not in ("lockstep", "realtime"):
         raise ValueError(f"unknown clock {opts.clock!r}: lockstep or realtime")
+    _compile_kernels(say)
     if opts.autopilot == "ardupilot":  # ArduPlane SITL keeps its own (real-time) clock
         return _replay_ardupilot(scenario_path, replace(opts, clock="realtime"), say)
     if opts.autopilot != "sim":
