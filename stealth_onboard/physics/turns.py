@@ -51,10 +51,16 @@ def bank_for_radius_rad(speed_m_s, radius_km, g_m_s2):
                                   * np.asarray(radius_km, dtype=float) * 1000.0))
 
 
+def lead(radius_km, turn_rad):
+    """r tan(|turn| / 2), km: the turn lead, written once. Plain numpy on floats or arrays,
+    which numba compiles as it is, so the planners' compiled kernels call this too."""
+    return radius_km * np.tan(np.abs(turn_rad) / 2.0)
+
+
 def lead_km(radius_km, turn_rad):
     """Distance before (and after) a waypoint where a turn of ``turn_rad`` on an arc of
-    ``radius_km`` leaves (joins) the legs: r tan(|turn| / 2), km."""
-    return np.asarray(radius_km, dtype=float) * np.tan(np.abs(np.asarray(turn_rad, float)) / 2.0)
+    ``radius_km`` leaves (joins) the legs: :func:`lead` of any array-likes, km."""
+    return lead(np.asarray(radius_km, dtype=float), np.asarray(turn_rad, dtype=float))
 
 
 def radius_for_lead_km(lead_room_km, turn_rad):

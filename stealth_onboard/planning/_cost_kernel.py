@@ -17,8 +17,11 @@ import math
 import numpy as np
 
 from ..physics import kernel
-from ..physics.kernel import _njit
+from ..physics.kernel import _njit, _njit_inline
 from ..physics.turns import STRAIGHT_ON_RAD
+from ..physics.turns import lead as _lead_py
+
+_lead = _njit_inline(_lead_py)  # the turn lead of physics/turns.py, compiled in
 
 _TWO_PI = 2.0 * math.pi
 
@@ -51,7 +54,7 @@ def edge_samples(p0, p1, c_in, r_min, bank, k, n_turn, pts, crs, rll, geo):
         if abs(turn) < STRAIGHT_ON_RAD:
             turn = 0.0
         half = abs(turn) / 2.0
-        lead = min(r_min * math.tan(half), horiz)
+        lead = min(_lead(r_min, turn), horiz)
         if horiz > 1e-9:
             ux, uy, uz = dx / horiz, dy / horiz, dz / horiz
         else:
