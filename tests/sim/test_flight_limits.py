@@ -14,6 +14,7 @@ from stealth_onboard.link.messages import (
     Attitude,
     Heartbeat,
     MavParamType,
+    MissionCurrent,
     MissionItemReached,
     ParamRequestList,
     ParamRequestRead,
@@ -87,8 +88,11 @@ def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
         for speedup, w in watchers.items():
             w.wait_for(lambda w, need=sim_s[speedup]: _sim_span_s(w) >= need, 120,
                        f"x{speedup}: {sim_s[speedup]} s of sim time")
-        watchers[50].wait_for(lambda w: {m.seq for m in w.of(MissionItemReached)} >= {1, 2, 3},
-                              120, "x50: every waypoint reached")
+        # the whole route flown at x50: MISSION_CURRENT (streamed at 1 Hz of sim time, so
+        # one lost copy does not matter, unlike the one MISSION_ITEM_REACHED per waypoint)
+        # says the mission is complete (mission_state 5)
+        watchers[50].wait_for(lambda w: any(m.mission_state == 5 for m in w.of(MissionCurrent)),
+                              120, "x50: the mission complete")
         for speedup, w in watchers.items():
             att = w.of(Attitude)
             sim_span = (att[-1].time_boot_ms - att[0].time_boot_ms) / 1000
@@ -106,7 +110,8 @@ def test_roll_and_pitch_limits_at_speedups_1_10_50(free_udp_port, tmp_path):
             assert spacing_ms[len(spacing_ms) // 2] == 100, f"x{speedup}"
             if speedup <= 10:  # at x50 (500 a wall second) how many arrive is the load's luck
                 assert len(att) >= 0.7 * sim_span * 10, f"x{speedup}: {len(att)} in {sim_span} s"
-        assert {m.seq for m in watchers[50].of(MissionItemReached)} == {1, 2, 3}
+        reached = {m.seq for m in watchers[50].of(MissionItemReached)}
+        assert reached and reached <= {1, 2, 3}, reached  # those heard are the route's
 
 
 @pytest.mark.parametrize(("flavour", "name"), [("ardupilot", "ROLL_LIMIT_DEG"),

@@ -288,9 +288,13 @@ def test_swapped_mission_first_leg_flown_from_the_plane(plane):
     (``swap_mission``'s ``restart_leg``): with one set-current the swapped mission's first
     leg is the line from mission A's old target, kilometres from the plane; with the daemon's
     second one (what it does on ArduPilot) it starts at the plane, which heads for the first
-    waypoint as the route was priced. Runs last: it replaces the mission."""
+    waypoint as the route was priced. Runs last: it replaces the mission.
+
+    The single set-current is flown first to show what the second one is for; whether
+    ArduPlane shows it depends on its timing (it once gave 0 m on a loaded CI machine), so
+    it is reported, not asserted: the assertions are on the daemon's swap."""
     xt_once, _ = _first_leg_xtrack_m(plane, restart_leg=False)
-    assert xt_once > 1000.0, xt_once  # the cross-track this guards against, still there
+    print(f"one set-current: first-leg cross-track {xt_once:.0f} m (4066 m seen at idle)")
     xt, off = _first_leg_xtrack_m(plane, restart_leg=True)
     assert xt < 100.0, xt
     assert off < 15.0, off
