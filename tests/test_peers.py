@@ -23,7 +23,11 @@ def test_a_missing_peer_skips_locally_and_fails_in_ci(monkeypatch, ci):
     else:
         monkeypatch.delenv("CI", raising=False)
     outcome = Failed if ci else Skipped
-    with pytest.raises(outcome, match=r"not installed in this Python environment"):
+    # both outcomes caught, so a finder that skips under CI fails here (not skips silently)
+    with pytest.raises((Failed, Skipped), match=r"not installed in this Python environment") \
+            as missing_script:
         _peers.executable("no-such-peer.py")
-    with pytest.raises(outcome, match=r"'no_such_module_xyz'"):
+    assert missing_script.type is outcome
+    with pytest.raises((Failed, Skipped), match=r"'no_such_module_xyz'") as missing_module:
         _peers.module("no_such_module_xyz")
+    assert missing_module.type is outcome
