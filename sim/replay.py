@@ -493,18 +493,24 @@ def _report(sc: Scenario, flown: _Flown, summary: dict, code, opts: ReplayOption
     popups = []
     pop_times = sorted(float(trig[j]) for j, th in enumerate(sc.threats)
                        if th.popup and math.isfinite(trig[j]))
+    heard = [e["t_vehicle_s"] for e in events if e["event"] == "threat_added"]
     for j, th in enumerate(sc.threats):
         if not th.popup:
             continue
-        after = [e for e in events if e["event"] == "upload_ok" and e["t_vehicle_s"] >= trig[j]]
-        replans = [e for e in events if e["event"] == "replan" and e["t_vehicle_s"] >= trig[j]]
+        # the daemon stamps its events with the vehicle time it last heard, and on ArduPlane
+        # the emitter's clock follows that time, so the report that brings this pop-up can
+        # be stamped a little before the track's trigger time: the pop-up's answers count
+        # from whichever comes first
+        start = min([trig[j], *(h for h in heard if trig[j] - HEARD_LEAD_S <= h < trig[j])])
+        after = [e for e in events if e["event"] == "upload_ok" and e["t_vehicle_s"] >= start]
+        replans = [e for e in events if e["event"] == "replan" and e["t_vehicle_s"] >= start]
         # until the next pop-up's trigger (or the end): this pop-up's own response
         nxt = min((u for u in pop_times if u > trig[j]), default=math.inf)
         own = [e for e in after if e["t_vehicle_s"] < nxt]
         window = (t >= trig[j]) & (t < nxt)
         first = replans[0] if replans else None
         decided = [e for e in events if e["event"] == "decision"
-                   and trig[j] <= e["t_vehicle_s"] < nxt]
+                   and start <= e["t_vehicle_s"] < nxt]
         last = decided[-1] if decided else first
         popups.append({
             "id": th.id, "trigger_s": None if math.isinf(trig[j]) else float(trig[j]),
@@ -549,6 +555,11 @@ upload, or the operator's mission judged safe). Its first route for scenario 3 t
 wall time on a loaded machine: at x5 the jet had flown 3.6 km into the radar net by then. A
 planner compiling its kernel and restarted once took 70 s; the daemon itself allows its
 planner 120 s to start (``planner.start_timeout_s``)."""
+
+
+HEARD_LEAD_S = 2.0
+"""How much earlier than the track's trigger time the daemon may stamp hearing a pop-up
+(its last vehicle time plus the emitter's lead on the vehicle's clock), s."""
 
 
 def _shift_events(summary: dict, t0_s: float) -> dict:
