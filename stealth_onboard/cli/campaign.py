@@ -18,6 +18,7 @@ from ..campaign.tasks import (
     TaskError,
 )
 from ..planning.registry import ALGORITHMS, REFERENCE
+from .args import number
 
 
 def _names(text: str, allowed, what: str) -> list[str]:
@@ -59,13 +60,7 @@ def _budgets(text: str) -> dict[str, int]:
 
 
 def _seconds(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a positive number of seconds, got {text!r}")
-    return v
+    return number(text, "a positive number of seconds", lambda v: v > 0)
 
 
 def _address(text: str) -> str:
