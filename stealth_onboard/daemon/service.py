@@ -46,7 +46,6 @@ from ..link.messages import (
     ThreatReport,
 )
 from ..link.mission_client import MissionClient, MissionTimeouts
-from ..physics import kernel
 from .config import DaemonConfig
 from .cycle import EARLY_CYCLE_S, Cycle, CyclePorts
 from .decision import DecisionMemory
@@ -236,7 +235,6 @@ class Daemon:
                 return  # stopped during the start: the loop ends at once, shutdown follows
             raise StartupError(f"planner process: {exc}") from exc
         self.config = hs.resolve_goal(self.config, self.mission, self.origin)
-        kernel.warm_up()  # this process prices routes too (the decision): compiled before cycles
 
     def main_loop(self) -> None:
         period = self.config.cycle.period_s
