@@ -26,6 +26,7 @@ import numpy as np
 
 from stealth_onboard.analysis.compare import run_one
 from stealth_onboard.layouts import FAMILIES, generate
+from stealth_onboard.physics import kernel
 from stealth_onboard.planning.registry import ALGORITHMS, REFERENCE
 from stealth_onboard.planning.termination import Deadline, Never
 
@@ -59,6 +60,8 @@ def main() -> None:
                     help="also fly every algorithm wrapped in route refinement")
     ap.add_argument("--reaction-s", type=float, default=0.0)
     args = ap.parse_args()
+    warm = kernel.warm_up()  # compiled (or loaded from numba's cache) before any timing
+    print(f"kernel.warm_up(): {warm:.2f} s (backend {kernel.backend()}; not in the timings)")
     algorithms = [a for a in args.algorithms.split(",") if a]
     for a in algorithms:
         if a not in ALGORITHMS:
