@@ -198,3 +198,21 @@ def test_plan_text_lists_the_route_and_the_files_written(tmp_path, capsys):
     xyz, _, _ = read_route_csv(out)
     assert f"track written to {out} ({len(xyz)} points every <= 0.1 km)" in text
     assert f"mission written to {plan_file}" in text
+
+
+def test_plan_text_says_its_p_h_counts_the_pop_ups_it_did_not_know(capsys):
+    """Scenario 1's route meets the pop-up T4: the printed P_h is the route flown on without
+    replanning, so the note names T4 and gives the peak against the known threats, which is
+    the refinement's own figure for the route."""
+    scen = str(MISSIONS / "scenario1.yaml")
+    assert main(["plan", scen]) == 0
+    out = capsys.readouterr().out
+    p_h = float(re.search(r"^distance [\d.]+ km, P_h ([\d.]+)", out, re.M).group(1))
+    note = re.search(r"^note: P_h counts the pop-ups (\S+) from their triggers .* known threats "
+                     r"only P_h is ([\d.]+)", out, re.M)
+    assert note and note.group(1) == "T4", out
+    known = float(note.group(2))
+    peak_after = float(re.search(r"peak P_net [\d.]+ -> ([\d.]+)", out).group(1))
+    assert known < p_h and abs(known - peak_after) < 6e-4, out
+    assert main(["plan", scen, "--all-threats"]) == 0
+    assert "note: P_h counts" not in capsys.readouterr().out

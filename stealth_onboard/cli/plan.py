@@ -87,11 +87,39 @@ def cmd_plan(args) -> int:
         for i, p in enumerate(result.waypoints_km):
             print(f"  wp {i:>2}: ({p[0]:7.3f}, {p[1]:7.3f}, {p[2]:6.3f}) km")
         print_evaluation_table(ev, max_rows=0)
+        note = _popup_note(scenario, ev, args)
+        if note:
+            print(note)
         if args.out:
             print(f"track written to {args.out} ({len(ev.t_s)} points every <= 0.1 km)")
         if exported is not None:
             print(f"mission written to {args.export}")
     return 0 if result.complete else 1
+
+
+def _popup_note(scenario, ev, args) -> str | None:
+    """What the printed P_h means when the scenario has pop-ups the plan did not know: the
+    evaluation turns each one on from its trigger along the route (the route flown on without
+    replanning), so the peak against the known threats alone is printed beside it."""
+    import math
+
+    from ..analysis.evaluate import evaluate_points
+    from ..physics.kinematics import course_to_compass_deg
+
+    pops = [th for th in scenario.threats if th.popup]
+    if args.all_threats or not pops:
+        return None
+    met = [th.id for th, t in zip(scenario.threats, ev.trigger_s) if th.popup and math.isfinite(t)]
+    if not met:
+        return (f"note: the pop-ups ({', '.join(th.id for th in pops)}) do not trigger along "
+                "this route; P_h is against the known threats")
+    known = evaluate_points(scenario.without_popups(), ev.xyz_km,
+                            course_to_compass_deg(ev.course_rad), ev.roll_rad * 180.0 / math.pi,
+                            t_s=ev.t_s)
+    return (f"note: P_h counts the pop-ups {', '.join(met)} from their triggers along this "
+            f"route, which the plan did not know (the route flown on without replanning); "
+            f"against the known threats only P_h is {known.p_h:.4f} (--all-threats plans "
+            "with every pop-up known)")
 
 
 def _plan_planner(args):
