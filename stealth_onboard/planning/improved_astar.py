@@ -28,7 +28,7 @@ an APPROXIMATE (budget-limited) trial resumes where it stopped. See docs/planner
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from itertools import repeat
 
 import numpy as np
@@ -477,7 +477,16 @@ class ImprovedAStar:
         self.sizing = sz
 
     def _grid(self, problem):
-        """The initial-h field of this picture and goal (cached: computed once per picture)."""
+        """The initial-h field of this picture and goal (cached: computed once per picture).
+
+        The field prices the soft limit from the threshold the choice uses, P_c -
+        ``peak_margin``, not P_c: with P_c the field led the search into corridors at
+        0.3-0.4 where every look-ahead sequence then met the choice's kappa term (a horizon
+        effect; docs/planners.md, "Fly-throughs on dense nets")."""
+        w = problem.weights
+        if self.peak_margin > 0.0:
+            problem = replace(problem, weights=replace(
+                w, p_limit=max(w.p_limit - self.peak_margin, 0.0)))
         key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
                problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref,
                self.step_km, self.turns.tobytes())
@@ -667,10 +676,15 @@ class ImprovedAStar:
         straight = float(np.hypot(*(problem.goal_km[:2] - problem.start_km[:2])))
         if length > self.retry_length_ratio * straight + 2 * self.step_km:
             return True
-        crs = np.arctan2(d[:, 1], d[:, 0])
-        c_in = np.concatenate([[problem.start_course_rad], crs[:-1]])
-        p_max = self._model.edges(wp[:-1], wp[1:], c_in).p_max
-        return bool(p_max.max() > problem.weights.p_limit - self.peak_margin)
+        # priced as flown (route_cost): the start turn, then each turn from the course the
+        # vehicle arrives on
+        first = self._model.start_edges(wp[0], problem.start_course_rad, wp[1:2])
+        p_max = float(first.p_max[0])
+        if len(wp) > 2:
+            crs = np.arctan2(d[1:-1, 1], d[1:-1, 0])
+            c_in = np.concatenate([first.course_out[:1], crs])
+            p_max = max(p_max, float(self._model.edges(wp[1:-1], wp[2:], c_in).p_max.max()))
+        return bool(p_max > problem.weights.p_limit - self.peak_margin)
 
     def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
         s = dict(stats, expansions=expansions, edges_evaluated=edges,
@@ -778,6 +792,9 @@ class ImprovedAStar:
         root_leg = np.zeros(b)
         n_edges = 0
         at_start = not math.isfinite(root.leg_km)
+        # "flown": a waypoint's turn priced from the course the vehicle arrives on (after a
+        # start turn the arc's tangent, not the chord), as route_cost prices it
+        price_flown = self.start_turn == "flown"
         best_peak = 0.0
         for depth in range(1, horizon + 1):
             # --- closure: straight legs onto the goal from every frontier node
@@ -795,7 +812,8 @@ class ImprovedAStar:
                 if depth == 1 and at_start and self.start_turn == "flown":
                     e = self._start_edges(P[0], float(C[0]), goal[None, :], gc[idx])
                 else:
-                    e = self._edges(P[idx], np.broadcast_to(goal, (len(idx), 3)), C[idx], None)
+                    e = self._edges(P[idx], np.broadcast_to(goal, (len(idx), 3)),
+                                    (Cf if price_flown else C)[idx], None)
                 n_edges += len(idx)
                 tot = J[idx] + e.cost
                 pk = np.maximum(Pk[idx], e.p_max)
@@ -843,7 +861,8 @@ class ImprovedAStar:
             if depth == 1 and at_start and self.start_turn == "flown":
                 e = self._start_edges(P[0], float(C[0]), Q, crs)
             else:
-                e = self._edges(P[par], Q, C[par], model.samples_for(float(ll.max())))
+                e = self._edges(P[par], Q, (Cf if price_flown else C)[par],
+                                model.samples_for(float(ll.max())))
             ec = e.cost
             n_edges += len(idx)
             Jc = J[par] + ec

@@ -333,3 +333,36 @@ def test_half_steps_give_room_to_turn_at_the_region_edge():
     assert ImprovedAStar("paper").fine_step is None
     with pytest.raises(ValueError, match="fine_step"):
         ImprovedAStar(fine_step=1.0)
+
+
+def test_the_lattice_field_does_not_lead_into_a_corridor_the_choice_refuses():
+    # a generated dense net (layouts.generate_one("dense", 1, 117), 16 radars known): the
+    # lattice field priced its soft limit from P_c = 0.4, the choice from P_c - margin = 0.3,
+    # so the field's cheapest way led north between radars at 0.3-0.4, where every 4-step
+    # sequence then met the choice's kappa term; both trials pushed through at 0.81 / 0.91
+    # (eq. 18 cost 113) where SAS flies south at 0.23 (cost 51)
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("dense", 1, 117))
+    res = ImprovedAStar().plan(pr)
+    _ok(pr, res)
+    assert route_peak_p_net(pr, res.waypoints_km) < 0.4
+    assert route_cost(pr, res.waypoints_km) < 60.0
+
+
+def test_the_step_after_a_start_turn_is_priced_from_the_course_flown_into_it():
+    # a takeover in a generated dense net (layouts.generate_one("dense", 1, 62), every threat
+    # on, the state a replanning flight reached at 41.1 s): the start turn ends on its
+    # tangent's course, so the vehicle banks at the next waypoint even where the chords run
+    # straight on; priced from the chord's course (no turn) that waypoint sat over the pop-up
+    # R23 and the flight met 0.68 there (SAS from the same state: 0.16)
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("dense", 1, 62))
+    q = pr.moved_to(np.array([7.607, 13.385, 2.945]), math.radians(-10.25), t0_s=41.1,
+                    active=np.ones(len(pr.active), bool), picture_id=1)
+    res = ImprovedAStar().plan(q)
+    _ok(q, res)
+    assert route_peak_p_net(q, res.waypoints_km) < 0.4
