@@ -82,8 +82,9 @@ class ImprovedAStarOptions:
     - ``climbs_km`` (0,) / (-0.5, 0, 0.5): altitude changes per step on top of the glide; a
       climb saturates at the region's altitude band (pitch <= beta_max is enforced). Must
       contain 0.
-    - ``climb_depth`` 4 / 1: look-ahead depths whose controls include the climbs (deeper steps
-      hold the altitude: the branching stays that of the turns).
+    - ``climb_depth`` 4 / 2: look-ahead depths whose controls include the climbs (deeper steps
+      hold the altitude: the branching stays that of the turns); 2 reaches 1 km up or down,
+      from the goal's usual 2 km the band's top, where the lattice field assumes the vehicle.
     - ``glide_deg`` 10 / 0: each step also moves the altitude toward the goal's at this slope
       at most (0 disables; the closure leg's pitch is checked either way).
     - ``peak_weight`` 0 / None (= the CostWeights' kappa, ``peak``) and ``peak_margin`` 0 / 0.1:
@@ -137,7 +138,7 @@ class ImprovedAStarOptions:
     turns_deg: tuple[float, ...] | str = option(
         "auto", or_auto(numbers_tuple(number(above=-180.0, below=180.0))))
     climbs_km: tuple[float, ...] = option((-0.5, 0.0, 0.5), numbers_tuple(_NUM, must_contain=0.0))
-    climb_depth: int = option(1, number(min=0, integer=True))
+    climb_depth: int = option(2, number(min=0, integer=True))
     glide_deg: float = option(0.0, number(min=0.0, below=90.0))
     peak_weight: float | None = option(None, or_none(_NONNEG))
     peak_margin: float = option(0.1, number(min=0.0, max=1.0))

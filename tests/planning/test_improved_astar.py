@@ -366,3 +366,21 @@ def test_the_step_after_a_start_turn_is_priced_from_the_course_flown_into_it():
     res = ImprovedAStar().plan(q)
     _ok(q, res)
     assert route_peak_p_net(q, res.waypoints_km) < 0.4
+
+
+def test_the_look_ahead_can_climb_to_where_the_field_assumes_it_flies():
+    # a generated dense net (layouts.generate_one("dense", 1, 152), 16 radars known), start at
+    # 2 km: the lattice field takes each place at its best altitude (the band's top, 3 km,
+    # here), but with climbs at the first depth only the 4-step look-ahead could reach 2.5 km,
+    # so every sequence from the start met 0.55 below the radars' corridor; the choice took
+    # the least bad, and both trials flew 0.70 (eq. 18 cost 111) where SAS climbs to 3 km in
+    # two steps and flies 0.38 (53)
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("dense", 1, 152))
+    res = ImprovedAStar().plan(pr)
+    _ok(pr, res)
+    assert route_peak_p_net(pr, res.waypoints_km) < 0.5
+    assert route_cost(pr, res.waypoints_km) < 60.0
+    assert ImprovedAStar("paper").climb_depth == 4  # the paper's rule: no climbs anyway
