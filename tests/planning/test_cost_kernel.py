@@ -138,11 +138,13 @@ def test_lattice_tables_only_the_top_altitude_when_the_radars_are_below(problem)
 
 def test_compiled_search_h_equals_the_numpy_h(problem):
     planner = ImprovedAStar()
-    planner.plan(problem)
+    wp = planner.plan(problem).waypoints_km
     assert planner._model.compiled
     rng = np.random.default_rng(2)
-    pos = np.c_[rng.uniform(-1, 26, (2000, 2)), rng.uniform(0, 3.2, 2000)]
-    course = rng.uniform(-7, 7, 2000)
+    # random states, and the route's own (where h was learned: random ones may miss every key)
+    d = np.diff(wp, axis=0)
+    pos = np.r_[np.c_[rng.uniform(-1, 26, (2000, 2)), rng.uniform(0, 3.2, 2000)], wp[1:-1]]
+    course = np.r_[rng.uniform(-7, 7, 2000), np.arctan2(d[:-1, 1], d[:-1, 0])]
     got = planner._h(pos, course)
     planner._model.compiled = False
     ref = planner._h(pos, course)
