@@ -123,7 +123,7 @@ AIRFRAMES: dict[str, Airframe] = {
     # 13 deg; the jet 15 and 8.5 m/s: 12 deg); a route planned steeper arrives high
     "plane": Airframe("plane", ("plane.parm",), 22.0, 65.0, 13.0, 100.0, 80.0, 1.5, 20.0),
     "plane-jet": Airframe("plane-jet", ("plane.parm", "plane-jet.parm"), 40.0, 70.0, 12.0,
-                          150.0, 180.0, 2.5, 5.0, JET_ROLL_TUNING),
+                          150.0, 180.0, 2.5, 2.0, JET_ROLL_TUNING),
 }
 
 

@@ -612,6 +612,7 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
     from sim import ardupilot as ap
     from stealth_onboard.link.connection import Connection
 
+    started = wall_s()
     sc0 = load_scenario(scenario_path)
     airframe = ap.choose_airframe(sc0.limits.speed_m_s, opts.airframe)
     binary = ap.check_binary(ap.resolve_binary(opts.ardupilot_bin))
@@ -754,4 +755,5 @@ def _replay_ardupilot(scenario_path, opts: ReplayOptions, say) -> ReplayReport:
                        "t0_boot_s": t0_box[0], "realtime_windows": pacer_windows,
                        "budget_work": lockstep_work(opts),
                        "work_units_per_ms": opts.work_units_per_ms}
+    report.elapsed_s = wall_s() - started
     return report

@@ -90,7 +90,7 @@ def register_replay(sub) -> None:
     r.add_argument("scenario", help="scenario YAML file")
     r.add_argument("--speedup", type=speedup, default=None,
                    help="simulated seconds per wall second (default 4; with ArduPlane 20 for "
-                   "the trainer, 5 for the jet; the daemon runs its "
+                   "the trainer, 2 for the jet; the daemon runs its "
                    "1 Hz cycles in wall time, so a higher speed-up makes it react later in "
                    "flight distance)")
     r.add_argument("--realtime", action="store_true",

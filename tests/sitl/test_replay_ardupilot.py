@@ -46,6 +46,7 @@ def test_flies_to_the_goal_on_the_airframe_it_states(flight):
     # the daemon set ArduPlane's bank limit to the margin below the scenario's
     assert af["set_roll_limit_deg"] == pytest.approx(af["roll_limit_deg"])
     assert d["p_h"] < 0.5, d["p_h"]
+    assert d["wall"]["elapsed_s"] > 30.0  # the climb alone takes longer
 
 
 def test_every_popup_is_answered_by_an_accepted_upload(flight):
