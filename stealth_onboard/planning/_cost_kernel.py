@@ -342,8 +342,12 @@ def warm_up() -> None:
     cost model and the lattice pass; registered with :func:`..physics.kernel.warm_up`."""
     f, i, b = np.float64, np.int64, np.bool_
     p0, p1 = np.zeros((2, 3)), np.ones((2, 3))
+    # the callers' courses come from np.broadcast_to: read-only, another specialisation
+    ro = np.zeros(2)
+    ro.flags.writeable = False
     pts, crs, rll, geo = np.empty((10, 3)), np.empty(10), np.empty(10), np.empty((2, 5))
-    edge_samples(p0, p1, np.zeros(2), 2.0, 0.7, 1, 4, pts, crs, rll, geo)
+    for c_in in (np.zeros(2), ro):
+        edge_samples(p0, p1, c_in, 2.0, 0.7, 1, 4, pts, crs, rll, geo)
     out = np.empty(2)
     edge_reduce(np.zeros((2, 5)), geo, p1, np.zeros(3), 4, 1.0, 0.0, 20.0, 400.0, 0.4, 0.002,
                 3.0, 139.0, out, out.copy(), out.copy())
@@ -359,9 +363,10 @@ def warm_up() -> None:
                         np.zeros((1, 3), b), tab, tab, tab, np.zeros(4), tgt, 1.0, 1.0, 0.0,
                         20.0, 400.0, 0.4)
     backward_dijkstra(indptr, src, 1, w, one, np.ones(1), 4)
-    state_h(p0, np.zeros(2), np.zeros(3), 0.5, 1.0, 0.0, 3.0, 3.0, 1.0, np.zeros((2, 2, 1)),
-            0.0, 0.0, 1.0, 1.0, 0.0, 6.3, np.zeros(8), np.zeros(3), 1.0, 1.0, 2, 2, 2, 6.3, 0.0,
-            1e-7, np.empty(2))
+    for course in (np.zeros(2), ro):
+        state_h(p0, course, np.zeros(3), 0.5, 1.0, 0.0, 3.0, 3.0, 1.0, np.zeros((2, 2, 1)),
+                0.0, 0.0, 1.0, 1.0, 0.0, 6.3, np.zeros(8), np.zeros(3), 1.0, 1.0, 2, 2, 2, 6.3,
+                0.0, 1e-7, np.empty(2))
 
 
 kernel.on_warm_up(warm_up)

@@ -36,7 +36,7 @@ import numpy as np
 from ..clock import wall_s
 from ..physics.kinematics import wrap_pi
 from ..physics.turns import start_arc, turn_fits
-from . import _cost_kernel
+from . import _cost_kernel, _search_kernel
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from .base import invalid_result, make_result
 from .cost import CostModel, route_cost
@@ -710,6 +710,8 @@ class ImprovedAStar:
         """(cost, p_max) of edges, each priced once per picture by ``CostModel.edges``: the
         look-ahead from the next state re-walks most of this state's tree (same start, course
         and end of an edge give the same eq. 18 cost), so the cache saves most P_Net calls."""
+        if _search_kernel.usable(self):  # the same cache, compiled (planning/_search_kernel.py)
+            return _Priced(*_search_kernel.edges(self, p0, p1, course_in, n_samples))
         q = np.ascontiguousarray(
             np.round(np.column_stack([p0, course_in, p1]) * 1e7).astype(np.int64))
         keys = q.view(np.dtype((np.void, q.shape[1] * 8))).ravel().tolist()  # a bytes per row
@@ -761,6 +763,9 @@ class ImprovedAStar:
         return la
 
     def _lookahead_once(self, root: _Node, beam, horizon: int, extra_km=()) -> _Lookahead:
+        if self.initial_h == "lattice" and _search_kernel.usable(self):
+            # compiled: planning/_search_kernel.py (this method stays its reference)
+            return _search_kernel.lookahead_once(self, root, beam, horizon, extra_km, _BIN_BIAS)
         prob, model = self._problem, self._model
         lim, region = prob.limits, prob.region
         goal = prob.goal_km
