@@ -203,33 +203,32 @@ def lattice_weights(move, node, smp, mk2, mkt, m_left, m_in_turn, level, left, r
                     tgt, base, steps, w_goal, w_threat, w_peak, p_limit):
     """eq. 18 of each move (arrays of :func:`reverse_csr`), priced as the numpy reference:
     three samples, the first ``m_in_turn`` of them banked (left or right table at the
-    half-turn course bin ``mkt``), the rest level on the new course; ``b1`` per node."""
-    e = move.shape[0]
+    half-turn course bin ``mkt``), the rest level on the new course; ``b1`` per node. Priced
+    per (move, node) in memory order, then gathered into the moves' (target-grouped) order:
+    the samples and tables are read in sequence, not at random."""
+    n_moves, n = tgt.shape
     nb = level.shape[0]
+    w_mu = np.empty((n_moves, n))
+    for m in range(n_moves):
+        k2, kt = mk2[m], mkt[m]
+        banked = left if m_left[m] else right
+        t0, t1, t2 = m_in_turn[m, 0], m_in_turn[m, 1], m_in_turn[m, 2]
+        for u in range(n):
+            v = tgt[m, u]
+            if v < 0:
+                continue
+            s0, s1, s2 = smp[m, u, 0], smp[m, u, 1], smp[m, u, 2]
+            p0 = banked[kt, s0] if t0 else level[k2, s0]
+            p1 = banked[kt, s1] if t1 else level[k2, s1]
+            p2 = banked[kt, s2] if t2 else level[k2, s2]
+            mean = (p0 + p1 + p2) / 3.0
+            pm = max(max(p0, p1), p2)
+            w_mu[m, u] = base + steps * (w_goal * b1[v // nb] + w_threat * mean
+                                         + w_peak * max(pm - p_limit, 0.0))
+    e = move.shape[0]
     out = np.empty(e)
     for i in range(e):
-        m, u = move[i], node[i]
-        k2, kt = mk2[m], mkt[m]
-        pm = 0.0
-        acc = 0.0
-        for s in range(3):
-            si = smp[m, u, s]
-            if not m_in_turn[m, s]:
-                p = level[k2, si]
-            elif m_left[m]:
-                p = left[kt, si]
-            else:
-                p = right[kt, si]
-            if s == 0:
-                acc = p
-                pm = p
-            else:
-                acc += p
-                pm = max(pm, p)
-        mean = acc / 3.0
-        v = tgt[m, u] // nb
-        out[i] = base + steps * (w_goal * b1[v] + w_threat * mean
-                                 + w_peak * max(pm - p_limit, 0.0))
+        out[i] = w_mu[move[i], node[i]]
     return out
 
 
