@@ -96,6 +96,10 @@ class EdgeTable:
                 cap *= 2
             self.keys, self.values = _rehash(self.keys, self.values, cap)
 
+    def clear(self) -> None:
+        self.keys[:, 0] = _EMPTY
+        self.count[0] = 0
+
     def __len__(self) -> int:
         return int(self.count[0])
 
@@ -370,7 +374,12 @@ class _Context:
         self.k0s = np.require(net._k0s, np.int64, ("C", "W"))
         self.kind, self.rc, self.scans = rcs.kind, rcs.rc, int(net.scans)
         self.n_sites = len(net.sites)
-        self.table = EdgeTable()
+        # the last picture's table, emptied (its megabyte is not allocated again per picture)
+        table = getattr(planner, "_edge_table", None)
+        if table is None:
+            table = planner._edge_table = EdgeTable()
+        table.clear()
+        self.table = table
         self.controls: dict = {}  # step lengths -> planner._controls' arrays
         self.hp = self.hn = self.lv = self.hlo = self.h_of = None  # _h_arrays, of (field, table)
 

@@ -206,3 +206,22 @@ def test_a_table_rcs_net_uses_the_numpy_form(problem):
     res = planner.plan(dataclasses.replace(problem, net=net))
     assert not _search_kernel.usable(planner) and "compiled" not in planner._edge_cache
     assert res.status.name == "EXACT"
+
+
+def test_a_new_picture_prices_its_edges_again(scenario, problem, numpy_search):
+    """The edge table is kept between pictures but emptied: after a pop-up, an edge the
+    plan priced has the new picture's cost, as the dict (new per picture) gives it."""
+    planner = ImprovedAStar()
+    r = planner.plan(problem)
+    wp = r.waypoints_km
+    p0, p1 = wp[1:-2], wp[2:-1]
+    c_in = np.arctan2(wp[1:-2, 1] - wp[:-3, 1], wp[1:-2, 0] - wp[:-3, 0])
+    old = planner._edges(p0, p1, c_in, 9).cost
+    table = planner._edge_table
+    assert len(table) > len(p0)
+    planner.replan(_replan_problem(scenario, problem, wp))
+    assert planner._edge_table is table
+    got = planner._edges(p0, p1, c_in, 9).cost
+    with numpy_search():
+        ref = planner._edges(p0, p1, c_in, 9).cost
+    assert np.array_equal(got, ref) and not np.array_equal(got, old)
