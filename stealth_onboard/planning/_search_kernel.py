@@ -188,35 +188,37 @@ def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max):
 
 
 @_njit
-def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, ctl, gp, wts,
-           k_goal, spk, hp, hn, lv, hv, hlo, tk, tv, tcount, rx, ry, rz, c1, n1, log_c2, c2k,
-           act, k0s, kind, rc, scans, accf, acci, backed, first_cost, root_ok, root_pos,
-           root_course, root_flown, root_leg, stats):
+def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goal, spk, hp, hn,
+           lv, hv, hlo, tk, tv, tcount, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, kind, rc,
+           scans, accf, acci, backed, root_ok, R):
     """One depth of ``ImprovedAStar._lookahead_once`` (a root other than the start state;
     edges priced from the course flown on arrival when ``gp[19]``, start_turn "flown")
-    from the frontier (P, C, Cf, Lp, J, Pk, first): the closure legs, then every control's
+    from the frontier ``F`` (n, 9: position, planned course, course flown on arrival, leg
+    length in, J, peak, -) and its first moves: the closure legs, then every control's
     child. Updates the accumulators (``accf``: best f, its peak, min J + h; ``acci``: best
-    first move, whether there is one, edges; ``backed`` and the root's children at depth 1).
-    Returns (go on, children Q, course, flown course, room, J, peak, first move, f): the
-    live children, for the next depth after the beam's selection; go on is False when the
-    look-ahead ends here (nothing feasible, nothing live, or the last depth)."""
+    first move, whether there is one, edges, edges priced, P_Net points; ``backed``; at depth
+    1 the root's children ``root_ok`` and ``R`` (b, 7: position, course, flown course, leg,
+    first edge's cost)). Returns (go on, children (nl, 9) as ``F`` with f in column 8, their
+    first moves): the live children, for the next depth after the beam's selection; go on is
+    False when the look-ahead ends here (nothing feasible, nothing live, or the last depth)."""
     gmax, r_min, phi_max, tan_beta, tan_glide = gp[0], gp[1], gp[2], gp[3], gp[4]
     w, kappa, thr, rate, bank = gp[5], gp[6], gp[7], gp[8], gp[9]
     price_flown = gp[19] != 0.0  # turns priced from the course flown on arrival
     goal = gp[10:13]
     lo, hi = gp[13:16], gp[16:19]
     tol = 1e-6  # Region.contains
-    n = P.shape[0]
+    n = F.shape[0]
+    stats = acci[3:5]
     b = turns.shape[0]
     # --- closure: straight legs onto the goal from every frontier node
     gidx = np.empty(n, dtype=np.int64)
     ng = 0
     for i in range(n):
-        gx, gy, gz = goal[0] - P[i, 0], goal[1] - P[i, 1], goal[2] - P[i, 2]
+        gx, gy, gz = goal[0] - F[i, 0], goal[1] - F[i, 1], goal[2] - F[i, 2]
         dh = math.hypot(gx, gy)
         gc = math.atan2(gy, gx)
-        if (dh > 1e-9 and dh <= gmax and _turn_ok(gc - C[i], gc - Cf[i], Lp[i], dh, r_min,
-                                                    phi_max)
+        if (dh > 1e-9 and dh <= gmax
+                and _turn_ok(gc - F[i, 3], gc - F[i, 4], F[i, 5], dh, r_min, phi_max)
                 and abs(gz) <= tan_beta * dh + 1e-9):
             gidx[ng] = i
             ng += 1
@@ -225,9 +227,9 @@ def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, c
         for a in range(ng):
             i = gidx[a]
             for j in range(3):
-                g0[a, j] = P[i, j]
+                g0[a, j] = F[i, j]
                 g1[a, j] = goal[j]
-            gcs[a] = Cf[i] if price_flown else C[i]
+            gcs[a] = F[i, 4] if price_flown else F[i, 3]
         ec, ep = np.empty(ng), np.empty(ng)
         _price(g0, g1, gcs, _NONE_GROUP, k_goal, tk, tv, tcount, r_min, bank, TURN_SAMPLES,
                wts, goal, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, kind, rc, scans, ec, ep,
@@ -235,8 +237,8 @@ def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, c
         acci[2] += ng
         for a in range(ng):
             i = gidx[a]
-            tot = J[i] + ec[a]
-            pk = max(Pk[i], ep[a])
+            tot = F[i, 6] + ec[a]
+            pk = max(F[i, 7], ep[a])
             f = (1.0 - w) * (tot + kappa * max(pk - thr, 0.0) + rate * pk)
             fid = first[i] if depth > 1 else _GOAL
             if f < accf[0]:
@@ -257,20 +259,20 @@ def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, c
         for a in range(m):
             c = ctl[a]
             tt, cc, L = turns[c], climbs[c], lengths[c]
-            cr = C[i] + tt
-            z0 = P[i, 2]
+            cr = F[i, 3] + tt
+            z0 = F[i, 2]
             glide = min(max(goal[2] - z0, -L * tan_glide), L * tan_glide)
             z1 = z0 + glide + cc
             z1c = min(max(z1, lo[2]), hi[2])
             if cc != 0.0 and abs(z1c - (z0 + glide)) < 1e-9:
                 continue  # a climb the band cancels: another control's duplicate
             dz = z1c - z0
-            qx = P[i, 0] + L * math.cos(cr)
-            qy = P[i, 1] + L * math.sin(cr)
+            qx = F[i, 0] + L * math.cos(cr)
+            qy = F[i, 1] + L * math.sin(cr)
             if not (qx >= lo[0] - tol and qy >= lo[1] - tol and z1c >= lo[2] - tol
                     and qx <= hi[0] + tol and qy <= hi[1] + tol and z1c <= hi[2] + tol):
                 continue
-            if not _turn_ok(tt, cr - Cf[i], Lp[i], L, r_min, phi_max):
+            if not _turn_ok(tt, cr - F[i, 4], F[i, 5], L, r_min, phi_max):
                 continue
             if not abs(dz) <= tan_beta * L + 1e-9:
                 continue
@@ -278,18 +280,16 @@ def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, c
             crb[no], llb[no], pab[no], cib[no] = cr, L, i, c
             lmax = max(lmax, L)
             no += 1
-    empty2 = np.empty((0, 3))
-    empty1 = np.empty(0)
-    emptyi = np.empty(0, np.int64)
+    none = (np.empty((0, 9)), np.empty(0, np.int64))
     if no == 0:
-        return False, empty2, empty1, empty1, empty1, empty1, empty1, emptyi, empty1
+        return False, none[0], none[1]
     Q, crs, ll, par, cid = Qb[:no], crb[:no], llb[:no], pab[:no], cib[:no]
     e0, ci = np.empty((no, 3)), np.empty(no)
     for a in range(no):
         i = par[a]
         for j in range(3):
-            e0[a, j] = P[i, j]
-        ci[a] = Cf[i] if price_flown else C[i]
+            e0[a, j] = F[i, j]
+        ci[a] = F[i, 4] if price_flown else F[i, 3]
     k = max(3, int(np.ceil(lmax * spk)))  # CostModel.samples_for
     ec, ep = np.empty(no), np.empty(no)
     _price(e0, Q, ci, k, k, tk, tv, tcount, r_min, bank, TURN_SAMPLES, wts, goal, rx, ry, rz,
@@ -298,16 +298,15 @@ def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, c
     Jc, Pc, Jf, fc = np.empty(no), np.empty(no), np.empty(no), np.empty(no, np.int64)
     for a in range(no):
         i = par[a]
-        Jc[a] = J[i] + ec[a]
-        Pc[a] = max(Pk[i], ep[a])
+        Jc[a] = F[i, 6] + ec[a]
+        Pc[a] = max(F[i, 7], ep[a])
         Jf[a] = Jc[a] + kappa * max(Pc[a] - thr, 0.0) + rate * Pc[a]
         if depth == 1:
             c = cid[a]
             fc[a] = c
             root_ok[c] = True
-            root_pos[c, 0], root_pos[c, 1], root_pos[c, 2] = Q[a, 0], Q[a, 1], Q[a, 2]
-            root_course[c], root_leg[c], root_flown[c] = crs[a], ll[a], crs[a]
-            first_cost[c] = ec[a]
+            R[c, 0], R[c, 1], R[c, 2] = Q[a, 0], Q[a, 1], Q[a, 2]
+            R[c, 3], R[c, 4], R[c, 5], R[c, 6] = crs[a], crs[a], ll[a], ec[a]
         else:
             fc[a] = first[i]
     hc = np.empty(no)
@@ -328,17 +327,17 @@ def _depth(depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, c
                     acci[0], acci[1] = fc[a], 1
                 accf[2] = min(accf[2], tot)
                 backed[fc[a]] = min(backed[fc[a]], tot)
-        return False, empty2, empty1, empty1, empty1, empty1, empty1, emptyi, empty1
-    nQ, nC, nL, nJ, nP, nF, nf = (np.empty((nl, 3)), np.empty(nl), np.empty(nl), np.empty(nl),
-                                  np.empty(nl), np.empty(nl, np.int64), np.empty(nl))
+        return False, none[0], none[1]
+    G, gf = np.empty((nl, 9)), np.empty(nl, np.int64)
     d = 0
     for a in range(no):
         if np.isfinite(hc[a]):
-            nQ[d, 0], nQ[d, 1], nQ[d, 2] = Q[a, 0], Q[a, 1], Q[a, 2]
-            nC[d], nL[d], nJ[d], nP[d], nF[d] = crs[a], ll[a], Jc[a], Pc[a], fc[a]
-            nf[d] = w * hc[a] + (1.0 - w) * Jf[a]
+            G[d, 0], G[d, 1], G[d, 2] = Q[a, 0], Q[a, 1], Q[a, 2]
+            G[d, 3], G[d, 4], G[d, 5], G[d, 6], G[d, 7] = crs[a], crs[a], ll[a], Jc[a], Pc[a]
+            G[d, 8] = w * hc[a] + (1.0 - w) * Jf[a]
+            gf[d] = fc[a]
             d += 1
-    return True, nQ, nC, nC.copy(), nL, nJ, nP, nF, nf
+    return True, G, gf
 
 
 # --------------------------------------------------------------------------- the Python side
@@ -460,7 +459,7 @@ def _controls(planner, ctx, root, extra_km):
 
 
 def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci, backed,
-                 first_cost, root_ok, root_pos, root_course, root_flown, root_leg):
+                 root_ok, R):
     """Depth 1 of ``ImprovedAStar._lookahead_once`` from the start state, in numpy as there
     (the vehicle turns from its course where it is: ``start_arc``, and with ``start_turn``
     "flown" the edges are ``CostModel.start_edges``); returns what :func:`_depth` does."""
@@ -474,7 +473,7 @@ def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci
     w, kappa, rate = planner.omega, planner._peak_w, planner._peak_r
     thr = prob.weights.p_limit - planner.peak_margin
     b = len(turns)
-    stop = (False,) + (None,) * 8
+    stop = (False, None, None)
     P = root.pos[None, :].astype(float)
     C = np.array([root.course])
     Cf = np.array([root.course if root.flown_course is None else root.flown_course])
@@ -533,9 +532,7 @@ def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci
     Pc = np.maximum(0.0, e.p_max)
     Jf = Jc + kappa * np.maximum(Pc - thr, 0.0) + rate * Pc
     root_ok[cid] = True
-    root_pos[cid], root_course[cid], root_leg[cid] = Q, crs, room
-    root_flown[cid] = flown
-    first_cost[cid] = ec
+    R[cid, :3], R[cid, 3], R[cid, 4], R[cid, 5], R[cid, 6] = Q, crs, flown, room, ec
     hc = planner._h(Q, crs)
     live = np.isfinite(hc)
     if horizon == 1 or not live.any():
@@ -549,8 +546,8 @@ def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci
             accf[2] = min(accf[2], float(tot.min()))
             np.minimum.at(backed, cid[live], tot)
         return stop
-    return (True, Q[live], crs[live], flown[live], room[live], Jc[live], Pc[live],
-            cid[live].astype(np.int64), w * hc[live] + (1.0 - w) * Jf[live])
+    G = np.column_stack([Q, crs, flown, room, Jc, Pc, w * hc + (1.0 - w) * Jf])[live]
+    return True, G, cid[live].astype(np.int64)
 
 
 def lookahead_once(planner, root, beam, horizon, extra_km, bin_bias):
@@ -567,56 +564,46 @@ def lookahead_once(planner, root, beam, horizon, extra_km, bin_bias):
         ctx.hp, ctx.hn, ctx.lv, ctx.hlo = _h_arrays(planner, bin_bias)
         ctx.h_of = (planner._h_grid, planner.table)
     accf = np.array([math.inf, 0.0, math.inf])  # best f, its peak, min J + h
-    acci = np.zeros(3, dtype=np.int64)  # best first move, whether there is one, edges
+    # best first move, whether there is one, edges, edges priced, P_Net points
+    acci = np.zeros(5, dtype=np.int64)
     backed = np.full(b + 1, math.inf)
-    first_cost = np.zeros(b)
     root_ok = np.zeros(b, dtype=bool)
-    root_pos = np.zeros((b, 3))
-    root_course, root_flown, root_leg = np.zeros(b), np.zeros(b), np.zeros(b)
-    stats = np.zeros(2, dtype=np.int64)
+    R = np.zeros((b, 7))  # the root's children: position, course, flown course, leg, edge cost
     s, tab = ctx.sites, ctx.table
     d0, go = 1, True
-    P = root.pos[None, :].astype(float)
-    C = np.array([root.course])
-    Cf = np.array([root.course if root.flown_course is None else root.flown_course])
-    Lp = np.array([root.leg_km])
-    J = np.zeros(1)
-    Pk = np.zeros(1)
-    first = np.full(1, -1, dtype=np.int64)
-    if not math.isfinite(root.leg_km):  # the start state
-        go, P, C, Cf, Lp, J, Pk, first, f = _start_depth(
-            planner, root, horizon, turns, climbs, lengths, every if planner.climb_depth >= 1
-            else level, accf, acci, backed, first_cost, root_ok, root_pos, root_course,
-            root_flown, root_leg)
+    if math.isfinite(root.leg_km):
+        F = np.empty((1, 9))
+        F[0, :3] = root.pos
+        F[0, 3] = root.course
+        F[0, 4] = root.course if root.flown_course is None else root.flown_course
+        F[0, 5], F[0, 6], F[0, 7], F[0, 8] = root.leg_km, 0.0, 0.0, 0.0
+        first = np.full(1, -1, dtype=np.int64)
+    else:  # the start state: its first depth in numpy
+        go, F, first = _start_depth(planner, root, horizon, turns, climbs, lengths,
+                                    every if planner.climb_depth >= 1 else level, accf, acci,
+                                    backed, root_ok, R)
         d0 = 2
-        if go and beam is not None and len(f) > beam:
-            sel = np.argpartition(f, beam - 1)[:beam]
-            P, C, Cf, Lp, J, Pk, first = P[sel], C[sel], Cf[sel], Lp[sel], J[sel], Pk[sel], \
-                first[sel]
-        if go:
-            P, C, Cf, Lp, J, Pk = (np.ascontiguousarray(x, dtype=float)
-                                   for x in (P, C, Cf, Lp, J, Pk))
-            first = np.ascontiguousarray(first, dtype=np.int64)
+        if go and beam is not None and len(F) > beam:
+            sel = np.argpartition(F[:, 8], beam - 1)[:beam]
+            F, first = F[sel], first[sel]
     for depth in range(d0, horizon + 1 if go else d0):
         ctl = every if depth <= planner.climb_depth else level
-        tab.reserve(len(P) * (len(ctl) + 1))
-        go, P, C, Cf, Lp, J, Pk, first, f = _depth(
-            depth, horizon, P, C, Cf, Lp, J, Pk, first, turns, climbs, lengths, ctl, ctx.gp,
-            ctx.wts, ctx.k_goal, ctx.spk, ctx.hp, ctx.hn, ctx.lv, planner.table.values,
-            ctx.hlo, tab.keys, tab.values, tab.count, s.rx, s.ry, s.rz, s.c1, s.n1, s.log_c2,
-            ctx.c2k, ctx.act, ctx.k0s, ctx.kind, ctx.rc, ctx.scans, accf, acci, backed,
-            first_cost, root_ok, root_pos, root_course, root_flown, root_leg, stats)
+        tab.reserve(len(F) * (len(ctl) + 1))
+        go, F, first = _depth(
+            depth, horizon, F, first, turns, climbs, lengths, ctl, ctx.gp, ctx.wts, ctx.k_goal,
+            ctx.spk, ctx.hp, ctx.hn, ctx.lv, planner.table.values, ctx.hlo, tab.keys,
+            tab.values, tab.count, s.rx, s.ry, s.rz, s.c1, s.n1, s.log_c2, ctx.c2k, ctx.act,
+            ctx.k0s, ctx.kind, ctx.rc, ctx.scans, accf, acci, backed, root_ok, R)
         if not go:
             break
-        if beam is not None and len(f) > beam:
-            sel = np.argpartition(f, beam - 1)[:beam]
-            P, C, Cf, Lp, J, Pk, first = P[sel], C[sel], Cf[sel], Lp[sel], J[sel], Pk[sel], \
-                first[sel]
-    _account(planner, ctx, stats)
+        if beam is not None and len(F) > beam:
+            sel = np.argpartition(F[:, 8], beam - 1)[:beam]
+            F, first = F[sel], first[sel]
+    _account(planner, ctx, acci[3:])
     ok_first = root_ok & np.isfinite(backed[:b])
-    child_backed = np.where(ok_first, backed[:b] - first_cost, math.inf)
+    child_backed = np.where(ok_first, backed[:b] - R[:, 6], math.inf)
     best_first = int(acci[0]) if acci[1] else None
-    return _Lookahead(best_first, float(accf[2]), root_pos, root_course, root_leg, root_flown,
+    return _Lookahead(best_first, float(accf[2]), R[:, :3], R[:, 3], R[:, 5], R[:, 4],
                       ok_first, child_backed, int(acci[2]), float(accf[1]), float(accf[0]))
 
 
@@ -634,15 +621,13 @@ def warm_up() -> None:
                    0.0, 1e-7])
     acc = np.array([math.inf, 0.0, math.inf])
     for depth in (1, 2):
-        _depth(depth, 2, np.zeros((1, 3)) + 1.0, np.zeros(1), np.zeros(1), np.ones(1),
-               np.zeros(1), np.zeros(1), np.zeros(1, i), np.zeros(1), np.zeros(1),
+        _depth(depth, 2, np.ones((1, 9)), np.zeros(1, i), np.zeros(1), np.zeros(1),
                np.ones(1) * 3.0, np.zeros(1, i), gp, wts, 3, 3.0, hp, np.array([2, 2, 2]),
                np.zeros((2, 2, 1)), np.zeros(8), np.zeros(3), tab.keys, tab.values, tab.count,
                sites.rx, sites.ry, sites.rz, sites.c1, sites.n1, sites.log_c2,
                sites.c2k(rcs.scale), kernel._ALL_ON, np.array([0, 1], dtype=i), rcs.kind,
-               rcs.rc, 3, acc.copy(), np.zeros(3, i), np.full(2, math.inf), np.zeros(1),
-               np.zeros(1, bool), np.zeros((1, 3)), np.zeros(1), np.zeros(1), np.zeros(1),
-               np.zeros(2, i))
+               rcs.rc, 3, acc.copy(), np.zeros(5, i), np.full(2, math.inf), np.zeros(1, bool),
+               np.zeros((1, 7)))
     # the edge cache's own call (``edges``)
     _price(np.zeros((1, 3)), np.ones((1, 3)), np.zeros(1), -1, 3, tab.keys, tab.values,
            tab.count, 1.0, 0.7, TURN_SAMPLES, wts, gp[10:13], sites.rx, sites.ry, sites.rz,
