@@ -43,6 +43,11 @@ try:  # numba is a dependency, but a companion computer without a wheel still pl
 except ImportError:  # pragma: no cover - exercised only where numba is missing
     numba = None
 
+if numba is not None:  # before any kernel loads from the cache: one stale after an edit
+    from ._kernel_cache import drop_stale
+
+    drop_stale()
+
 BACKENDS = ("numba", "numpy")
 ENV_VAR = "STEALTH_ONBOARD_KERNEL"
 """Environment variable read at the first P_Net call: ``numpy`` selects the reference path."""
