@@ -113,7 +113,9 @@ class ImprovedAStarOptions:
     - ``retry`` "always" / "poor": with "poor" a further trial runs only when the best route
       is longer than ``retry_length_ratio`` (1.5) x the straight distance + 2 steps or meets
       P_Net > P_c - peak_margin on an edge; ``retry_budget`` inf / 2: later trials stop once
-      the call's look-aheads exceed this multiple of the first complete trial's.
+      the call's look-aheads exceed this multiple of the first complete trial's. With "poor",
+      a best route still that long after the trials gets one more trial on the field priced
+      at P_c (eq. 18's soft limit), with a budget of its own of the same size.
     - ``loop_cell_km`` None: also cut a trial's loops at a coarse position cell of this size,
       on any course (at most twice per cell and trial); None: learned-h keys only.
     - ``deep_horizon`` None: redo a step whose chosen sequence meets a threat with this
@@ -386,6 +388,7 @@ class ImprovedAStar:
         self._trial: _Trial | None = None
         self._trial_id = None
         self._route: np.ndarray | None = None  # the last complete route (for the same trial)
+        self._main = None  # (field, table) set aside while a trial runs on the eq. 18 field
 
     def plan(self, problem: PlanningProblem, termination: Termination | None = None
              ) -> PlanResult:
@@ -426,6 +429,7 @@ class ImprovedAStar:
 
     def _adopt(self, problem: PlanningProblem) -> None:
         """Keep or forget the learned h for ``problem`` (see :meth:`replan`)."""
+        self._end_eq18_trial()
         ctx = (tuple(problem.goal_km), problem.goal_radius_km, problem.region, problem.limits,
                problem.weights)
         keep = self.table is not None and ctx == self._ctx
@@ -477,7 +481,7 @@ class ImprovedAStar:
                                   self.step_km, self.step_rule.turn_levels)
         self.sizing = sz
 
-    def _grid(self, problem):
+    def _grid(self, problem, margin: float | None = None):
         """The initial-h field of this picture and goal (cached: computed once per picture).
 
         The field prices the soft limit from the threshold the choice uses, P_c -
@@ -485,9 +489,9 @@ class ImprovedAStar:
         0.3-0.4 where every look-ahead sequence then met the choice's kappa term (a horizon
         effect; docs/planners.md, "Fly-throughs on dense nets")."""
         w = problem.weights
-        if self.peak_margin > 0.0:
-            problem = replace(problem, weights=replace(
-                w, p_limit=max(w.p_limit - self.peak_margin, 0.0)))
+        margin = self.peak_margin if margin is None else margin
+        if margin > 0.0:
+            problem = replace(problem, weights=replace(w, p_limit=max(w.p_limit - margin, 0.0)))
         key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
                problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref,
                self.step_km, self.turns.tobytes())
@@ -570,8 +574,11 @@ class ImprovedAStar:
                                     stats, expansions, edges,
                                     f"stopped early ({termination.reason}): the route so far")
             if (self._best is not None and "first_complete_at" in stats
-                    and expansions > self.retry_budget * stats["first_complete_at"]):
+                    and expansions - stats.get("eq18_from", 0)
+                    > self.retry_budget * stats["first_complete_at"]):
                 # later trials are extras: bounded by the first complete trial's effort
+                if self._eq18_next(problem, trial, stats, expansions):
+                    continue
                 trial.done = True
                 break
             if expansions >= self.max_expansions:
@@ -617,8 +624,14 @@ class ImprovedAStar:
                     self._best = (cost, wp)
                 stats["completed_trials"] = stats.get("completed_trials", 0) + 1
                 stats.setdefault("first_complete_at", max(expansions, 1))
-                if (stats["completed_trials"] >= self.trials or termination
+                self._end_eq18_trial()
+                if ("eq18_trial" in stats or termination
                         or (self.retry == "poor" and not self._poor(problem, self._best[1]))):
+                    trial.done = True
+                    break
+                if stats["completed_trials"] >= self.trials:
+                    if self._eq18_next(problem, trial, stats, expansions):
+                        continue
                     trial.done = True
                     break
                 trial.truncate(1)  # another trial from the start with what was learned
@@ -652,9 +665,56 @@ class ImprovedAStar:
                 trial.steps = 0
                 stats["restarts"] += 1
                 stats["trials"] += 1
+        self._end_eq18_trial()
         self._route = self._best[1] if self._best is not None else trial.waypoints()
         return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, expansions,
                             edges, "")
+
+    def _eq18_next(self, problem, trial, stats, expansions) -> bool:
+        """After the trials (their count or budget reached), one more on the eq. 18 field
+        when the best route still wanders (:meth:`_start_eq18_trial`), with a budget of its
+        own (``retry_budget`` x the first complete trial's look-aheads). True if it starts."""
+        if (self.retry != "poor" or "eq18_trial" in stats or self._best is None
+                or not self._wanders(problem, self._best[1])):
+            return False
+        if not self._start_eq18_trial(problem):
+            return False
+        trial.truncate(1)
+        trial.steps = 0
+        stats["trials"] += 1
+        stats["eq18_trial"] = stats["trials"]
+        stats["eq18_from"] = expansions
+        return True
+
+    def _start_eq18_trial(self, problem) -> bool:
+        """The next trial runs on the lattice field priced as eq. 18 prices (its soft limit at
+        P_c, not the choice's P_c - ``peak_margin``), with the learned h so far (it holds the
+        wandering trials' states). The choice's field prices every step in that margin band
+        at kappa, where the look-ahead's J has no such term and the choice meets it once per
+        sequence: a corridor in the band all the way to the goal then costs several times its
+        eq. 18 cost, LRTA* never lowers an initial h, and the trials walk around it, 2-4x the
+        straight distance, often through a higher peak (docs/planners.md, "Long routes from a
+        takeover"). Its route competes with the others (route_cost); the field is set back
+        after it. False when there is no such field (no lattice, no margin)."""
+        if self.initial_h != "lattice" or self.peak_margin <= 0.0 or self._main is not None:
+            return False
+        self._main = (self._h_grid, self.table)
+        self._h_grid = self._grid(problem, margin=0.0)
+        return True
+
+    def _end_eq18_trial(self) -> None:
+        """Set the choice's field (and table) back after an eq. 18 trial."""
+        if self._main is not None:
+            self._h_grid, self.table = self._main
+            self._main = None
+
+    def _wanders(self, problem, wp) -> bool:
+        """Is a complete route much longer than the straight line (``retry_length_ratio``
+        x it + 2 steps)? The "poor" rule's length test."""
+        d = np.diff(wp, axis=0)
+        length = float(np.hypot(d[:, 0], d[:, 1]).sum())
+        straight = float(np.hypot(*(problem.goal_km[:2] - problem.start_km[:2])))
+        return length > self.retry_length_ratio * straight + 2 * self.step_km
 
     def _loop_key(self, node: _Node):
         """A coarse loop key (``loop_cell_km``): the trial's route coming back near where it
@@ -672,11 +732,9 @@ class ImprovedAStar:
         """Is a complete route worth another trial (``retry="poor"``)? When it is much longer
         than the straight line (LRTA* wandering through a heuristic depression before its h
         filled it) or meets P_Net above P_c - peak_margin on some edge."""
-        d = np.diff(wp, axis=0)
-        length = float(np.hypot(d[:, 0], d[:, 1]).sum())
-        straight = float(np.hypot(*(problem.goal_km[:2] - problem.start_km[:2])))
-        if length > self.retry_length_ratio * straight + 2 * self.step_km:
+        if self._wanders(problem, wp):
             return True
+        d = np.diff(wp, axis=0)
         # priced as flown (route_cost): the start turn, then each turn from the course the
         # vehicle arrives on
         first = self._model.start_edges(wp[0], problem.start_course_rad, wp[1:2])

@@ -384,3 +384,27 @@ def test_the_look_ahead_can_climb_to_where_the_field_assumes_it_flies():
     assert route_peak_p_net(pr, res.waypoints_km) < 0.5
     assert route_cost(pr, res.waypoints_km) < 60.0
     assert ImprovedAStar("paper").climb_depth == 4  # the paper's rule: no climbs anyway
+
+
+
+def test_a_wandering_route_gets_a_trial_on_the_field_priced_as_eq18():
+    # scenario 2, the first pop-up's state on the original route: the field prices each step
+    # in the band P_c - margin .. P_c at kappa (the choice's threshold), the corridor north
+    # to the goal lies in that band (0.36), so the field rated it several times its eq. 18
+    # cost (h 71 at the start where the route costs 42); LRTA* never lowers an initial h and
+    # both trials walked around it: 88 km at 0.66 (eq. 18 cost 107; SAS 24 km at 0.50)
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    pr = problem_from_scenario(load_scenario(MISSIONS / "scenario2.yaml"))
+    active = np.ones(len(pr.active), bool)
+    active[-1] = False  # known threats and the first pop-up
+    q = pr.moved_to(np.array([8.67487011, 12.28578285, 3.0]), math.radians(45.0), t0_s=100.0,
+                    active=active, picture_id=1)
+    p = ImprovedAStar()
+    res = p.plan(q)
+    _ok(q, res)
+    straight = float(np.hypot(*(q.goal_km[:2] - q.start_km[:2])))
+    assert res.length_km < 1.5 * straight + 2 * p.step_km
+    assert route_peak_p_net(q, res.waypoints_km) < 0.45
+    assert route_cost(q, res.waypoints_km) < 60.0
+    assert ImprovedAStar("paper").initial_h == "admissible"  # the paper's rule: no field
