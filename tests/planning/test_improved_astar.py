@@ -335,20 +335,25 @@ def test_half_steps_give_room_to_turn_at_the_region_edge():
         ImprovedAStar(fine_step=1.0)
 
 
+def _dense_plan(k: int) -> tuple[float, float]:
+    """Plan layout k of the dense family (seed 1), every known threat; its (peak, eq. 18 cost)."""
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("dense", 1, k))
+    res = ImprovedAStar().plan(pr)
+    _ok(pr, res)
+    return route_peak_p_net(pr, res.waypoints_km), route_cost(pr, res.waypoints_km)
+
+
 def test_the_lattice_field_does_not_lead_into_a_corridor_the_choice_refuses():
     # a generated dense net (layouts.generate_one("dense", 1, 117), 16 radars known): the
     # lattice field priced its soft limit from P_c = 0.4, the choice from P_c - margin = 0.3,
     # so the field's cheapest way led north between radars at 0.3-0.4, where every 4-step
     # sequence then met the choice's kappa term; both trials pushed through at 0.81 / 0.91
     # (eq. 18 cost 113) where SAS flies south at 0.23 (cost 51)
-    from stealth_onboard.layouts import generate_one
-    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
-
-    pr = problem_from_scenario(generate_one("dense", 1, 117))
-    res = ImprovedAStar().plan(pr)
-    _ok(pr, res)
-    assert route_peak_p_net(pr, res.waypoints_km) < 0.4
-    assert route_cost(pr, res.waypoints_km) < 60.0
+    peak, cost = _dense_plan(117)
+    assert peak < 0.4 and cost < 60.0
 
 
 def test_the_step_after_a_start_turn_is_priced_from_the_course_flown_into_it():
@@ -375,14 +380,8 @@ def test_the_look_ahead_can_climb_to_where_the_field_assumes_it_flies():
     # so every sequence from the start met 0.55 below the radars' corridor; the choice took
     # the least bad, and both trials flew 0.70 (eq. 18 cost 111) where SAS climbs to 3 km in
     # two steps and flies 0.38 (53)
-    from stealth_onboard.layouts import generate_one
-    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
-
-    pr = problem_from_scenario(generate_one("dense", 1, 152))
-    res = ImprovedAStar().plan(pr)
-    _ok(pr, res)
-    assert route_peak_p_net(pr, res.waypoints_km) < 0.5
-    assert route_cost(pr, res.waypoints_km) < 60.0
+    peak, cost = _dense_plan(152)
+    assert peak < 0.5 and cost < 60.0
     assert ImprovedAStar("paper").climb_depth == 4  # the paper's rule: no climbs anyway
 
 
