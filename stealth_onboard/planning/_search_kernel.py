@@ -32,6 +32,8 @@ from ..physics.kernel import _chain_kernel, _njit, _njit_inline
 from ..physics.turns import FIT_TOL_KM, STRAIGHT_ON_RAD, start_arc
 from ..physics.turns import lead as _lead_py
 from . import _cost_kernel
+from ._lookahead import Lookahead
+from ._lookahead import turn_ok as turn_ok_np
 from .cost import TURN_SAMPLES
 
 _lead = _njit_inline(_lead_py)
@@ -463,7 +465,6 @@ def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci
     """Depth 1 of ``ImprovedAStar._lookahead_once`` from the start state, in numpy as there
     (the vehicle turns from its course where it is: ``start_arc``, and with ``start_turn``
     "flown" the edges are ``CostModel.start_edges``); returns what :func:`_depth` does."""
-    from .improved_astar import _turn_ok  # local: improved_astar imports this module
 
     prob = planner._problem
     lim, region, goal = prob.limits, prob.region, prob.goal_km
@@ -484,7 +485,7 @@ def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci
     dh = np.hypot(g[:, 0], g[:, 1])
     gc = np.arctan2(g[:, 1], g[:, 0])
     gok = ((dh > 1e-9) & (dh <= planner.goal_leg_max_km)
-           & _turn_ok(gc - C, gc - Cf, Lp, dh, r_min, phi_max)
+           & turn_ok_np(gc - C, gc - Cf, Lp, dh, r_min, phi_max)
            & (np.abs(g[:, 2]) <= tan_beta * dh + 1e-9))
     if gok[0]:
         s_leg, _ = start_arc(P[0], C[0], gc[:1], dh[:1], r_min)
@@ -512,7 +513,7 @@ def _start_depth(planner, root, horizon, turns, climbs, lengths, ctl, accf, acci
     dup = (cc != 0.0) & (np.abs(z1c - (z0 + glide)) < 1e-9)
     dz = z1c - z0
     Q = np.column_stack([P[0, 0] + ll * np.cos(crs), P[0, 1] + ll * np.sin(crs), z1c])
-    ok = (region.contains(Q) & ~dup & _turn_ok(tt, crs - Cf[0], Lp[0], ll, r_min, phi_max)
+    ok = (region.contains(Q) & ~dup & turn_ok_np(tt, crs - Cf[0], Lp[0], ll, r_min, phi_max)
           & (np.abs(dz) <= tan_beta * ll + 1e-9))
     s_leg, c_t = start_arc(P[0], C[0], crs, ll, r_min)
     ok &= (s_leg > 0) & (np.abs(dz) <= tan_beta * np.maximum(s_leg, 0) + 1e-9)
@@ -555,7 +556,6 @@ def lookahead_once(planner, root, beam, horizon, extra_km, bin_bias):
     and their backed-up values, edges, peak, f), one compiled call per depth (the start
     state's first depth in numpy: :func:`_start_depth`). ``bin_bias``:
     ``improved_astar._BIN_BIAS``."""
-    from .improved_astar import _Lookahead  # local: improved_astar imports this module
 
     ctx = _context(planner)
     turns, climbs, lengths, level, every = _controls(planner, ctx, root, extra_km)
@@ -603,7 +603,7 @@ def lookahead_once(planner, root, beam, horizon, extra_km, bin_bias):
     ok_first = root_ok & np.isfinite(backed[:b])
     child_backed = np.where(ok_first, backed[:b] - R[:, 6], math.inf)
     best_first = int(acci[0]) if acci[1] else None
-    return _Lookahead(best_first, float(accf[2]), R[:, :3], R[:, 3], R[:, 5], R[:, 4],
+    return Lookahead(best_first, float(accf[2]), R[:, :3], R[:, 3], R[:, 5], R[:, 4],
                       ok_first, child_backed, int(acci[2]), float(accf[1]), float(accf[0]))
 
 

@@ -34,10 +34,11 @@ from itertools import repeat
 import numpy as np
 
 from ..clock import wall_s
-from ..physics.kinematics import wrap_pi
-from ..physics.turns import start_arc, turn_fits
+from ..physics.turns import start_arc
 from . import _cost_kernel, _search_kernel
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
+from ._lookahead import Lookahead as _Lookahead
+from ._lookahead import turn_ok as _turn_ok
 from .base import invalid_result, make_result
 from .cost import CostModel, route_cost
 from .options import (
@@ -280,21 +281,6 @@ class _HTable:
 class _Priced:
     cost: np.ndarray
     p_max: np.ndarray
-
-
-@dataclass
-class _Lookahead:
-    first: int | None  # chosen control index, _GOAL, or None when nothing is feasible
-    min_total: float  # min over sequences of J + h(leaf)
-    child_pos: np.ndarray  # (b, 3) the root's children
-    child_course: np.ndarray
-    child_leg: np.ndarray
-    child_flown: np.ndarray  # (b,) course the vehicle arrives on (differs after a start turn)
-    child_ok: np.ndarray  # (b,) feasible first steps with a feasible continuation
-    child_backed: np.ndarray  # (b,) min over continuations of (J - first edge + h(leaf))
-    edges: int
-    peak: float = 0.0  # the chosen sequence's largest edge p_max
-    best_f: float = math.inf  # the chosen sequence's f (eq. 20 with the peak terms)
 
 
 class ImprovedAStar:
@@ -963,16 +949,3 @@ class ImprovedAStar:
         child_backed = np.where(ok_first, backed[:b] - first_cost, math.inf)
         return _Lookahead(best_first, min_total, root_pos, root_course, root_leg, root_flown,
                           ok_first, child_backed, n_edges, best_peak, best_f)
-
-
-def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max) -> np.ndarray:
-    """Eq. 3 and 5 at a waypoint: the course change within phi_max and the turn's lead
-    r_min tan(turn / 2) within half of each leg beside it -- for the planned turn (between
-    the lattice's chord courses) and for the turn flown from the course the vehicle arrives
-    on (what ``sample_route`` flies and ``check_route`` judges after a start turn: the arc
-    ends short of the chord's course, so a planned 60 deg turn at the next waypoint was a
-    61.6 deg one, flown)."""
-    tp = np.abs(wrap_pi(turn_planned))
-    tf = np.abs(wrap_pi(turn_flown))
-    return ((np.maximum(tp, tf) <= phi_max) & turn_fits(r_min, tp, leg_in, leg_out)
-            & turn_fits(r_min, tf, leg_in, leg_out))
