@@ -103,22 +103,21 @@ def _popup_note(scenario, ev, args) -> str | None:
     replanning), so the peak against the known threats alone is printed beside it."""
     import math
 
-    from ..analysis.evaluate import evaluate_points
-    from ..physics.kinematics import course_to_compass_deg
-
     pops = [th for th in scenario.threats if th.popup]
     if args.all_threats or not pops:
         return None
-    met = [th.id for th, t in zip(scenario.threats, ev.trigger_s) if th.popup and math.isfinite(t)]
+    met = [th.id for th, t in zip(scenario.threats, ev.trigger_s, strict=True)
+           if th.popup and math.isfinite(t)]
     if not met:
         return (f"note: the pop-ups ({', '.join(th.id for th in pops)}) do not trigger along "
                 "this route; P_h is against the known threats")
-    known = evaluate_points(scenario.without_popups(), ev.xyz_km,
-                            course_to_compass_deg(ev.course_rad), ev.roll_rad * 180.0 / math.pi,
-                            t_s=ev.t_s)
+    # the same samples and attitudes, with the pop-ups off (an inactive radar neither detects
+    # nor counts in eq. 9's M): the track as the plan saw it
+    known = scenario.net.p_net(ev.xyz_km, ev.course_rad, ev.roll_rad,
+                               active=~scenario.popup_mask)
     return (f"note: P_h counts the pop-ups {', '.join(met)} from their triggers along this "
             f"route, which the plan did not know (the route flown on without replanning); "
-            f"against the known threats only P_h is {known.p_h:.4f} (--all-threats plans "
+            f"against the known threats only P_h is {float(known.max()):.4f} (--all-threats plans "
             "with every pop-up known)")
 
 
