@@ -168,11 +168,6 @@ def _price(p0, p1, c_in, group, k, tk, tv, tcount, r_min, bank, n_turn, wts, goa
 
 # --------------------------------------------------------------------------- one depth
 @_njit_inline
-def _wrap_pi(a):
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
-
-
-@_njit_inline
 def _fits(r_min, turn, leg_in, leg_out):
     """``turns.turn_fits`` of one turn."""
     half = min(leg_in, leg_out) / 2.0
@@ -183,8 +178,8 @@ def _fits(r_min, turn, leg_in, leg_out):
 @_njit_inline
 def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max):
     """``improved_astar._turn_ok`` of one waypoint."""
-    tp = abs(_wrap_pi(turn_planned))
-    tf = abs(_wrap_pi(turn_flown))
+    tp = abs(_cost_kernel._wrap_pi(turn_planned))
+    tf = abs(_cost_kernel._wrap_pi(turn_flown))
     return (max(tp, tf) <= phi_max and _fits(r_min, tp, leg_in, leg_out)
             and _fits(r_min, tf, leg_in, leg_out))
 
