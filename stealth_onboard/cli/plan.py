@@ -148,7 +148,8 @@ def _refined_line(planned, args) -> str:
         return (f"refined: no (the search ended {planned.result.status.value}: no complete "
                 "route to refine)")
     what = ("the search's route kept: refinement found none better" if info["kept_input"]
-            else f"peak P_net {info['peak_before']:.3f} -> {info['peak_after']:.3f}, cost "
+            else f"priced peak P_net {info['peak_before']:.3f} -> {info['peak_after']:.3f} "
+            f"(pop-up margin {info['popup_margin']:g}), cost "
             f"{info['cost_before']:.2f} -> {info['cost_after']:.2f}")
     return (f"refined: yes (search {info['search_s'] * 1000:.0f} ms, refinement "
             f"{info['elapsed_s'] * 1000:.0f} ms; {what})")

@@ -447,6 +447,8 @@ def _read_weights(f: Fields) -> CostWeights:
         if f.has(name):
             if name == "p_limit":  # P_c, a probability (decision.unsafe_p_net's default)
                 values[name] = f.number(name, positive=True, max=1.0)
+            elif name in ("popup_margin", "popup_margin_below"):  # probabilities
+                values[name] = f.number(name, min=0.0, max=1.0)
             elif name in ("l_ref_km", "samples_per_km"):
                 values[name] = f.number(name, positive=True)
             else:

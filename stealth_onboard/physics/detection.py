@@ -101,22 +101,25 @@ class NettedRadar:
             return np.ones((n_points, len(self.sites)), dtype=bool)
         return np.broadcast_to(np.asarray(active, dtype=bool), (n_points, len(self.sites)))
 
-    def p_net(self, points_km, course_rad, roll_rad, active=None, backend: str | None = None
-              ) -> np.ndarray:
+    def p_net(self, points_km, course_rad, roll_rad, active=None, backend: str | None = None,
+              margin: float = 0.0, margin_cap: float = 1.0) -> np.ndarray:
         """Netted detection probability P_Net (eq. 12) at each point, shape (P,).
 
         ``points_km`` is (P, 3); ``course_rad`` and ``roll_rad`` are (P,) or scalars: the
         attitude flown at each point. ``active`` is (P, M) or (M,) booleans (default: all):
         an inactive radar neither detects nor counts in the M of eq. 9. ``backend``: "numba"
         (the compiled kernel; a table RCS has its P_D from the numpy chain, fused compiled)
-        or "numpy" (the reference); None: :func:`.kernel.backend`'s default.
+        or "numpy" (the reference); None: :func:`.kernel.backend`'s default. ``margin``: the
+        planners' pop-up margin, lifting no value above ``margin_cap``
+        (:func:`.fusion.rank_k_probability`); 0 is eq. 12 itself.
         """
         n = np.asarray(points_km).reshape(-1, 3).shape[0]
         if not self.sites or n == 0:
             return np.zeros(n)
         work.add(n * len(self.sites))  # the work a WorkBudget counts
         if kernel.backend(backend) == "numba":
-            return self._p_net_compiled(points_km, course_rad, roll_rad, active)
+            return self._p_net_compiled(points_km, course_rad, roll_rad, active, margin,
+                                        margin_cap)
         act = self._active(n, active)
         pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
         course = np.broadcast_to(np.asarray(course_rad, dtype=float).reshape(-1), (n,))
@@ -130,13 +133,15 @@ class NettedRadar:
                 p_d = self._p_d_fast(pts[sl], course[sl], roll[sl])
             else:
                 p_d = self._chain(pts[sl], course[sl], roll[sl])[-1]
-            out[sl] = rank_k_probability(np.where(act[sl], p_d, 0.0), k0[sl])
+            out[sl] = rank_k_probability(np.where(act[sl], p_d, 0.0), k0[sl], margin,
+                                         margin_cap)
         return out
 
-    def _p_net_compiled(self, points_km, course_rad, roll_rad, active) -> np.ndarray:
+    def _p_net_compiled(self, points_km, course_rad, roll_rad, active, margin, margin_cap
+                        ) -> np.ndarray:
         if self._krcs is not None:
             return kernel.p_net(self._ksites, self._krcs, self.scans, self._k0s, points_km,
-                                course_rad, roll_rad, active)
+                                course_rad, roll_rad, active, margin, margin_cap)
         pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
         n = pts.shape[0]
         course = np.broadcast_to(np.asarray(course_rad, dtype=float).reshape(-1), (n,))
@@ -147,7 +152,8 @@ class NettedRadar:
             sl = slice(lo, lo + _CHUNK)
             a = act if act is None or act.ndim == 1 else np.broadcast_to(
                 act, (n, len(self.sites)))[sl]
-            out[sl] = kernel.fuse(self._chain(pts[sl], course[sl], roll[sl])[-1], a, self._k0s)
+            out[sl] = kernel.fuse(self._chain(pts[sl], course[sl], roll[sl])[-1], a, self._k0s,
+                                  margin, margin_cap)
         return out
 
     def _p_d_fast(self, points_km, course_rad, roll_rad):

@@ -50,12 +50,14 @@ def poisson_binomial_pmf(p, axis: int = -1):
     return np.moveaxis(pmf, 0, -1)
 
 
-def rank_k_probability(p_d, k0):
+def rank_k_probability(p_d, k0, margin: float = 0.0, margin_cap: float = 1.0):
     """P_Net of eq. 12: probability that at least K0 of the radars detect.
 
     ``p_d`` is (..., M); ``k0`` an int or an integer array broadcastable to ``p_d.shape[:-1]``.
     K0 = 0 is what :func:`k0_paper` gives when no radar is active: nothing can detect, so 0.
-    K0 > M also gives 0.
+    K0 > M also gives 0. ``margin`` (the planners' pop-up margin, planning/weights.py) adds
+    ``margin`` x P(exactly K0 - 1 detect) where K0 >= 2 (eq. 12 with one more radar that
+    detects with probability ``margin``, K0 held), but lifts no value above ``margin_cap``.
     """
     p_d = np.asarray(p_d, dtype=float)
     m = p_d.shape[-1]
@@ -71,6 +73,10 @@ def rank_k_probability(p_d, k0):
         for count in range(1, m + 1):
             tail += np.where(count >= k, pmf[count], 0.0)
     out = np.clip(tail, 0.0, 1.0)
+    if margin > 0.0:
+        below = np.take_along_axis(pmf, np.clip(k - 1, 0, m)[None], axis=0)[0]
+        lift = np.minimum(margin * np.maximum(below, 0.0), np.maximum(margin_cap - out, 0.0))
+        out = out + np.where(k >= 2, lift, 0.0)
     return np.where((k <= 0) | (k > m), 0.0, out)
 
 

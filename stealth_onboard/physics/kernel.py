@@ -165,9 +165,10 @@ _B = 16  # points per block: the inner loops run over a block's points, which ve
 
 
 @_njit_inline
-def _block_start(act, lo, nb, per_point, k0_table, k0b, tail):
+def _block_start(act, lo, nb, per_point, k0_table, margin, k0b, tail):
     """K0 of each point of the block (0 where P_Net = 0) and the tails reset; the largest and
-    the smallest non-zero K0 (0, 0 when every K0 is 0). ``per_point``: ``act`` has a row per
+    the smallest non-zero K0 (0, 0 when every K0 is 0), the smallest less one with a pop-up
+    ``margin`` (a, cap) (its row K0 - 1 is read too). ``per_point``: ``act`` has a row per
     point, else its one row holds for all."""
     m = act.shape[1]
     count = 0
@@ -192,25 +193,39 @@ def _block_start(act, lo, nb, per_point, k0_table, k0b, tail):
     for k in range(1, kmax + 1):
         for b in range(nb):
             tail[k, b] = 0.0
+    if margin[0] > 0.0 and kmin > 1:
+        kmin -= 1
     return kmax, (kmin if kmax > 0 else 0)
 
 
 @_njit_inline
-def _block_out(tail, k0b, lo, nb, out):
+def _tail_out(tail, k0, b, margin):
+    """P(S >= K0) of point ``b`` in [0, 1]; with the pop-up ``margin`` (a, cap) and K0 >= 2
+    plus a x P(S = K0 - 1) (eq. 12 with one more radar that detects with probability a, K0
+    held), but never lifted above ``cap`` by it (:func:`~.fusion.rank_k_probability`)."""
+    if k0 <= 0:
+        return 0.0
+    v = min(max(tail[k0, b], 0.0), 1.0)
+    if margin[0] > 0.0 and k0 >= 2 and v < margin[1]:
+        v += min(margin[0] * max(tail[k0 - 1, b] - v, 0.0), margin[1] - v)
+    return v
+
+
+@_njit_inline
+def _block_out(tail, k0b, lo, nb, margin, out):
     for b in range(nb):
-        k0 = k0b[b]
-        out[lo + b] = min(max(tail[k0, b], 0.0), 1.0) if k0 > 0 else 0.0
+        out[lo + b] = _tail_out(tail, k0b[b], b, margin)
 
 
 @_njit
-def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_table, kind,
-                  rc, scans, out, out_pd, out_tail):
-    """P_Net (eq. 12) into ``out`` (P,) or, when ``out_pd`` has P rows, P_D (eq. 8) into it
-    (P, M) and no fusion; when ``out_tail`` has P columns also every "at least k" probability
-    into it (K + 1, P), no K0 (``act`` must then have one row). Per block of _B points and
-    per radar, each stage is a loop over the block's points without branches (the small
-    integer c1 and scan counts each get their own loop: a branch inside one, or a helper
-    called here, halved the speed)."""
+def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_table, margin,
+                  kind, rc, scans, out, out_pd, out_tail):
+    """P_Net (eq. 12, with the pop-up ``margin`` (a, cap) of :func:`_tail_out`) into ``out``
+    (P,) or, when ``out_pd`` has P rows, P_D (eq. 8) into it (P, M) and no fusion; when
+    ``out_tail`` has P columns also every "at least k" probability into it (K + 1, P), no K0
+    (``act`` must then have one row). Per block of _B points and per radar, each stage is a
+    loop over the block's points without branches (the small integer c1 and scan counts each
+    get their own loop: a branch inside one, or a helper called here, halved the speed)."""
     n, m = pts_m.shape[0], rx.shape[0]
     want_pd = out_pd.shape[0] == n and n > 0
     want_tail = out_tail.shape[1] == n and n > 0
@@ -249,6 +264,8 @@ def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_
                 for b in range(nb):
                     out[lo + b] = 0.0
                 continue
+            if margin[0] > 0.0 and kmin > 1:  # row K0 - 1 is read too
+                kmin -= 1
             for b in range(nb):
                 tail[0, b] = 1.0
             for k in range(1, kmax + 1):
@@ -366,12 +383,11 @@ def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_
                     out_tail[k, lo + b] = tail[k, b]
         elif not want_pd:
             for b in range(nb):
-                k0 = k0b[b]
-                out[lo + b] = min(max(tail[k0, b], 0.0), 1.0) if k0 > 0 else 0.0
+                out[lo + b] = _tail_out(tail, k0b[b], b, margin)
 
 
 @_njit
-def _fuse_kernel(p_d, act, k0_table, out):
+def _fuse_kernel(p_d, act, k0_table, margin, out):
     n, m = p_d.shape[0], p_d.shape[1]
     per_point = act.shape[0] > 1
     p, q = np.empty(_B), np.empty(_B)
@@ -379,9 +395,9 @@ def _fuse_kernel(p_d, act, k0_table, out):
     k0b = np.empty(_B, dtype=np.int64)
     for lo in range(0, n, _B):
         nb = min(_B, n - lo)
-        kmax, kmin = _block_start(act, lo, nb, per_point, k0_table, k0b, tail)
+        kmax, kmin = _block_start(act, lo, nb, per_point, k0_table, margin, k0b, tail)
         if kmax == 0:
-            _block_out(tail, k0b, lo, nb, out)
+            _block_out(tail, k0b, lo, nb, margin, out)
             continue
         for j in range(m):
             for b in range(nb):
@@ -393,7 +409,7 @@ def _fuse_kernel(p_d, act, k0_table, out):
             for k in range(min(j + 1, kmax), k_low - 1, -1):
                 for b in range(nb):
                     tail[k, b] = q[b] * tail[k, b] + p[b] * tail[k - 1, b]
-        _block_out(tail, k0b, lo, nb, out)
+        _block_out(tail, k0b, lo, nb, margin, out)
 
 
 _TAIL_CHUNK = 256  # points per pass of :func:`_tails_add_kernel`: its rows stay in cache
@@ -501,20 +517,27 @@ _NO_PD = np.empty((0, 0))
 _ALL_ON = np.ones((1, 1), dtype=np.bool_)  # the mask of a compacted net: its one row, all on
 
 
+def _margin(margin: float, cap: float) -> tuple:
+    """The kernels' pop-up margin argument: (a, cap), floats."""
+    return (float(margin), float(cap))
+
+
 def _call(sites: Sites, rcs: Rcs, scans: int, pts_m, course, roll, act, k0s, out, out_pd,
-          out_tail=_NO_PD):
+          out_tail=_NO_PD, margin: tuple = (0.0, 1.0)):
     if scans < 1:
         raise ValueError(f"scans must be >= 1, got {scans}")
     _chain_kernel(pts_m, course, roll, sites.rx, sites.ry, sites.rz, sites.c1, sites.n1,
-                  sites.log_c2, sites.c2k(rcs.scale), act, k0s, rcs.kind, rcs.rc, int(scans),
-                  out, out_pd, out_tail)
+                  sites.log_c2, sites.c2k(rcs.scale), act, k0s, margin, rcs.kind, rcs.rc,
+                  int(scans), out, out_pd, out_tail)
 
 
 def p_net(sites: Sites, rcs: Rcs, scans: int, k0s, points_km, course_rad, roll_rad,
-          active=None) -> np.ndarray:
+          active=None, margin: float = 0.0, margin_cap: float = 1.0) -> np.ndarray:
     """P_Net of eq. 12 at P points (km; course and roll in rad, (P,) or scalars) against the
     ``sites``, RCS model ``rcs`` (:func:`rcs_parameters`), ``scans`` of eq. 8 and K0 per
-    active count ``k0s`` (:func:`k0_table`). ``active``: None (all), (M,) or (P, M) booleans."""
+    active count ``k0s`` (:func:`k0_table`). ``active``: None (all), (M,) or (P, M) booleans.
+    ``margin`` > 0 adds ``margin`` x P(exactly K0 - 1 detect) where K0 >= 2, lifting no
+    value above ``margin_cap`` (:func:`~.fusion.rank_k_probability`)."""
     pts_m, course, roll = _points(points_km, course_rad, roll_rad)
     n, m = pts_m.shape[0], len(sites)
     out = np.zeros(n)
@@ -527,7 +550,8 @@ def p_net(sites: Sites, rcs: Rcs, scans: int, k0s, points_km, course_rad, roll_r
             if len(sites) == 0:
                 return out
         act = _ALL_ON  # the kernel reads only whether it has one row (m is the sites')
-    _call(sites, rcs, scans, pts_m, course, roll, act, _c(k0s, np.int64), out, _NO_PD)
+    _call(sites, rcs, scans, pts_m, course, roll, act, _c(k0s, np.int64), out, _NO_PD,
+          margin=_margin(margin, margin_cap))
     return out
 
 
@@ -565,9 +589,10 @@ def p_d_and_tails(sites: Sites, rcs: Rcs, scans: int, points_km, course_rad, rol
         out_tail[0] = 1.0
 
 
-def fuse(p_d, active, k0s) -> np.ndarray:
+def fuse(p_d, active, k0s, margin: float = 0.0, margin_cap: float = 1.0) -> np.ndarray:
     """Eq. 12 from P_D (P, M): the probability that at least K0 of the active radars detect,
-    K0 = ``k0s[number active]``. ``active``: None (all), (M,) or (P, M) booleans."""
+    K0 = ``k0s[number active]`` (with ``margin``, ``margin_cap`` as in :func:`p_net`).
+    ``active``: None (all), (M,) or (P, M) booleans."""
     p_d = np.asarray(p_d, dtype=np.float64)
     if not (p_d.flags.f_contiguous and p_d.flags.writeable):  # columns kept (pd_cache) or rows
         p_d = _c(p_d)
@@ -577,7 +602,7 @@ def fuse(p_d, active, k0s) -> np.ndarray:
     out = np.zeros(n)
     if n == 0 or m == 0:
         return out
-    _fuse_kernel(p_d, _mask(active, n, m), _c(k0s, np.int64), out)
+    _fuse_kernel(p_d, _mask(active, n, m), _c(k0s, np.int64), _margin(margin, margin_cap), out)
     return out
 
 

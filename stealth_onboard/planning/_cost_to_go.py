@@ -187,7 +187,8 @@ class LatticeCostToGo:
             # pd_cache.py) a new picture prices only its new radars' P_D at these nodes
             tables = [(problem.p_net(pts, crs, roll) if pd_cache is None else pd_cache.p_net(
                 ("lattice", tuple(lo), tuple(hi), nx, ny, ref_course, n_bins, alt, roll),
-                problem.net, problem.active, pts, crs, roll)).reshape(n_bins, n)
+                problem.net, problem.active, pts, crs, roll, problem.weights.popup_margin,
+                problem.weights.popup_margin_cap)).reshape(n_bins, n)
                 for roll in (0.0, -bank, bank)]
             if level is None:
                 level, left, right = tables

@@ -109,7 +109,7 @@ class EdgeTable:
 # --------------------------------------------------------------------------- pricing
 @_njit
 def _price(p0, p1, c_in, group, k, tk, tv, tcount, r_min, bank, n_turn, wts, goal, rx, ry,
-           rz, c1, n1, log_c2, c2k, act, k0s, kind, rc, scans, cost, pmax, stats):
+           rz, c1, n1, log_c2, c2k, act, k0s, margin, kind, rc, scans, cost, pmax, stats):
     """(cost, p_max) of E edges into ``cost``, ``pmax``: from the table where the key is
     there, else priced as ``CostModel.edges`` prices them (``k`` straight samples) and
     entered (a later duplicate in the batch overwrites an earlier one, as dict.update
@@ -147,8 +147,8 @@ def _price(p0, p1, c_in, group, k, tk, tv, tcount, r_min, bank, n_turn, wts, goa
     pts_m = pts * 1000.0  # kernel.p_net's km -> m
     p = np.zeros(nm * ns)
     if rx.shape[0] > 0:
-        _chain_kernel(pts_m, crs, rll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, kind, rc,
-                      scans, p, np.empty((0, 0)), np.empty((0, 0)))
+        _chain_kernel(pts_m, crs, rll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, margin, kind,
+                      rc, scans, p, np.empty((0, 0)), np.empty((0, 0)))
     mc, mm, mx = np.empty(nm), np.empty(nm), np.empty(nm)
     _cost_kernel.edge_reduce(p.reshape(nm, ns), geo, q1, goal, n_turn, wts[0], wts[1], wts[2],
                              wts[3], wts[4], wts[5], wts[6], wts[7], mc, mm, mx)
@@ -186,8 +186,8 @@ def _turn_ok(turn_planned, turn_flown, leg_in, leg_out, r_min, phi_max):
 
 @_njit
 def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goal, spk, hp, hn,
-           lv, hv, hlo, tk, tv, tcount, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, kind, rc,
-           scans, accf, acci, backed, root_ok, R):
+           lv, hv, hlo, tk, tv, tcount, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, margin, kind,
+           rc, scans, accf, acci, backed, root_ok, R):
     """One depth of ``ImprovedAStar._lookahead_once`` (a root other than the start state;
     edges priced from the course flown on arrival when ``gp[19]``, start_turn "flown")
     from the frontier ``F`` (n, 9: position, planned course, course flown on arrival, leg
@@ -229,8 +229,8 @@ def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goa
             gcs[a] = F[i, 4] if price_flown else F[i, 3]
         ec, ep = np.empty(ng), np.empty(ng)
         _price(g0, g1, gcs, _NONE_GROUP, k_goal, tk, tv, tcount, r_min, bank, TURN_SAMPLES,
-               wts, goal, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, kind, rc, scans, ec, ep,
-               stats)
+               wts, goal, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, margin, kind, rc, scans, ec,
+               ep, stats)
         acci[2] += ng
         for a in range(ng):
             i = gidx[a]
@@ -290,7 +290,7 @@ def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goa
     k = max(3, int(np.ceil(lmax * spk)))  # CostModel.samples_for
     ec, ep = np.empty(no), np.empty(no)
     _price(e0, Q, ci, k, k, tk, tv, tcount, r_min, bank, TURN_SAMPLES, wts, goal, rx, ry, rz,
-           c1, n1, log_c2, c2k, act, k0s, kind, rc, scans, ec, ep, stats)
+           c1, n1, log_c2, c2k, act, k0s, margin, kind, rc, scans, ec, ep, stats)
     acci[2] += no
     Jc, Pc, Jf, fc = np.empty(no), np.empty(no), np.empty(no), np.empty(no, np.int64)
     for a in range(no):
@@ -343,7 +343,7 @@ class _Context:
     active radars as the detection kernel takes them, the edge table."""
 
     __slots__ = ("act", "c2k", "controls", "gp", "h_of", "hlo", "hn", "hp", "k0s", "k_goal",
-                 "kind", "lv", "n_sites", "rc", "scans", "sites", "spk", "table", "wts")
+                 "kind", "lv", "margin", "n_sites", "rc", "scans", "sites", "spk", "table", "wts")
 
     def __init__(self, planner):
         prob, model = planner._problem, planner._model
@@ -368,6 +368,7 @@ class _Context:
         self.c2k = sites.c2k(rcs.scale)
         self.act = kernel._ALL_ON
         self.k0s = np.require(net._k0s, np.int64, ("C", "W"))
+        self.margin = kernel._margin(w.popup_margin, w.popup_margin_cap)
         self.kind, self.rc, self.scans = rcs.kind, rcs.rc, int(net.scans)
         self.n_sites = len(net.sites)
         # the last picture's table, emptied (its megabyte is not allocated again per picture)
@@ -424,8 +425,8 @@ def edges(planner, p0, p1, course_in, n_samples):
     s = ctx.sites
     _price(p0, p1, c_in, group, k, ctx.table.keys, ctx.table.values, ctx.table.count,
            float(ctx.gp[1]), float(ctx.gp[9]), TURN_SAMPLES, ctx.wts, ctx.gp[10:13], s.rx,
-           s.ry, s.rz, s.c1, s.n1, s.log_c2, ctx.c2k, ctx.act, ctx.k0s, ctx.kind, ctx.rc,
-           ctx.scans, cost, pmax, stats)
+           s.ry, s.rz, s.c1, s.n1, s.log_c2, ctx.c2k, ctx.act, ctx.k0s, ctx.margin, ctx.kind,
+           ctx.rc, ctx.scans, cost, pmax, stats)
     _account(planner, ctx, stats)
     return cost, pmax
 
@@ -588,7 +589,7 @@ def lookahead_once(planner, root, beam, horizon, extra_km, bin_bias):
             depth, horizon, F, first, turns, climbs, lengths, ctl, ctx.gp, ctx.wts, ctx.k_goal,
             ctx.spk, ctx.hp, ctx.hn, ctx.lv, planner.table.values, ctx.hlo, tab.keys,
             tab.values, tab.count, s.rx, s.ry, s.rz, s.c1, s.n1, s.log_c2, ctx.c2k, ctx.act,
-            ctx.k0s, ctx.kind, ctx.rc, ctx.scans, accf, acci, backed, root_ok, R)
+            ctx.k0s, ctx.margin, ctx.kind, ctx.rc, ctx.scans, accf, acci, backed, root_ok, R)
         if not go:
             break
         if beam is not None and len(F) > beam:
@@ -620,14 +621,14 @@ def warm_up() -> None:
                np.ones(1) * 3.0, np.zeros(1, i), gp, wts, 3, 3.0, hp, np.array([2, 2, 2]),
                np.zeros((2, 2, 1)), np.zeros(8), np.zeros(3), tab.keys, tab.values, tab.count,
                sites.rx, sites.ry, sites.rz, sites.c1, sites.n1, sites.log_c2,
-               sites.c2k(rcs.scale), kernel._ALL_ON, np.array([0, 1], dtype=i), rcs.kind,
-               rcs.rc, 3, acc.copy(), np.zeros(5, i), np.full(2, math.inf), np.zeros(1, bool),
-               np.zeros((1, 7)))
+               sites.c2k(rcs.scale), kernel._ALL_ON, np.array([0, 1], dtype=i),
+               (0.0, 1.0), rcs.kind, rcs.rc, 3, acc.copy(), np.zeros(5, i), np.full(2, math.inf),
+               np.zeros(1, bool), np.zeros((1, 7)))
     # the edge cache's own call (``edges``)
     _price(np.zeros((1, 3)), np.ones((1, 3)), np.zeros(1), -1, 3, tab.keys, tab.values,
            tab.count, 1.0, 0.7, TURN_SAMPLES, wts, gp[10:13], sites.rx, sites.ry, sites.rz,
            sites.c1, sites.n1, sites.log_c2, sites.c2k(rcs.scale), kernel._ALL_ON,
-           np.array([0, 1], dtype=i), rcs.kind, rcs.rc, 3, np.empty(1), np.empty(1),
+           np.array([0, 1], dtype=i), (0.0, 1.0), rcs.kind, rcs.rc, 3, np.empty(1), np.empty(1),
            np.zeros(2, i))
     _rehash(tab.keys, tab.values, 32)
 

@@ -98,6 +98,8 @@ class ImprovedAStarOptions:
       if the beam finds nothing feasible the step is redone exhaustively.
     - ``fine_step`` None / 0.5: when a look-ahead finds nothing, or its best meets
       P_c - peak_margin, it is redone with steps of this fraction of the step offered too.
+    - ``popup_margin`` 0 / None (= the problem's ``CostWeights.popup_margin``): the pop-up
+      margin this planner prices with (planning/weights.py); the paper's eq. 18 has none.
     - ``keep_learned`` "gained": keep the learned h while the picture only gains threats;
       "picture": only while it is the same.
     - ``initial_h`` "admissible" / "lattice": the initial h; "lattice" is the straight-line
@@ -172,6 +174,7 @@ class ImprovedAStarOptions:
     max_trial_steps: int | None = option(None, or_none(number(min=1, integer=True)))
     max_expansions: int = option(200_000, number(min=1, integer=True))
     pd_cache_mib: float = option(128.0, _NONNEG)
+    popup_margin: float | None = option(None, or_none(number(min=0.0, max=1.0)))
 
     def __post_init__(self):
         check_fields(self)
@@ -184,7 +187,7 @@ PAPER = ImprovedAStarOptions(
     step_km=3.0, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), climb_depth=4,
     glide_deg=10.0, peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, beam_width=None,
     fine_step=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
-    retry="always", retry_budget=math.inf, start_turn="waypoint")
+    retry="always", retry_budget=math.inf, start_turn="waypoint", popup_margin=0.0)
 """The rule as the paper writes it (registry name ``improved-astar-paper``)."""
 
 PRESETS = {"improved": IMPROVED, "paper": PAPER}
@@ -390,6 +393,9 @@ class ImprovedAStar:
         that trial continues."""
         termination = Never() if termination is None else termination
         t0 = wall_s()
+        margin = self.options.popup_margin
+        if margin is not None and margin != problem.weights.popup_margin:
+            problem = replace(problem, weights=replace(problem.weights, popup_margin=margin))
         bad = problem.validate()
         if bad is not None:
             return invalid_result(problem, self.name, bad)

@@ -78,17 +78,20 @@ class PdCache:
         self._entries.clear()
         self.nbytes = 0
 
-    def p_net(self, key, net, active, points_km, course_rad, roll_rad) -> np.ndarray:
+    def p_net(self, key, net, active, points_km, course_rad, roll_rad, margin: float = 0.0,
+              margin_cap: float = 1.0) -> np.ndarray:
         """P_Net (eq. 12) of ``net`` with its (M,) ``active`` mask at the sample set ``key``:
         ``points_km`` (P, 3), ``course_rad`` and ``roll_rad`` (P,) or scalars, the same for
-        the same key (the caller's promise; P is checked)."""
+        the same key (the caller's promise; P is checked). ``margin``, ``margin_cap``: the
+        pop-up margin of :func:`..physics.fusion.rank_k_probability`, from the same tails."""
         pts = np.asarray(points_km, dtype=float).reshape(-1, 3)
         n = len(pts)
         act = np.asarray(active, dtype=bool).reshape(-1)
         rcs = net._krcs
         if rcs is None or kernel.backend() != "numba" or n * 8 > self.max_bytes:
             self.stats.uncached += 1
-            return net.p_net(pts, course_rad, roll_rad, act)
+            return net.p_net(pts, course_rad, roll_rad, act, margin=margin,
+                             margin_cap=margin_cap)
         on = [s for s, a in zip(net.sites, act, strict=True) if a]
         k0 = int(net.fusion.threshold(len(on)))
         if k0 <= 0:
@@ -122,6 +125,9 @@ class PdCache:
             kernel.tails_add(entry.tail, _columns(entry.pd, add))
             entry.folded = want
         out = np.clip(entry.tail[k0], 0.0, 1.0)
+        if margin > 0.0 and k0 >= 2:
+            lift = margin * np.maximum(entry.tail[k0 - 1] - out, 0.0)
+            out = out + np.minimum(lift, np.maximum(margin_cap - out, 0.0))
         self._bound(keep=ekey)
         return out
 

@@ -66,5 +66,9 @@ class PlanningProblem:
         return np.linalg.norm(p - self.goal_km, axis=1) <= self.goal_radius_km + 1e-9
 
     def p_net(self, points_km, course_rad, roll_rad) -> np.ndarray:
-        """P_Net of the current picture at points flown with the given attitude."""
-        return self.net.p_net(points_km, course_rad, roll_rad, self.active)
+        """P_Net as planners price it, at points flown with the given attitude: eq. 12 on the
+        current picture plus the pop-up margin of the weights (``CostWeights.popup_margin``,
+        up to ``popup_margin_cap``; 0: eq. 12 itself)."""
+        w = self.weights
+        return self.net.p_net(points_km, course_rad, roll_rad, self.active,
+                              margin=w.popup_margin, margin_cap=w.popup_margin_cap)

@@ -509,7 +509,9 @@ class RefinedPlanner:
         origin, start, figures = min(priced, key=lambda o: o[2][0] + w * o[2][1])
         wp, stats = refine_route(problem, start, term, self.params, figures)
         self._last = (tuple(problem.goal_km), wp.copy())
-        info = dict(stats.to_dict(), start=origin, search_s=search_s)
+        # the peaks are priced ones: eq. 12 plus the problem's pop-up margin (weights.py)
+        info = dict(stats.to_dict(), start=origin, search_s=search_s,
+                    popup_margin=problem.weights.popup_margin)
         if search is not problem:
             info["resumed"] = self._resumed
         message = result.message

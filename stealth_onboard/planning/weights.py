@@ -24,3 +24,16 @@ class CostWeights:
     # peak P_Net wherever routes are compared (the improved A*'s choice, the route refinement,
     # the daemon's "no worse"); 20: a peak 0.05 lower is worth 1 km more of path
     peak_rate: float = 20.0
+    # the pop-up margin, a probability: planners price P_Net as eq. 12 with one more radar
+    # that detects with this probability wherever the vehicle is (K0 held), i.e. P_Net +
+    # popup_margin x P(exactly K0 - 1 known radars detect), so a route one radar short of
+    # detection costs more than one far from it; 0: eq. 12 itself (docs/planners.md). It
+    # lifts no P_Net above p_limit - popup_margin_below: the soft limit's band (from P_c -
+    # the improved A*'s peak_margin 0.1) and kappa stay eq. 12's
+    popup_margin: float = 0.0
+    popup_margin_below: float = 0.1
+
+    @property
+    def popup_margin_cap(self) -> float:
+        """The P_Net the pop-up margin lifts no value above."""
+        return max(self.p_limit - self.popup_margin_below, 0.0)

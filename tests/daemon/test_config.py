@@ -149,6 +149,8 @@ BAD = [
     ("planner", {"name": "dstar", "options": {"horizontal": 12}}, "planner.options.horizontal"),
     ("planner.weights.p_limit", 0, "planner.weights.p_limit"),
     ("planner.weights.peak_rate", -1, "planner.weights.peak_rate"),
+    ("planner.weights.popup_margin", 1.5, "planner.weights.popup_margin"),
+    ("planner.weights.popup_margin", -0.1, "planner.weights.popup_margin"),
     ("planner.refine.peak_weight", 20, "planner.refine.peak_weight"),  # planner.weights.peak_rate
     ("planner.refine.enabled", "yes", "planner.refine.enabled"),
     ("planner.refine.plan_share", 0, "planner.refine.plan_share"),
@@ -340,6 +342,8 @@ def test_one_detection_limit_and_one_peak_trade_off(tmp_path):
     assert load_config(write(tmp_path, both)).decision.unsafe_p_net == 0.5
     rate = load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"peak_rate": 5})))
     assert rate.planner.weights.peak_rate == 5.0
+    off = load_config(write(tmp_path, with_(MINIMAL, "planner.weights", {"popup_margin": 0})))
+    assert off.planner.weights.popup_margin == 0.0
     with pytest.raises(ConfigError, match=r"planner\.weights\.peak_rate"):
         load_config(write(tmp_path, with_(MINIMAL, "decision.peak_weight", 20)))
 

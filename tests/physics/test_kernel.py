@@ -222,3 +222,62 @@ def test_warm_up_is_cheap_once_done():
     first = kernel.warm_up()
     assert isinstance(first, float) and first >= 0.0
     assert kernel.warm_up() == 0.0
+
+
+@pytest.mark.parametrize("model", sorted(RCS_MODELS))
+@pytest.mark.parametrize("margin", [0.05, 0.3, 1.0])
+def test_pop_up_margin_matches_numpy_with_inactive_radars(model, margin):
+    net = _net(rcs=RCS_MODELS[model])
+    pts, course, roll = _points(1500)
+    act = np.random.default_rng(5).random((len(pts), len(net))) < 0.8
+    for active in (None, act, act[0]):
+        got = net.p_net(pts, course, roll, active, backend="numba", margin=margin)
+        ref = net.p_net(pts, course, roll, active, backend="numpy", margin=margin)
+        _assert_rel(got, ref)
+        plain = net.p_net(pts, course, roll, active, backend="numba")
+        assert np.all(got >= plain) and np.any(got > plain + 1e-3)
+
+
+@settings(max_examples=60, deadline=None)
+@given(n=st.integers(1, 7), seed=st.integers(0, 10_000), k0=st.sampled_from([None, 1, 2, 3]),
+       margin=st.floats(0.0, 1.0))
+def test_pop_up_margin_is_eq12_with_one_more_radar(n, seed, k0, margin):
+    """P_Net + a P(S = K0 - 1) is eq. 12 over the radars and one more of P_D a, K0 held
+    (K0 = 1: no margin, a radar short of one is none)."""
+    fusion = FusionRule(k0=k0)
+    net = _net(n, seed=seed, fusion=fusion, span=15.0)
+    pts, course, roll = _points(8, seed=seed, lo=-5.0, hi=20.0)
+    got = net.p_net(pts, course, roll, backend="numba", margin=margin)
+    ref = net.p_net(pts, course, roll, backend="numpy", margin=margin)
+    pd = net.detail(pts, course, roll).p_d
+    k = int(fusion.threshold(n))
+    for i in range(len(pts)):
+        want = (rank_k_bruteforce(np.r_[pd[i], margin], k) if k >= 2
+                else rank_k_bruteforce(pd[i], k))
+        assert got[i] == pytest.approx(want, rel=1e-10, abs=1e-15)
+        assert ref[i] == pytest.approx(want, rel=1e-10, abs=1e-15)
+
+
+def test_fuse_with_margin_matches_rank_k():
+    rng = np.random.default_rng(4)
+    p_d = rng.random((500, 9)) ** 2
+    act = rng.random((500, 9)) < 0.7
+    k0s = kernel.k0_table(FusionRule(), 9)
+    got = kernel.fuse(p_d, act, k0s, margin=0.25)
+    ref = rank_k_probability(np.where(act, p_d, 0.0), FusionRule().threshold(act.sum(axis=1)),
+                             margin=0.25)
+    _assert_rel(got, ref)
+    assert np.any(got > kernel.fuse(p_d, act, k0s) + 1e-3)
+
+
+@pytest.mark.parametrize("backend", ["numba", "numpy"])
+def test_pop_up_margin_lifts_nothing_above_its_cap(backend):
+    """Below the cap P_Net + a P(S = K0 - 1) up to the cap; at or above it eq. 12 itself, so
+    the soft limit's band sees eq. 12's values."""
+    net = _net()
+    pts, course, roll = _points(3000)
+    plain = net.p_net(pts, course, roll, backend=backend)
+    full = net.p_net(pts, course, roll, backend=backend, margin=0.5)
+    capped = net.p_net(pts, course, roll, backend=backend, margin=0.5, margin_cap=0.3)
+    _assert_rel(capped, np.where(plain >= 0.3, plain, np.minimum(full, 0.3)))
+    assert np.any((plain < 0.3) & (full > 0.3 + 1e-3)) and np.any(plain > 0.3)

@@ -142,3 +142,19 @@ def test_improved_astar_without_the_cache_plans_the_same_routes():
     np.testing.assert_allclose(routes[0][0], routes[1][0], atol=1e-9)
     np.testing.assert_allclose(routes[0][1], routes[1][1], rtol=1e-12, atol=1e-9)
     assert pairs[1] > pairs[0]  # without the cache the replan's h prices every radar again
+
+
+def test_pop_up_margin_from_the_kept_tails_equals_a_fresh_evaluation():
+    sc = load_scenario(MISSIONS / "scenario3.yaml")
+    net, known = sc.net, ~sc.popup_mask
+    pts, course, roll = _samples()
+    cache = PdCache()
+    for margin in (0.0, 0.2, 0.2, 0.7):  # the same tails serve every margin
+        _rel(cache.p_net("s", net, known, pts, course, roll, margin),
+             net.p_net(pts, course, roll, known, margin=margin))
+    assert cache.stats.columns_computed == 10
+    popped = known.copy()
+    popped[np.flatnonzero(sc.popup_mask)[0]] = True
+    _rel(cache.p_net("s", net, popped, pts, course, roll, 0.2),
+         net.p_net(pts, course, roll, popped, margin=0.2))
+    assert cache.stats.columns_computed == 11

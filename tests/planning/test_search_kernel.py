@@ -225,3 +225,20 @@ def test_a_new_picture_prices_its_edges_again(scenario, problem, numpy_search):
     with numpy_search():
         ref = planner._edges(p0, p1, c_in, 9).cost
     assert np.array_equal(got, ref) and not np.array_equal(got, old)
+
+
+def test_compiled_lookahead_with_a_pop_up_margin_equals_the_numpy_form(problem, numpy_search):
+    """The pop-up margin reaches the compiled pricing as it reaches the numpy one: the same
+    look-aheads, and not the margin-free ones."""
+    from dataclasses import replace
+
+    margined = replace(problem, weights=replace(problem.weights, popup_margin=0.6))
+    bare = replace(problem, weights=replace(problem.weights, popup_margin=0.0))
+    planner = ImprovedAStar()
+    planner.plan(margined)
+    root = _roots(planner, margined, n=0)[0]
+    ref = _same_lookahead(planner, root, numpy_search, planner.beam_width, planner.horizon, ())
+    other = ImprovedAStar()
+    other.plan(bare)
+    plain = other._lookahead_once(root, planner.beam_width, planner.horizon, ())
+    assert ref.min_total > plain.min_total  # the margin priced the same tree dearer
