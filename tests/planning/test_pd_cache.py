@@ -152,6 +152,8 @@ def test_pop_up_margin_from_the_kept_tails_equals_a_fresh_evaluation():
     for margin in (0.0, 0.2, 0.2, 0.7):  # the same tails serve every margin
         _rel(cache.p_net("s", net, known, pts, course, roll, margin),
              net.p_net(pts, course, roll, known, margin=margin))
+        _rel(cache.p_net("s", net, known, pts, course, roll, margin, 0.3),
+             net.p_net(pts, course, roll, known, margin=margin, margin_cap=0.3))
     assert cache.stats.columns_computed == 10
     popped = known.copy()
     popped[np.flatnonzero(sc.popup_mask)[0]] = True
