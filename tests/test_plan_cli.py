@@ -17,6 +17,7 @@ from stealth_onboard.mission.qgc_plan import read_plan
 from stealth_onboard.mission.qgc_wpl import read_wpl
 from stealth_onboard.mission.threat_zones import worst_case_rcs_m2
 from stealth_onboard.physics.radar import accumulated_detection, instantaneous_detection
+from stealth_onboard.planning.weights import CostWeights
 from stealth_onboard.scenario import load_scenario, problem_from_scenario
 from tests.mission._mavwp_probe import mavwp_load
 
@@ -203,7 +204,7 @@ def test_plan_text_lists_the_route_and_the_files_written(tmp_path, capsys):
 def test_plan_text_says_its_p_h_counts_the_pop_ups_it_did_not_know(capsys):
     """Scenario 1's route meets the pop-up T4: the printed P_h is the route flown on without
     replanning, so the note names T4 and gives the peak against the known threats, which is
-    the refinement's own figure for the route."""
+    the refinement's own figure for the route but for the pop-up margin it prices."""
     scen = str(MISSIONS / "scenario1.yaml")
     assert main(["plan", scen]) == 0
     out = capsys.readouterr().out
@@ -212,7 +213,10 @@ def test_plan_text_says_its_p_h_counts_the_pop_ups_it_did_not_know(capsys):
                      r"only P_h is ([\d.]+)", out, re.M)
     assert note and note.group(1) == "T4", out
     known = float(note.group(2))
-    peak_after = float(re.search(r"peak P_net [\d.]+ -> ([\d.]+)", out).group(1))
-    assert known < p_h and abs(known - peak_after) < 6e-4, out
+    priced = re.search(r"priced peak P_net [\d.]+ -> ([\d.]+) \(pop-up margin ([\d.]+)\)", out)
+    peak_after, margin = float(priced.group(1)), float(priced.group(2))
+    # the refinement prices eq. 12 plus the pop-up margin: at least eq. 12, at most a above it
+    assert margin == CostWeights().popup_margin > 0
+    assert known < p_h and known - 6e-4 <= peak_after <= known + margin, out
     assert main(["plan", scen, "--all-threats"]) == 0
     assert "note: P_h counts" not in capsys.readouterr().out

@@ -30,7 +30,7 @@ class CostWeights:
     # detection costs more than one far from it; 0: eq. 12 itself (docs/planners.md). It
     # lifts no P_Net above p_limit - popup_margin_below: the soft limit's band (from P_c -
     # the improved A*'s peak_margin 0.1) and kappa stay eq. 12's
-    popup_margin: float = 0.0
+    popup_margin: float = 0.2
     popup_margin_below: float = 0.1
 
     @property
