@@ -95,6 +95,9 @@ def test_roll_from_attitude_stays_within_the_limit(flight):
     assert [v for v in report.violations if v["kind"] != "roll"] == []
 
 
+MONITOR_PASS_S = 0.5  # a pass of sim/replay.py's monitor loop: link.pump(0.2) and its work
+
+
 def test_the_daemon_answers_the_popup_at_real_time(flight):
     """The replay runs ArduPlane at real time from just before P1's trigger until the daemon
     has answered it (``sim.ardupilot.PopupPacer``): one stretch, covering the trigger, ended
@@ -108,6 +111,9 @@ def test_the_daemon_answers_the_popup_at_real_time(flight):
     assert len(windows) == 1, windows
     t_from, t_to, wall_s = windows[0]
     pop = report.popups[0]
-    assert t_from <= pop["trigger_s"] < t_to, (windows, pop)
+    # the window's ends are the scenario times of the latest fix the replay's monitor loop had
+    # read (it pumps the link 0.2 s per pass): the answer can come within a pass of the
+    # trigger, and the fix read then be up to a pass older (seen: 89.984 for a 90.0 trigger)
+    assert t_from <= pop["trigger_s"] < t_to + MONITOR_PASS_S, (windows, pop)
     assert wall_s < PopupPacer.MAX_WALL_S, windows
     assert wall_s >= 0.5 * (t_to - t_from), windows
