@@ -213,8 +213,13 @@ def _tail_out(tail, k0, b, margin):
 
 @_njit_inline
 def _block_out(tail, k0b, lo, nb, margin, out):
-    for b in range(nb):
-        out[lo + b] = _tail_out(tail, k0b[b], b, margin)
+    if margin[0] > 0.0:
+        for b in range(nb):
+            out[lo + b] = _tail_out(tail, k0b[b], b, margin)
+    else:  # eq. 12 itself, in a loop of its own (a helper called here slows it by a third)
+        for b in range(nb):
+            k0 = k0b[b]
+            out[lo + b] = min(max(tail[k0, b], 0.0), 1.0) if k0 > 0 else 0.0
 
 
 @_njit
@@ -382,8 +387,7 @@ def _chain_kernel(pts_m, course, roll, rx, ry, rz, c1, n1, log_c2, c2k, act, k0_
                 for b in range(nb):
                     out_tail[k, lo + b] = tail[k, b]
         elif not want_pd:
-            for b in range(nb):
-                out[lo + b] = _tail_out(tail, k0b[b], b, margin)
+            _block_out(tail, k0b, lo, nb, margin, out)
 
 
 @_njit
