@@ -50,6 +50,14 @@ def poisson_binomial_pmf(p, axis: int = -1):
     return np.moveaxis(pmf, 0, -1)
 
 
+def with_margin(p_net, p_below, margin: float, margin_cap: float):
+    """``p_net`` (eq. 12, in [0, 1]) plus the pop-up margin: ``margin`` x ``p_below`` (P(exactly
+    K0 - 1 detect)), lifting no value above ``margin_cap``. The numpy form of the compiled
+    kernel's ``_tail_out``; callers apply it where K0 >= 2."""
+    lift = np.minimum(margin * np.maximum(p_below, 0.0), np.maximum(margin_cap - p_net, 0.0))
+    return p_net + lift
+
+
 def rank_k_probability(p_d, k0, margin: float = 0.0, margin_cap: float = 1.0):
     """P_Net of eq. 12: probability that at least K0 of the radars detect.
 
@@ -75,8 +83,7 @@ def rank_k_probability(p_d, k0, margin: float = 0.0, margin_cap: float = 1.0):
     out = np.clip(tail, 0.0, 1.0)
     if margin > 0.0:
         below = np.take_along_axis(pmf, np.clip(k - 1, 0, m)[None], axis=0)[0]
-        lift = np.minimum(margin * np.maximum(below, 0.0), np.maximum(margin_cap - out, 0.0))
-        out = out + np.where(k >= 2, lift, 0.0)
+        out = np.where(k >= 2, with_margin(out, below, margin, margin_cap), out)
     return np.where((k <= 0) | (k > m), 0.0, out)
 
 

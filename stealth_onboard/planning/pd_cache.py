@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..physics import kernel, work
+from ..physics.fusion import with_margin
 
 
 @dataclass
@@ -126,8 +127,7 @@ class PdCache:
             entry.folded = want
         out = np.clip(entry.tail[k0], 0.0, 1.0)
         if margin > 0.0 and k0 >= 2:
-            lift = margin * np.maximum(entry.tail[k0 - 1] - out, 0.0)
-            out = out + np.minimum(lift, np.maximum(margin_cap - out, 0.0))
+            out = with_margin(out, entry.tail[k0 - 1] - out, margin, margin_cap)
         self._bound(keep=ekey)
         return out
 
