@@ -123,6 +123,14 @@ class LatticeCostToGo:
     knows that a broadside leg or a turn near the radars is expensive. A state within
     ``goal_reach_km`` of the goal ends with a straight leg priced by length. Not a lower bound.
 
+    A bin's table entry is the highest P_Net over ``course_samples`` courses per bin spacing
+    across the bin (its centre and, for an even count, both edges: 4 gives 5 courses 7.5 deg
+    apart over a 30 deg bin); 1 prices the centre only. The search's moves are not on the
+    bin centres and it looks h up by the nearest bin, while near a radar P_Net moves by about
+    0.05 per degree of aspect: priced at the centre, a bin whose centre happens to be nose-on
+    is a cheap corridor no move can hold, and the trials wander around it (docs/planners.md,
+    "The field's course samples").
+
     P_Net is tabled at the goal's altitude and, with ``levels`` >= 2, at that many altitudes
     evenly across the region's band too (0 and 1: the goal's only); each node takes the
     lowest (the field is 2D: it assumes the vehicle flies each place at its best altitude,
@@ -146,7 +154,7 @@ class LatticeCostToGo:
     def __init__(self, problem, step_km: float, turns, ref_course: float, n_bins: int = 12,
                  cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5,
                  levels: int = 0, pd_cache=None, graph_cache: dict | None = None,
-                 backend: str | None = None):
+                 backend: str | None = None, course_samples: int = 1):
         region, lim = problem.region, problem.limits
         lo, hi = region.lo, region.hi
         ext = max(hi[0] - lo[0], hi[1] - lo[1])
@@ -165,6 +173,15 @@ class LatticeCostToGo:
         z = float(np.clip(problem.goal_km[2], lo[2], hi[2]))
         nodes = np.column_stack([gx.ravel(), gy.ravel(), np.full(n, z)])
         courses = ref_course + self.bin * np.arange(n_bins)
+        # the tabled courses: n_sub per bin spacing; each bin takes the highest P_Net of the
+        # fine courses within half a bin of its centre (its window), 1: the centre alone
+        n_sub = int(course_samples)
+        if n_sub < 1:
+            raise ValueError(f"course_samples must be at least 1, got {course_samples!r}")
+        n_fine = n_bins * n_sub
+        fine = ref_course + (self.bin / n_sub) * np.arange(n_fine)
+        half = n_sub // 2
+        window = (n_sub * np.arange(n_bins)[:, None] + np.arange(-half, half + 1)) % n_fine
         bank = lim.max_roll_rad
         self.altitudes = np.unique(np.concatenate(
             [[z], np.linspace(lo[2], hi[2], levels) if levels >= 2 else []]))
@@ -181,20 +198,21 @@ class LatticeCostToGo:
         for alt in tabled:  # the lower envelope over the altitudes (see the docstring)
             at = nodes.copy()
             at[:, 2] = alt
-            pts = np.broadcast_to(at, (n_bins, n, 3)).reshape(-1, 3)
-            crs = np.repeat(courses, n)
+            pts = np.broadcast_to(at, (n_fine, n, 3)).reshape(-1, 3)
+            crs = np.repeat(fine, n)
             # level; left turn: left wing down; right. With a ``pd_cache`` (planning/
             # pd_cache.py) a new picture prices only its new radars' P_D at these nodes
             tables = [(problem.p_net(pts, crs, roll) if pd_cache is None else pd_cache.p_net(
-                ("lattice", tuple(lo), tuple(hi), nx, ny, ref_course, n_bins, alt, roll),
-                problem.net, problem.active, pts, crs, roll, problem.weights.popup_margin,
-                problem.weights.popup_margin_cap)).reshape(n_bins, n)
-                for roll in (0.0, -bank, bank)]
+                ("lattice", tuple(lo), tuple(hi), nx, ny, ref_course, n_bins, n_sub, alt,
+                 roll), problem.net, problem.active, pts, crs, roll,
+                problem.weights.popup_margin, problem.weights.popup_margin_cap)
+                ).reshape(n_fine, n)[window].max(axis=1) for roll in (0.0, -bank, bank)]
             if level is None:
                 level, left, right = tables
             else:
                 level, left, right = (np.minimum(a, b) for a, b in
                                       zip((level, left, right), tables, strict=True))
+        self.tables = (level, left, right)  # (n_bins, nodes) P_Net: level, left, right bank
         turn_bins = np.rint(np.asarray(turns, dtype=float) / self.bin).astype(int)
         d_goal = np.hypot(nodes[:, 0] - problem.goal_km[0], nodes[:, 1] - problem.goal_km[1])
         near = np.flatnonzero(d_goal <= max(goal_reach_km, 0.75 * max(self.dx, self.dy)))

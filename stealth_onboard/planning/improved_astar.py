@@ -106,6 +106,13 @@ class ImprovedAStarOptions:
       bound + the threat excess of :class:`LatticeCostToGo`; "grid" is
       max(admissible, h_grid_weight * grid Dijkstra cost-to-go) on a ``h_grid_km`` grid.
     - ``h_grid_km`` 1, ``h_grid_weight`` 1: the lattice/grid spacing and weight.
+    - ``h_course_samples`` 1: the "lattice" field prices each course bin at the highest P_Net
+      over this many courses per bin spacing across the bin (an even count: both edges too;
+      1: the bin's centre alone).
+    - ``retry_course_samples`` None / 4: with "poor", a best route whose edges still meet
+      P_Net above P_c after the trials (and the eq. 18 trial) gets one more trial, with a
+      fresh learned h, on the field priced at each bin's worst course (this many courses per
+      bin spacing, as ``h_course_samples``); its route competes by eq. 18. None: off.
     - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
       this many altitudes across the region's band, each node taking the lowest.
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
@@ -155,6 +162,8 @@ class ImprovedAStarOptions:
     h_grid_km: float = option(1.0, _POS)
     h_grid_weight: float = option(1.0, _NONNEG)
     h_levels: int = option(2, number(min=0, integer=True))
+    h_course_samples: int = option(1, number(min=1, max=16, integer=True))
+    retry_course_samples: int | None = option(4, or_none(number(min=2, max=16, integer=True)))
     update_children: bool = option(True, boolean)
     short_step_km: float | None = option(None, or_none(_POS))
     short_step_within_km: float = option(0.0, _NONNEG)
@@ -187,7 +196,8 @@ PAPER = ImprovedAStarOptions(
     step_km=3.0, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), climb_depth=4,
     glide_deg=10.0, peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, beam_width=None,
     fine_step=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
-    retry="always", retry_budget=math.inf, start_turn="waypoint", popup_margin=0.0)
+    retry="always", retry_budget=math.inf, start_turn="waypoint", popup_margin=0.0,
+    retry_course_samples=None)
 """The rule as the paper writes it (registry name ``improved-astar-paper``)."""
 
 PRESETS = {"improved": IMPROVED, "paper": PAPER}
@@ -332,6 +342,8 @@ class ImprovedAStar:
         self.initial_h = opt.initial_h
         self.h_grid_km = opt.h_grid_km
         self.h_levels = opt.h_levels
+        self.h_course_samples = opt.h_course_samples
+        self.retry_course_samples = opt.retry_course_samples
         self.h_grid_weight = opt.h_grid_weight
         self.update_children = opt.update_children
         self.short_step_km = opt.short_step_km
@@ -377,7 +389,7 @@ class ImprovedAStar:
         self._trial: _Trial | None = None
         self._trial_id = None
         self._route: np.ndarray | None = None  # the last complete route (for the same trial)
-        self._main = None  # (field, table) set aside while a trial runs on the eq. 18 field
+        self._main = None  # (field, table) set aside while an extra trial runs on its field
 
     def plan(self, problem: PlanningProblem, termination: Termination | None = None
              ) -> PlanResult:
@@ -473,7 +485,7 @@ class ImprovedAStar:
                                   self.step_km, self.step_rule.turn_levels)
         self.sizing = sz
 
-    def _grid(self, problem, margin: float | None = None):
+    def _grid(self, problem, margin: float | None = None, samples: int | None = None):
         """The initial-h field of this picture and goal (cached: computed once per picture).
 
         The field prices the soft limit from the threshold the choice uses, P_c -
@@ -482,11 +494,12 @@ class ImprovedAStar:
         effect; docs/planners.md, "Fly-throughs on dense nets")."""
         w = problem.weights
         margin = self.peak_margin if margin is None else margin
+        samples = self.h_course_samples if samples is None else samples
         if margin > 0.0:
             problem = replace(problem, weights=replace(w, p_limit=max(w.p_limit - margin, 0.0)))
         key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
                problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref,
-               self.step_km, self.turns.tobytes())
+               self.step_km, self.turns.tobytes(), samples)
         hit = self._grid_cache.get(key)
         if hit is not None:
             return hit[0]
@@ -503,7 +516,8 @@ class ImprovedAStar:
                                             step, 2 * math.pi / nb)
             field = LatticeCostToGo(problem, step, turns, self.table.ref, nb,
                                     self.h_grid_km, levels=self.h_levels,
-                                    pd_cache=self._pd_cache, graph_cache=self._lattice_graphs)
+                                    pd_cache=self._pd_cache, graph_cache=self._lattice_graphs,
+                                    course_samples=samples)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
         return field
 
@@ -551,7 +565,6 @@ class ImprovedAStar:
 
     def _search(self, problem, termination, t0, stats) -> PlanResult:
         trial = self._trial
-        table = self.table
         cap = self._trial_cap(problem)
         expansions = edges = 0
         retried_dead_ends = False
@@ -566,10 +579,11 @@ class ImprovedAStar:
                                     stats, expansions, edges,
                                     f"stopped early ({termination.reason}): the route so far")
             if (self._best is not None and "first_complete_at" in stats
-                    and expansions - stats.get("eq18_from", 0)
+                    and expansions - stats.get("extra_from", 0)
                     > self.retry_budget * stats["first_complete_at"]):
                 # later trials are extras: bounded by the first complete trial's effort
-                if self._eq18_next(problem, trial, stats, expansions):
+                self._end_eq18_trial()
+                if self._extra_next(problem, trial, stats, expansions):
                     continue
                 trial.done = True
                 break
@@ -587,11 +601,11 @@ class ImprovedAStar:
             termination.count()
             key = trial.keys[-1]
             if la.first is None:  # a dead end: h = inf, back up one step
-                table.raise_to([key], [math.inf])
+                self.table.raise_to([key], [math.inf])
                 if len(trial.nodes) == 1:
-                    if not retried_dead_ends and np.isinf(table.values).any():
+                    if not retried_dead_ends and np.isinf(self.table.values).any():
                         # dead-end marks are per (cell, course bin): forget them and retry once
-                        table.values[np.isposinf(table.values)] = -np.inf
+                        self.table.values[np.isposinf(self.table.values)] = -np.inf
                         retried_dead_ends = True
                         continue
                     return self._result(problem, PlannerStatus.INFEASIBLE, trial.waypoints(),
@@ -600,10 +614,10 @@ class ImprovedAStar:
                 trial.truncate(len(trial.nodes) - 1)
                 stats["backtracks"] += 1
                 continue
-            table.raise_to([key], [la.min_total])
+            self.table.raise_to([key], [la.min_total])
             if self.update_children and la.child_ok.any():
                 ok = la.child_ok
-                table.raise_to(self._keys(la.child_pos[ok], la.child_course[ok]),
+                self.table.raise_to(self._keys(la.child_pos[ok], la.child_course[ok]),
                                la.child_backed[ok])
             if la.first == _GOAL:
                 goal_leg = float(np.hypot(*(problem.goal_km[:2] - node.pos[:2])))
@@ -616,13 +630,16 @@ class ImprovedAStar:
                     self._best = (cost, wp)
                 stats["completed_trials"] = stats.get("completed_trials", 0) + 1
                 stats.setdefault("first_complete_at", max(expansions, 1))
+                extra = self._main is not None
                 self._end_eq18_trial()
-                if ("eq18_trial" in stats or termination
-                        or (self.retry == "poor" and not self._poor(problem, self._best[1]))):
+                if extra or stats["completed_trials"] >= self.trials:
+                    if not termination and self._extra_next(problem, trial, stats, expansions):
+                        continue
                     trial.done = True
                     break
-                if stats["completed_trials"] >= self.trials:
-                    if self._eq18_next(problem, trial, stats, expansions):
+                if termination or (self.retry == "poor" and not self._poor(problem,
+                                                                           self._best[1])):
+                    if not termination and self._extra_next(problem, trial, stats, expansions):
                         continue
                     trial.done = True
                     break
@@ -675,7 +692,48 @@ class ImprovedAStar:
         trial.steps = 0
         stats["trials"] += 1
         stats["eq18_trial"] = stats["trials"]
-        stats["eq18_from"] = expansions
+        stats["extra_from"] = expansions
+        return True
+
+    def _extra_next(self, problem, trial, stats, expansions) -> bool:
+        """The extra trials after the ordinary ones, each once: on the eq. 18 field for a
+        wandering route, then on the worst-course field for a route through P_c. True if
+        one starts."""
+        return (self._eq18_next(problem, trial, stats, expansions)
+                or self._worst_course_next(problem, trial, stats, expansions))
+
+    def _worst_course_next(self, problem, trial, stats, expansions) -> bool:
+        """One more trial when the best route still meets P_Net above P_c on an edge: on the
+        field priced at each course bin's worst course (``retry_course_samples``), with a
+        fresh learned h, a budget of its own (``retry_budget`` x the first complete trial's
+        look-aheads), its route competing by eq. 18. The centre-priced field errs both ways
+        near a radar, where P_Net moves by ~0.05 per degree of aspect: a bin whose centre is
+        nose-on is a corridor no move holds (the trials wander around it), and a bin priced
+        at its worst course closes corridors the moves can hold (docs/planners.md, "The
+        field's course samples"). The table and field are set back after it."""
+        n = self.retry_course_samples
+        if (self.retry != "poor" or n is None or n <= self.h_course_samples
+                or "worst_course_trial" in stats or self._best is None
+                or self.initial_h != "lattice" or self._main is not None
+                or self._edge_peak(problem, self._best[1]) <= problem.weights.p_limit):
+            return False
+        self._main = (self._h_grid, self.table)
+        t = wall_s()
+        self._h_grid = self._grid(problem, samples=n)
+        self._h_init_s += wall_s() - t
+        self.table = _HTable(problem.region, self.cell_km, self.cell_z_km,
+                             self.course_bin_deg, self.table.ref)
+        trial.truncate(1)
+        trial.visited.clear()
+        trial.cvisited.clear()
+        trial.keys[0] = int(self._keys(trial.start.pos, trial.start.course)[0])
+        trial.visited[trial.keys[0]] = 0
+        if trial.lkeys[0] is not None:
+            trial.cvisited[trial.lkeys[0]] = 0
+        trial.steps = 0
+        stats["trials"] += 1
+        stats["worst_course_trial"] = stats["trials"]
+        stats["extra_from"] = expansions
         return True
 
     def _start_eq18_trial(self, problem) -> bool:
@@ -726,16 +784,19 @@ class ImprovedAStar:
         filled it) or meets P_Net above P_c - peak_margin on some edge."""
         if self._wanders(problem, wp):
             return True
+        return self._edge_peak(problem, wp) > problem.weights.p_limit - self.peak_margin
+
+    def _edge_peak(self, problem, wp) -> float:
+        """The highest edge p_max of a complete route, priced as flown (route_cost): the
+        start turn, then each turn from the course the vehicle arrives on."""
         d = np.diff(wp, axis=0)
-        # priced as flown (route_cost): the start turn, then each turn from the course the
-        # vehicle arrives on
         first = self._model.start_edges(wp[0], problem.start_course_rad, wp[1:2])
         p_max = float(first.p_max[0])
         if len(wp) > 2:
             crs = np.arctan2(d[1:-1, 1], d[1:-1, 0])
             c_in = np.concatenate([first.course_out[:1], crs])
             p_max = max(p_max, float(self._model.edges(wp[1:-1], wp[2:], c_in).p_max.max()))
-        return bool(p_max > problem.weights.p_limit - self.peak_margin)
+        return p_max
 
     def _result(self, problem, status, wp, t0, stats, expansions, edges, message) -> PlanResult:
         s = dict(stats, expansions=expansions, edges_evaluated=edges,

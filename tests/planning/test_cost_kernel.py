@@ -78,19 +78,45 @@ def _lattice(problem, **kw):
                            levels=2, **kw)
 
 
-def test_compiled_lattice_equals_the_scipy_reference(problem):
+@pytest.mark.parametrize("samples", [1, 4])
+def test_compiled_lattice_equals_the_scipy_reference(problem, samples):
     graphs = {}
-    got = _lattice(problem, backend="numba", graph_cache=graphs)
-    ref = _lattice(problem, backend="numpy")
+    got = _lattice(problem, backend="numba", graph_cache=graphs, course_samples=samples)
+    ref = _lattice(problem, backend="numpy", course_samples=samples)
     assert np.array_equal(got.values, ref.values)  # the same sums on the same graph
     assert len(graphs) == 1
     # a pop-up: the kept graph (moves, threat-free cost-to-go) serves the new picture
     act = np.ones(len(problem.net), dtype=bool)
     popped = dataclasses.replace(problem, active=act)
-    again = _lattice(popped, backend="numba", graph_cache=graphs, pd_cache=PdCache())
+    again = _lattice(popped, backend="numba", graph_cache=graphs, pd_cache=PdCache(),
+                     course_samples=samples)
     assert len(graphs) == 1
-    assert np.array_equal(again.values, _lattice(popped, backend="numpy").values)
+    assert np.array_equal(again.values,
+                          _lattice(popped, backend="numpy", course_samples=samples).values)
     assert not np.array_equal(again.values, got.values)
+
+
+@pytest.mark.parametrize("samples", [1, 2, 4, 3])
+def test_each_course_bin_is_priced_at_its_worst_course(problem, samples):
+    """A bin's table entry is the highest P_Net over ``samples`` courses per bin spacing
+    within half a bin of its centre (an even count: both edges too), level and banked; 1 is
+    the centre alone. The ground radars of scenario 3: only the top altitude is tabled."""
+    field = _lattice(problem, backend="numba", course_samples=samples, pd_cache=PdCache())
+    nodes = np.c_[np.repeat(np.linspace(0, 25, 26), 26), np.tile(np.linspace(0, 25, 26), 26),
+                  np.full(26 * 26, 3.0)]
+    bank = problem.limits.max_roll_rad
+    offsets = (field.bin / samples) * np.arange(-(samples // 2), samples // 2 + 1)
+    for table, roll in zip(field.tables, (0.0, -bank, bank), strict=True):
+        for k in (0, 5, 11):
+            want = np.max([problem.p_net(nodes, np.full(len(nodes), 0.2 + k * field.bin + o),
+                                         roll) for o in offsets], axis=0)
+            _rel(table[k], want)
+    if samples > 1:  # the worst course is not the centre's everywhere near the radars
+        centre = _lattice(problem, backend="numba")
+        assert (field.tables[0] > centre.tables[0] + 0.05).any()
+        assert np.all(field.tables[0] >= centre.tables[0] * (1 - 1e-9))
+    with pytest.raises(ValueError, match="course_samples"):
+        _lattice(problem, course_samples=0)
 
 
 def test_lattice_tables_only_the_top_altitude_when_the_radars_are_below(problem):

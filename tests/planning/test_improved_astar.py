@@ -407,3 +407,36 @@ def test_a_wandering_route_gets_a_trial_on_the_field_priced_as_eq18():
     assert route_peak_p_net(q, res.waypoints_km) < 0.45
     assert route_cost(q, res.waypoints_km) < 60.0
     assert ImprovedAStar("paper").initial_h == "admissible"  # the paper's rule: no field
+
+
+
+def test_a_route_through_p_c_gets_a_trial_on_the_worst_course_field():
+    # fast-s1-k013 (layouts.generate_one("fast", 1, 13), 512 km/h, 5 radars known, the goal
+    # in the region's corner): the field, priced at its bins' centres, has a corridor past R5
+    # whose cheap centre course no move holds (P_Net 0.41 at the 345 deg bin's centre, 0.83 at
+    # its edge), so the trials wandered: 73.6 km at 0.65 (eq. 18 cost 160; SAS 35 km at 0.50,
+    # cost 81). The best route meets P_Net above P_c, so one more trial runs on the field
+    # priced at each bin's worst course, with a fresh learned h: 31 km, cost 98
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_cost
+
+    pr = problem_from_scenario(generate_one("fast", 1, 13))
+    p = ImprovedAStar()
+    res = p.plan(pr)
+    _ok(pr, res)
+    assert "worst_course_trial" in res.stats
+    straight = float(np.hypot(*(pr.goal_km[:2] - pr.start_km[:2])))
+    assert res.length_km < 1.5 * straight + 2 * p.step_km
+    assert route_cost(pr, res.waypoints_km) < 110.0
+    assert p._h_grid.tables[0].shape == (12, 26 * 26) and p._main is None  # set back after it
+    assert p._h_grid is p._grid(pr)  # the centre-priced field, cached, is the main one again
+
+
+def test_no_worst_course_trial_below_p_c_nor_in_the_paper_variant(scen1):
+    pr = problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
+    res = ImprovedAStar().plan(pr)
+    assert "worst_course_trial" not in res.stats
+    assert ImprovedAStar("paper").retry_course_samples is None
+    assert ImprovedAStar(retry_course_samples=None).retry_course_samples is None
+    with pytest.raises(ValueError, match="retry_course_samples"):
+        ImprovedAStar(retry_course_samples=1)
