@@ -16,6 +16,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from ..clock import wall_s
 from ..physics import kernel
 from ..physics.turns import lead_km
 from . import _cost_kernel
@@ -155,6 +156,7 @@ class LatticeCostToGo:
                  cell_km: float = 1.0, max_cells: int = 48, goal_reach_km: float = 1.5,
                  levels: int = 0, pd_cache=None, graph_cache: dict | None = None,
                  backend: str | None = None, course_samples: int = 1):
+        t_build = wall_s()
         region, lim = problem.region, problem.limits
         lo, hi = region.lo, region.hi
         ext = max(hi[0] - lo[0], hi[1] - lo[1])
@@ -213,6 +215,8 @@ class LatticeCostToGo:
                 level, left, right = (np.minimum(a, b) for a, b in
                                       zip((level, left, right), tables, strict=True))
         self.tables = (level, left, right)  # (n_bins, nodes) P_Net: level, left, right bank
+        # the point-radar pairs its tables cost priced whole (a P_D cache may price fewer)
+        self.pairs = 3 * n_fine * n * len(tabled) * int(np.count_nonzero(problem.active))
         turn_bins = np.rint(np.asarray(turns, dtype=float) / self.bin).astype(int)
         d_goal = np.hypot(nodes[:, 0] - problem.goal_km[0], nodes[:, 1] - problem.goal_km[1])
         near = np.flatnonzero(d_goal <= max(goal_reach_km, 0.75 * max(self.dx, self.dy)))
@@ -224,6 +228,7 @@ class LatticeCostToGo:
         with np.errstate(invalid="ignore"):
             excess = np.where(np.isfinite(full) & np.isfinite(free), full - free, 1e12)
         self.values = np.maximum(excess, 0.0).reshape(nx, ny, n_bins)
+        self.build_s = wall_s() - t_build  # wall time of this construction
 
     def _search_numpy(self, problem, nodes, courses, turn_bins, step_km, tables, d_goal, near):
         """The moves' eq. 18 costs and the two backward Dijkstras (threat and length only) on

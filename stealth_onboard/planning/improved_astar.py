@@ -57,7 +57,7 @@ from .pd_cache import PdCache
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .steps import StepRule, auto_step, lattice_moves, turn_set
-from .termination import Never, Termination
+from .termination import Never, Termination, left
 
 VARIANTS = ("improved", "paper")
 
@@ -362,6 +362,7 @@ class ImprovedAStar:
         self.max_trial_steps = opt.max_trial_steps
         self.max_expansions = opt.max_expansions
         self._grid_cache: dict = {}
+        self._field_s = 0.0  # the longest build of a main lattice field so far, s
         # the lattice h's P_D per radar (a pop-up adds one column); None: off
         self._pd_cache = PdCache(opt.pd_cache_mib) if opt.pd_cache_mib > 0 else None
         self._lattice_graphs: dict = {}  # the lattice h's snapped moves, per geometry
@@ -492,14 +493,8 @@ class ImprovedAStar:
         ``peak_margin``, not P_c: with P_c the field led the search into corridors at
         0.3-0.4 where every look-ahead sequence then met the choice's kappa term (a horizon
         effect; docs/planners.md, "Fly-throughs on dense nets")."""
-        w = problem.weights
-        margin = self.peak_margin if margin is None else margin
-        samples = self.h_course_samples if samples is None else samples
-        if margin > 0.0:
-            problem = replace(problem, weights=replace(w, p_limit=max(w.p_limit - margin, 0.0)))
-        key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
-               problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref,
-               self.step_km, self.turns.tobytes(), samples)
+        key, problem = self._grid_key(problem, margin, samples)
+        samples = key[-1]
         hit = self._grid_cache.get(key)
         if hit is not None:
             return hit[0]
@@ -519,7 +514,22 @@ class ImprovedAStar:
                                     pd_cache=self._pd_cache, graph_cache=self._lattice_graphs,
                                     course_samples=samples)
         self._grid_cache[key] = (field, problem.net)  # the net kept alive: its id stays unique
+        if self.initial_h == "lattice" and samples == self.h_course_samples:
+            self._field_s = max(self._field_s, field.build_s)
         return field
+
+    def _grid_key(self, problem, margin: float | None, samples: int | None):
+        """The field cache's key for ``problem`` (and the problem the field is built on: its
+        soft limit at P_c - ``margin``), course ``samples`` per bin (None: the options')."""
+        w = problem.weights
+        margin = self.peak_margin if margin is None else margin
+        samples = self.h_course_samples if samples is None else samples
+        if margin > 0.0:
+            problem = replace(problem, weights=replace(w, p_limit=max(w.p_limit - margin, 0.0)))
+        key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
+               problem.region, problem.limits, problem.weights, self.h_grid_km, self.table.ref,
+               self.step_km, self.turns.tobytes(), samples)
+        return key, problem
 
     # ------------------------------------------------------------------ heuristic
     def _keys(self, pos, course) -> np.ndarray:
@@ -583,7 +593,7 @@ class ImprovedAStar:
                     > self.retry_budget * stats["first_complete_at"]):
                 # later trials are extras: bounded by the first complete trial's effort
                 self._end_eq18_trial()
-                if self._extra_next(problem, trial, stats, expansions):
+                if self._extra_next(problem, trial, stats, expansions, termination):
                     continue
                 trial.done = True
                 break
@@ -633,13 +643,15 @@ class ImprovedAStar:
                 extra = self._main is not None
                 self._end_eq18_trial()
                 if extra or stats["completed_trials"] >= self.trials:
-                    if not termination and self._extra_next(problem, trial, stats, expansions):
+                    if not termination and self._extra_next(problem, trial, stats,
+                                                            expansions, termination):
                         continue
                     trial.done = True
                     break
                 if termination or (self.retry == "poor" and not self._poor(problem,
                                                                            self._best[1])):
-                    if not termination and self._extra_next(problem, trial, stats, expansions):
+                    if not termination and self._extra_next(problem, trial, stats,
+                                                            expansions, termination):
                         continue
                     trial.done = True
                     break
@@ -695,18 +707,21 @@ class ImprovedAStar:
         stats["extra_from"] = expansions
         return True
 
-    def _extra_next(self, problem, trial, stats, expansions) -> bool:
+    def _extra_next(self, problem, trial, stats, expansions, termination) -> bool:
         """The extra trials after the ordinary ones, each once: on the eq. 18 field for a
         wandering route, then on the worst-course field for a route through P_c. True if
         one starts."""
         return (self._eq18_next(problem, trial, stats, expansions)
-                or self._worst_course_next(problem, trial, stats, expansions))
+                or self._worst_course_next(problem, trial, stats, expansions, termination))
 
-    def _worst_course_next(self, problem, trial, stats, expansions) -> bool:
+    def _worst_course_next(self, problem, trial, stats, expansions, termination) -> bool:
         """One more trial when the best route still meets P_Net above P_c on an edge: on the
         field priced at each course bin's worst course (``retry_course_samples``), with a
         fresh learned h, a budget of its own (``retry_budget`` x the first complete trial's
-        look-aheads), its route competing by eq. 18. The centre-priced field errs both ways
+        look-aheads), its route competing by eq. 18. Not started when its field is not cached
+        and what ``termination`` leaves (seconds, work units) is less than that field is
+        likely to cost: n / ``h_course_samples`` times the costliest main field built so far
+        (its build cannot be interrupted). The centre-priced field errs both ways
         near a radar, where P_Net moves by ~0.05 per degree of aspect: a bin whose centre is
         nose-on is a corridor no move holds (the trials wander around it), and a bin priced
         at its worst course closes corridors the moves can hold (docs/planners.md, "The
@@ -717,6 +732,12 @@ class ImprovedAStar:
                 or self.initial_h != "lattice" or self._main is not None
                 or self._edge_peak(problem, self._best[1]) <= problem.weights.p_limit):
             return False
+        if self._grid_key(problem, None, n)[0] not in self._grid_cache:
+            seconds, units = left(termination)
+            scale = n / self.h_course_samples
+            if seconds < scale * self._field_s or units < scale * self._h_grid.pairs:
+                stats["worst_course_skipped"] = "budget"
+                return False
         self._main = (self._h_grid, self.table)
         t = wall_s()
         self._h_grid = self._grid(problem, samples=n)

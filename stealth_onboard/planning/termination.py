@@ -150,7 +150,7 @@ def share(termination: Termination | None, fraction: float) -> Termination | Non
     """A termination that stops when ``fraction`` of what is left of ``termination``'s
     deadlines and work budgets is used (the tightest of each kind), or None when it has
     neither: how a planner hands part of its budget to a stage (the refinement's search)."""
-    seconds, units = _left(termination)
+    seconds, units = left(termination)
     parts: list[Termination] = []
     if math.isfinite(seconds):
         clock = _clock_of(termination)
@@ -162,14 +162,15 @@ def share(termination: Termination | None, fraction: float) -> Termination | Non
     return parts[0] if len(parts) == 1 else AnyOf(*parts)
 
 
-def _left(t: Termination | None) -> tuple[float, float]:
-    """(seconds, units) left before the earliest deadline and the smallest work budget."""
+def left(t: Termination | None) -> tuple[float, float]:
+    """(seconds, units) left before the earliest deadline and the smallest work budget
+    (inf where there is none): what a planner checks before a stage it cannot interrupt."""
     if isinstance(t, Deadline):
         return t.remaining(), math.inf
     if isinstance(t, WorkBudget):
         return math.inf, t.remaining_units()
     if isinstance(t, AnyOf):
-        both = [_left(p) for p in t.parts] or [(math.inf, math.inf)]
+        both = [left(p) for p in t.parts] or [(math.inf, math.inf)]
         return min(b[0] for b in both), min(b[1] for b in both)
     return math.inf, math.inf
 

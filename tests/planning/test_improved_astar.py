@@ -432,6 +432,27 @@ def test_a_route_through_p_c_gets_a_trial_on_the_worst_course_field():
     assert p._h_grid is p._grid(pr)  # the centre-priced field, cached, is the main one again
 
 
+@pytest.mark.parametrize("left_s, runs", [(1e-4, False), (1e3, True)])
+def test_the_worst_course_trial_starts_only_when_the_budget_leaves_room_for_its_field(
+        left_s, runs):
+    # its field is built whole before the trial and cannot be interrupted: with less time
+    # left than about 4x the main field cost, a cycle would overrun its deadline (the clock
+    # is frozen here, so the deadline only limits what the planner may start)
+    from stealth_onboard.clock import ManualClock
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.termination import Deadline
+
+    # fast-s1-k014 at its last replan of a replanning flight (t = 96.2 s, every threat on):
+    # every route from here meets P_Net 0.6, so the extra trial is due
+    pr = problem_from_scenario(generate_one("fast", 1, 14))
+    q = pr.moved_to(np.array([17.92926682, 8.23766021, 3.0]), 0.056569157444352314, t0_s=96.2,
+                    active=np.ones(len(pr.active), bool), picture_id=1)
+    res = ImprovedAStar().plan(q, Deadline(left_s, clock=ManualClock()))
+    assert res.status is PlannerStatus.EXACT
+    assert ("worst_course_trial" in res.stats) is runs
+    assert (res.stats.get("worst_course_skipped") == "budget") is not runs
+
+
 def test_no_worst_course_trial_below_p_c_nor_in_the_paper_variant(scen1):
     pr = problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
     res = ImprovedAStar().plan(pr)
