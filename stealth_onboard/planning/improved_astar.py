@@ -57,7 +57,7 @@ from .pd_cache import PdCache
 from .problem import PlanningProblem
 from .result import PlannerStatus, PlanResult
 from .steps import StepRule, auto_step, lattice_moves, turn_set
-from .termination import Never, Termination, left
+from .termination import Never, Termination, left, wall_seconds_left
 
 VARIANTS = ("improved", "paper")
 
@@ -719,9 +719,11 @@ class ImprovedAStar:
         field priced at each course bin's worst course (``retry_course_samples``), with a
         fresh learned h, a budget of its own (``retry_budget`` x the first complete trial's
         look-aheads), its route competing by eq. 18. Not started when its field is not cached
-        and what ``termination`` leaves (seconds, work units) is less than that field is
-        likely to cost: n / ``h_course_samples`` times the costliest main field built so far
-        (its build cannot be interrupted). The centre-priced field errs both ways
+        and what ``termination`` leaves is less than that field is likely to cost (its build
+        cannot be interrupted): n / ``h_course_samples`` times the main field's point-radar
+        pairs in work units, and times the costliest main field built so far in wall
+        seconds (against deadlines on the monotonic clock only, so that a sim clock's runs
+        stay the same on any machine). The centre-priced field errs both ways
         near a radar, where P_Net moves by ~0.05 per degree of aspect: a bin whose centre is
         nose-on is a corridor no move holds (the trials wander around it), and a bin priced
         at its worst course closes corridors the moves can hold (docs/planners.md, "The
@@ -733,7 +735,7 @@ class ImprovedAStar:
                 or self._edge_peak(problem, self._best[1]) <= problem.weights.p_limit):
             return False
         if self._grid_key(problem, None, n)[0] not in self._grid_cache:
-            seconds, units = left(termination)
+            seconds, units = wall_seconds_left(termination), left(termination)[1]
             scale = n / self.h_course_samples
             if seconds < scale * self._field_s or units < scale * self._h_grid.pairs:
                 stats["worst_course_skipped"] = "budget"

@@ -175,6 +175,17 @@ def left(t: Termination | None) -> tuple[float, float]:
     return math.inf, math.inf
 
 
+def wall_seconds_left(t: Termination | None) -> float:
+    """Seconds left before the earliest deadline on the monotonic clock (inf if none): what
+    an estimate in wall time can be held against. A deadline on another clock (a sim's, a
+    manual one) is left out: wall-time estimates would make its runs depend on the machine."""
+    if isinstance(t, Deadline):
+        return t.remaining() if t.clock is MONOTONIC else math.inf
+    if isinstance(t, AnyOf):
+        return min((wall_seconds_left(p) for p in t.parts), default=math.inf)
+    return math.inf
+
+
 def _clock_of(t: Termination | None) -> Clock:
     if isinstance(t, Deadline):
         return t.clock

@@ -432,25 +432,31 @@ def test_a_route_through_p_c_gets_a_trial_on_the_worst_course_field():
     assert p._h_grid is p._grid(pr)  # the centre-priced field, cached, is the main one again
 
 
-@pytest.mark.parametrize("left_s, runs", [(1e-4, False), (1e3, True)])
-def test_the_worst_course_trial_starts_only_when_the_budget_leaves_room_for_its_field(
-        left_s, runs):
-    # its field is built whole before the trial and cannot be interrupted: with less time
-    # left than about 4x the main field cost, a cycle would overrun its deadline (the clock
-    # is frozen here, so the deadline only limits what the planner may start)
-    from stealth_onboard.clock import ManualClock
-    from stealth_onboard.layouts import generate_one
-    from stealth_onboard.planning.termination import Deadline
-
+def test_the_worst_course_trial_starts_only_when_the_budget_leaves_room_for_its_field():
+    # its field is built whole before the trial and cannot be interrupted: with less work
+    # left than 4x the main field's point-radar pairs a cycle would overrun its budget.
     # fast-s1-k014 at its last replan of a replanning flight (t = 96.2 s, every threat on):
     # every route from here meets P_Net 0.6, so the extra trial is due
+    from stealth_onboard.clock import ManualClock
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.termination import Deadline, WorkBudget
+
     pr = problem_from_scenario(generate_one("fast", 1, 14))
     q = pr.moved_to(np.array([17.92926682, 8.23766021, 3.0]), 0.056569157444352314, t0_s=96.2,
                     active=np.ones(len(pr.active), bool), picture_id=1)
-    res = ImprovedAStar().plan(q, Deadline(left_s, clock=ManualClock()))
-    assert res.status is PlannerStatus.EXACT
-    assert ("worst_course_trial" in res.stats) is runs
-    assert (res.stats.get("worst_course_skipped") == "budget") is not runs
+    without = WorkBudget(1e12)
+    p = ImprovedAStar(retry_course_samples=None)
+    assert p.plan(q, without).status is PlannerStatus.EXACT
+    pairs = p._h_grid.pairs
+    for units, runs in ((without.used + 2 * pairs, False), (without.used + 8 * pairs, True)):
+        res = ImprovedAStar().plan(q, WorkBudget(units))
+        assert res.status is PlannerStatus.EXACT
+        assert ("worst_course_trial" in res.stats) is runs
+        assert (res.stats.get("worst_course_skipped") == "budget") is not runs
+    # a deadline on a clock that is not the wall clock (a sim's, here a frozen one) is not
+    # held against wall-time estimates: the same run on any machine
+    res = ImprovedAStar().plan(q, Deadline(1e-6, clock=ManualClock()))
+    assert "worst_course_trial" in res.stats
 
 
 def test_no_worst_course_trial_below_p_c_nor_in_the_paper_variant(scen1):
