@@ -229,10 +229,10 @@ def assess(current_mission_km, candidate: PlanResult, problem: PlanningProblem,
     if cur_peak > cfg.unsafe_p_net:
         if cand_peak < cur_peak - cfg.unsafe_min_gain:
             return Assessment(True, Reason.CURRENT_UNSAFE,
-                              f"flown peak P_net {cur_peak:.3f} > {cfg.unsafe_p_net:g}, "
+                              f"priced peak P_net {cur_peak:.3f} > {cfg.unsafe_p_net:g}, "
                               f"candidate {cand_peak:.3f}", **figures)
         return Assessment(False, Reason.NOT_SAFER,
-                          f"flown peak P_net {cur_peak:.3f}, candidate {cand_peak:.3f}",
+                          f"priced peak P_net {cur_peak:.3f}, candidate {cand_peak:.3f}",
                           **figures)
     if settled:  # the accepted figures include what has been flown since: no comparison of
         # a candidate from further on against them but for safety (above)

@@ -276,15 +276,17 @@ def route_cost(problem, waypoints_km) -> float:
 
 def route_peak_p_net(problem: PlanningProblem, waypoints_km, samples_per_km: float = 10.0,
                      flown_km: float = 0.0) -> float:
-    """Highest P_net (eq. 12) of the problem's picture along the track flown on a waypoint
-    route from ``problem.start_course_rad``: :func:`~..physics.trajectory.sample_route`'s
+    """Highest P_net of the problem's picture, as planners price it (``problem.p_net``: eq.
+    12 plus the weights' pop-up margin), along the track flown on a waypoint route from
+    ``problem.start_course_rad``: :func:`~..physics.trajectory.sample_route`'s
     track (the start turn, then straight legs joined by arcs at the bank limit, each sample at
     its course and roll), every ``1 / samples_per_km`` km at most; 0 for < 2 points.
     ``flown_km``: the first so many km of the track are behind the vehicle and not counted
     (a route judged from the start of the leg being flown, so that the turn at that leg's end
     has the lead the autopilot gives it).
 
-    This is the peak P_h measures on a flown track, not the cost model's per-edge estimate:
+    With ``popup_margin`` 0 this is the peak P_h measures on a flown track (P_h itself is
+    always eq. 12); either way it is not the cost model's per-edge estimate:
     the cost model prices a turn on a few points at its corner, which can miss the arc's peak
     by a few hundredths, and an optimiser finds such misses (planning/refine.py)."""
     wp = np.asarray(waypoints_km, dtype=float).reshape(-1, 3)
