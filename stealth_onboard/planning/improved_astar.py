@@ -234,6 +234,18 @@ class _Trial:
         if not self.nodes:
             self.nodes.append(self.start)
 
+    def restart(self, key: int, lkey) -> None:
+        """Back to the start state alone, under learned-h key ``key`` and loop key ``lkey``
+        (a new trial, or one on another learned-h table)."""
+        del self.nodes[1:]
+        self.keys[:] = [key]
+        self.lkeys[:] = [lkey]
+        self.visited.clear()
+        self.visited[key] = 0
+        self.cvisited.clear()
+        self.cvisited[lkey] = 0
+        self.steps = 0
+
     def waypoints(self) -> np.ndarray:
         return np.array([n.pos for n in self.nodes])
 
@@ -418,10 +430,8 @@ class ImprovedAStar:
         if self._trial is None or self._trial_id != trial_id:
             start = _Node(problem.start_km.copy(), float(problem.start_course_rad), math.inf)
             self._trial = _Trial(start)
-            self._trial.keys.append(int(self._keys(start.pos, start.course)[0]))
-            self._trial.lkeys.append(self._loop_key(start))
-            self._trial.visited[self._trial.keys[0]] = 0
-            self._trial.cvisited[self._trial.lkeys[0]] = 0
+            self._trial.restart(int(self._keys(start.pos, start.course)[0]),
+                                self._loop_key(start))
             self._trial_id = trial_id
             self._route = None
             self._best = None
@@ -453,8 +463,7 @@ class ImprovedAStar:
                         and bool(np.all(problem.active == old_act)))
         if not keep:
             self.reset()
-            self.table = _HTable(problem.region, self.cell_km, self.cell_z_km,
-                                 self.course_bin_deg, float(problem.start_course_rad))
+            self.table = self._new_table(problem, float(problem.start_course_rad))
             self._ctx = ctx
         self._net, self._active = problem.net, problem.active.copy()
         self._picture = problem.picture_id
@@ -469,6 +478,11 @@ class ImprovedAStar:
         t = wall_s()
         self._h_grid = self._grid(problem) if self.initial_h != "admissible" else None
         self._h_init_s = wall_s() - t  # 0 when the cached field was reused
+
+    def _new_table(self, problem, ref_course: float) -> _HTable:
+        """An empty learned-h table over the problem's region, bins centred on ``ref_course``."""
+        return _HTable(problem.region, self.cell_km, self.cell_z_km, self.course_bin_deg,
+                       ref_course)
 
     def _size_steps(self, problem) -> None:
         """Step, turns and goal closure for ``problem`` where they are "auto": from its r_min
@@ -493,8 +507,8 @@ class ImprovedAStar:
         ``peak_margin``, not P_c: with P_c the field led the search into corridors at
         0.3-0.4 where every look-ahead sequence then met the choice's kappa term (a horizon
         effect; docs/planners.md, "Fly-throughs on dense nets")."""
+        samples = self.h_course_samples if samples is None else samples
         key, problem = self._grid_key(problem, margin, samples)
-        samples = key[-1]
         hit = self._grid_cache.get(key)
         if hit is not None:
             return hit[0]
@@ -518,12 +532,12 @@ class ImprovedAStar:
             self._field_s = max(self._field_s, field.build_s)
         return field
 
-    def _grid_key(self, problem, margin: float | None, samples: int | None):
-        """The field cache's key for ``problem`` (and the problem the field is built on: its
-        soft limit at P_c - ``margin``), course ``samples`` per bin (None: the options')."""
+    def _grid_key(self, problem, margin: float | None, samples: int):
+        """The field cache's key for ``problem`` with course ``samples`` per bin, and the
+        problem the field is built on (its soft limit at P_c - ``margin``, None: the
+        options' ``peak_margin``)."""
         w = problem.weights
         margin = self.peak_margin if margin is None else margin
-        samples = self.h_course_samples if samples is None else samples
         if margin > 0.0:
             problem = replace(problem, weights=replace(w, p_limit=max(w.p_limit - margin, 0.0)))
         key = (self.initial_h, id(problem.net), problem.active.tobytes(), tuple(problem.goal_km),
@@ -744,16 +758,8 @@ class ImprovedAStar:
         t = wall_s()
         self._h_grid = self._grid(problem, samples=n)
         self._h_init_s += wall_s() - t
-        self.table = _HTable(problem.region, self.cell_km, self.cell_z_km,
-                             self.course_bin_deg, self.table.ref)
-        trial.truncate(1)
-        trial.visited.clear()
-        trial.cvisited.clear()
-        trial.keys[0] = int(self._keys(trial.start.pos, trial.start.course)[0])
-        trial.visited[trial.keys[0]] = 0
-        if trial.lkeys[0] is not None:
-            trial.cvisited[trial.lkeys[0]] = 0
-        trial.steps = 0
+        self.table = self._new_table(problem, self.table.ref)
+        trial.restart(int(self._keys(trial.start.pos, trial.start.course)[0]), trial.lkeys[0])
         stats["trials"] += 1
         stats["worst_course_trial"] = stats["trials"]
         stats["extra_from"] = expansions
