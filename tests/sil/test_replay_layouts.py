@@ -6,10 +6,13 @@ least :data:`MIN_SAFE_SHARE` of them must keep P_h below 0.5. The layouts and th
 clock make the figures the same on every machine; the share is what was measured (docs/sim.md,
 "Lock-step replay") minus a margin of one flight, so a change that makes the daemon fly less
 safely fails it. A smaller work budget than the daemon's default keeps the wall time down
-(each replay plans a few hundred cycles).
+(each replay plans a few hundred cycles), and two replays fly at once (lock-step: the same
+figures at any load, as ``campaign --replay --workers 2`` runs them).
 """
 
 from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
@@ -27,15 +30,19 @@ MIN_SAFE_SHARE = 0.5
 
 @pytest.fixture(scope="module")
 def flights(tmp_path_factory):
-    out = []
+    paths = []
     for sc in generate(FAMILY, COUNT, SEED):
         tmp = tmp_path_factory.mktemp(sc.name)
         path = tmp / f"{sc.name}.yaml"
         path.write_text(scenario_yaml(sc))
-        report = replay(path, ReplayOptions(workdir=tmp / "work", budget_work=BUDGET_WORK,
-                                            lockstep_step_s=0.2))
-        out.append(report.to_dict())
-    return out
+        paths.append(path)
+
+    def fly(path):
+        return replay(path, ReplayOptions(workdir=path.parent / "work", budget_work=BUDGET_WORK,
+                                          lockstep_step_s=0.2)).to_dict()
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return list(pool.map(fly, paths))
 
 
 def test_every_layout_flight_reaches_the_goal_within_the_limits(flights):
