@@ -23,9 +23,9 @@ from stealth_onboard.cli.run import default_config
 from stealth_onboard.daemon.config import LogConfig, refined_planner
 from stealth_onboard.daemon.service import Daemon, DaemonOptions
 from stealth_onboard.geo import enu_km_to_geodetic
-from stealth_onboard.link.tlog import read_tlog
 from stealth_onboard.link.messages import MavComponent, StatusText
 from stealth_onboard.link.mission_server import ServerFlavour
+from stealth_onboard.link.tlog import read_tlog
 from stealth_onboard.planning.registry import make_planner
 from stealth_onboard.scenario import load_scenario
 from tests.sim._sim_helpers import SIM_SCENARIO
