@@ -264,13 +264,20 @@ def route_cost(problem, waypoints_km) -> float:
     model = CostModel(problem)
     first = model.start_edges(wp[0], problem.start_course_rad, wp[1:2])
     total = float(first.cost[0])
-    course_in = float(first.course_out[0])
-    for i in range(1, len(wp) - 1):  # one edge at a time: each with its own sample count
-        d = wp[i + 1] - wp[i]
-        n = model.samples_for(math.hypot(d[0], d[1]))
-        total += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], [course_in],
-                                   n_samples=n).cost[0])
-        course_in = math.atan2(d[1], d[0])
+    if len(wp) < 3:
+        return total
+    # the later edges priced in one call per sample count (an edge's cost does not depend on
+    # the others priced with it), summed in route order
+    d = np.diff(wp[1:], axis=0)
+    legs = np.arctan2(d[:, 1], d[:, 0])
+    course_in = np.concatenate([first.course_out[:1], legs[:-1]])
+    n = np.array([model.samples_for(math.hypot(x, y)) for x, y in d[:, :2]])
+    cost = np.empty(len(d))
+    for k in np.unique(n):
+        i = np.flatnonzero(n == k)
+        cost[i] = model.edges(wp[1:-1][i], wp[2:][i], course_in[i], n_samples=int(k)).cost
+    for c in cost:
+        total += float(c)
     return total
 
 

@@ -284,12 +284,31 @@ class _HTable:
         self.nb = max(round(2 * math.pi / self.bin), 1)
         self.ref = ref_course
         self.values = np.full(int(np.prod(self.n)) * self.nb, -np.inf)
+        # the same numbers as plain floats and ints, for :meth:`key`
+        self._lo = tuple(float(v) for v in lo)
+        self._n = tuple(int(v) for v in self.n)
+
+    def key(self, pos, course: float) -> int:
+        """:meth:`keys` of one state, in plain floats: the same key (the same IEEE operations
+        and truncation), without numpy's per-call cost, which the search paid once per step."""
+        lx, ly, lz = self._lo
+        nx, ny, nz = self._n
+        ix = min(max(int((float(pos[0]) - lx) / self.cell), 0), nx - 1)
+        iy = min(max(int((float(pos[1]) - ly) / self.cell), 0), ny - 1)
+        iz = min(max(int((float(pos[2]) - lz) / self.cell_z), 0), nz - 1)
+        rel = (float(course) - self.ref + 0.5 * self.bin + _BIN_BIAS) % (2 * math.pi)
+        ib = min(int(rel / self.bin), self.nb - 1)
+        return ((ix * ny + iy) * nz + iz) * self.nb + ib
 
     def keys(self, pos, course) -> np.ndarray:
         p = np.asarray(pos, dtype=float).reshape(-1, 3)
-        ix = np.clip(((p[:, 0] - self.lo[0]) / self.cell).astype(int), 0, self.n[0] - 1)
-        iy = np.clip(((p[:, 1] - self.lo[1]) / self.cell).astype(int), 0, self.n[1] - 1)
-        iz = np.clip(((p[:, 2] - self.lo[2]) / self.cell_z).astype(int), 0, self.n[2] - 1)
+        # np.minimum(np.maximum()): np.clip's own wrapper costs more than the work here
+        ix = np.minimum(np.maximum(((p[:, 0] - self.lo[0]) / self.cell).astype(int), 0),
+                        self.n[0] - 1)
+        iy = np.minimum(np.maximum(((p[:, 1] - self.lo[1]) / self.cell).astype(int), 0),
+                        self.n[1] - 1)
+        iz = np.minimum(np.maximum(((p[:, 2] - self.lo[2]) / self.cell_z).astype(int), 0),
+                        self.n[2] - 1)
         # + _BIN_BIAS: a course on a bin edge (half-bin turns) always falls in the upper bin
         rel = np.mod(np.asarray(course, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin
                      + _BIN_BIAS, 2 * math.pi)
@@ -430,8 +449,7 @@ class ImprovedAStar:
         if self._trial is None or self._trial_id != trial_id:
             start = _Node(problem.start_km.copy(), float(problem.start_course_rad), math.inf)
             self._trial = _Trial(start)
-            self._trial.restart(int(self._keys(start.pos, start.course)[0]),
-                                self._loop_key(start))
+            self._trial.restart(self.table.key(start.pos, start.course), self._loop_key(start))
             self._trial_id = trial_id
             self._route = None
             self._best = None
@@ -676,7 +694,7 @@ class ImprovedAStar:
             i = la.first
             child = _Node(la.child_pos[i].copy(), float(la.child_course[i]),
                           float(la.child_leg[i]), float(la.child_flown[i]))
-            ckey = int(self._keys(child.pos, child.course)[0])
+            ckey = self.table.key(child.pos, child.course)
             lkey = self._loop_key(child)
             trial.steps += 1
             coarse = (lkey is not None and lkey in trial.cvisited
@@ -759,7 +777,7 @@ class ImprovedAStar:
         self._h_grid = self._grid(problem, samples=n)
         self._h_init_s += wall_s() - t
         self.table = self._new_table(problem, self.table.ref)
-        trial.restart(int(self._keys(trial.start.pos, trial.start.course)[0]), trial.lkeys[0])
+        trial.restart(self.table.key(trial.start.pos, trial.start.course), trial.lkeys[0])
         stats["trials"] += 1
         stats["worst_course_trial"] = stats["trials"]
         stats["extra_from"] = expansions

@@ -189,3 +189,28 @@ def test_compiled_and_numpy_plans_agree(problem):
     got = ImprovedAStar().plan(problem)
     assert np.allclose(got.waypoints_km, ref.waypoints_km, atol=1e-9)
     _rel(got.cost, ref.cost, rel=1e-9)
+
+
+def test_route_cost_is_the_sum_of_its_edges_each_with_its_own_samples(problem):
+    """route_cost prices its edges in one call per sample count; the total is the flown
+    sum edge by edge: the start edge from the start state, each later one from the course
+    the vehicle arrives on, with samples_per_km over its own length."""
+    from stealth_onboard.planning.cost import route_cost
+
+    model = CostModel(problem)
+    rng = np.random.default_rng(3)
+    lo, hi = problem.region.lo, problem.region.hi
+    for _ in range(30):
+        m = int(rng.integers(2, 12))
+        wp = np.c_[rng.uniform(lo[0], hi[0], m), rng.uniform(lo[1], hi[1], m),
+                   rng.uniform(lo[2], hi[2], m)]
+        wp[0] = problem.start_km
+        first = model.start_edges(wp[0], problem.start_course_rad, wp[1:2])
+        want, course_in = float(first.cost[0]), float(first.course_out[0])
+        for i in range(1, m - 1):
+            d = wp[i + 1] - wp[i]
+            n = model.samples_for(math.hypot(d[0], d[1]))
+            want += float(model.edges(wp[i:i + 1], wp[i + 1:i + 2], [course_in],
+                                      n_samples=n).cost[0])
+            course_in = math.atan2(d[1], d[0])
+        _rel(route_cost(problem, wp), want)

@@ -98,6 +98,26 @@ def test_start_course_away_from_goal_turns_around(scen1):
     _ok(pr, ImprovedAStar().plan(pr))
 
 
+# ---------------------------------------------------------------- learned-h keys
+def test_one_state_key_is_the_vectorised_key():
+    """``_HTable.key`` (the search's per-step call, in plain floats) gives ``keys``'s key for
+    states inside and outside the region, on and beside bin edges, at any course."""
+    from stealth_onboard.planning.improved_astar import _BIN_BIAS, _HTable
+
+    region = Region(x_km=(-3.0, 27.0), y_km=(0.0, 41.0), z_km=(0.5, 3.5))
+    table = _HTable(region, 0.5, 0.5, 30.0, ref_course=0.3)
+    rng = np.random.default_rng(5)
+    pos = np.c_[rng.uniform(-6, 30, 4000), rng.uniform(-3, 44, 4000), rng.uniform(0, 4, 4000)]
+    course = rng.uniform(-20, 20, 4000)
+    edges = 0.3 + table.bin * (rng.integers(-24, 24, 500) + 0.5)  # half-bin turns
+    course[:500] = edges - _BIN_BIAS * rng.choice([0.0, 1.0, 2.0], 500)
+    pos[500:600, :2] = np.round(pos[500:600, :2] * 2.0) / 2.0  # on cell edges
+    want = table.keys(pos, course)
+    got = np.array([table.key(p, c) for p, c in zip(pos, course, strict=True)])
+    assert np.array_equal(got, want)
+    assert len(np.unique(want)) > 1000  # the states spread over many keys
+
+
 # ---------------------------------------------------------------- learning
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10_000))
