@@ -168,11 +168,12 @@ def make_tasks(paths, algorithms, situations=SITUATIONS, seeds: int = 1,
 
 
 def make_replay_tasks(paths, algorithms=REPLAY_ALGORITHMS, seeds: int = 1,
-                      deadline_s: float | None = None) -> list[Task]:
+                      deadline_s: float | None = None,
+                      budget_work: int | None = None) -> list[Task]:
     """One lock-step replay task per (layout, algorithm, seed), situation :data:`REPLAY`, its
     daemon planning with that algorithm. The budget is the replay's work budget per planning
-    cycle (``sim.replay.lockstep_work`` of the default options: what ``stealth-onboard
-    replay`` uses), so it is part of the key."""
+    cycle, ``budget_work`` P_Net point-radar pairs (None: ``sim.replay.lockstep_work`` of the
+    default options, what ``stealth-onboard replay`` uses), so it is part of the key."""
     from sim.replay import ReplayOptions, lockstep_work
 
     for a in algorithms:
@@ -181,7 +182,12 @@ def make_replay_tasks(paths, algorithms=REPLAY_ALGORITHMS, seeds: int = 1,
                             f"{', '.join(REPLAY_ALGORITHMS)}, got {a!r}")
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise TaskError(f"seeds must be a positive integer, got {seeds!r}")
-    budget = int(lockstep_work(ReplayOptions()))
+    if budget_work is None:
+        budget = int(lockstep_work(ReplayOptions()))
+    elif isinstance(budget_work, bool) or not isinstance(budget_work, int) or budget_work < 1:
+        raise TaskError(f"--budget-work must be a positive integer, got {budget_work!r}")
+    else:
+        budget = budget_work
     tasks = []
     for path in layout_files(paths):
         raw = path.read_bytes()

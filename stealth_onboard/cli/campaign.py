@@ -86,8 +86,12 @@ def cmd_campaign(args) -> int:
         if clash:
             print(f"stealth-onboard: error: --replay: {', '.join(clash)} apply to compare's "
                   "flights only (a replay's situation is the replay, its budget the replay's "
-                  "work budget)", file=sys.stderr)
+                  "work budget: --budget-work)", file=sys.stderr)
             return 2
+    elif args.budget_work is not None:
+        print("stealth-onboard: error: --budget-work is a replay's work budget per cycle: it "
+              "needs --replay (compare's flights take --budget)", file=sys.stderr)
+        return 2
         if workers is None and args.address is None:  # a replay is 3 processes itself
             workers = max(1, (os.cpu_count() or 1) // 2)
     try:
@@ -97,7 +101,7 @@ def cmd_campaign(args) -> int:
 
         if args.replay:
             tasks = make_replay_tasks(args.layouts, args.algorithms or REPLAY_ALGORITHMS,
-                                      args.seeds, args.deadline)
+                                      args.seeds, args.deadline, args.budget_work)
         else:
             tasks = make_tasks(args.layouts, args.algorithms or ALGORITHMS,
                                args.situations or SITUATIONS, args.seeds, args.budget,
@@ -176,6 +180,10 @@ def register_campaign(subparsers) -> argparse.ArgumentParser:
     c.add_argument("--budget", type=_budgets, default=None, metavar="N|A=N,...",
                    help=f"counted expansions per planner call: what decides the results "
                    f"(default {budgets})")
+    c.add_argument("--budget-work", type=_positive_int, default=None, metavar="UNITS",
+                   help="--replay: the replay's work budget per planning cycle, P_Net "
+                   "point-radar pairs (default: the replay's, 0.7 x 200 ms x 2500 units/ms; "
+                   "docs/sim.md)")
     c.add_argument("--deadline", type=_seconds, default=None, metavar="S",
                    help="wall-clock stall guard per planner call; a flight past it is kept "
                    f"with status deadline (default {DEFAULT_DEADLINE_S:g} s, the reference "

@@ -47,6 +47,33 @@ def test_every_planner_is_replayed_with_its_name(tmp_path, monkeypatch):
         assert load_config(cfg).planner.name == name
 
 
+def test_the_replay_budget_is_the_tasks_and_reaches_the_replay(tmp_path, monkeypatch):
+    """``--budget-work`` sets every replay task's work budget per cycle (part of its key, so
+    a campaign at another budget is another campaign) and the replay runs with it; without
+    it the tasks carry the replay's default; it is refused without ``--replay``."""
+    import sim.replay as sr
+
+    write_layouts(tmp_path, generate("paper", 1, seed=3))
+    default = make_replay_tasks([tmp_path], ["sas"])
+    big = make_replay_tasks([tmp_path], ["sas"], budget_work=2_000_000)
+    assert default[0].budget == int(sr.lockstep_work(sr.ReplayOptions())) != 2_000_000
+    assert big[0].budget == 2_000_000 and big[0].key != default[0].key
+    seen = []
+
+    def fake_replay(path, opts):
+        seen.append(opts.budget_work)
+        raise RuntimeError("no processes in this test")
+
+    monkeypatch.setattr(sr, "replay", fake_replay)
+    tasks_mod.run_task(big[0])
+    assert seen == [2_000_000.0]
+    with pytest.raises(tasks_mod.TaskError, match="positive"):
+        make_replay_tasks([tmp_path], ["sas"], budget_work=0)
+    out = tmp_path / "r.parquet"
+    assert main(["campaign", str(tmp_path), "--budget-work", "5", "--out", str(out)]) == 2
+    assert not out.exists()
+
+
 @pytest.fixture(scope="module")
 def layouts(tmp_path_factory):
 
