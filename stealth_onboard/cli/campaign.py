@@ -88,12 +88,12 @@ def cmd_campaign(args) -> int:
                   "flights only (a replay's situation is the replay, its budget the replay's "
                   "work budget: --budget-work)", file=sys.stderr)
             return 2
+        if workers is None and args.address is None:  # a replay is 3 processes itself
+            workers = max(1, (os.cpu_count() or 1) // 2)
     elif args.budget_work is not None:
         print("stealth-onboard: error: --budget-work is a replay's work budget per cycle: it "
               "needs --replay (compare's flights take --budget)", file=sys.stderr)
         return 2
-        if workers is None and args.address is None:  # a replay is 3 processes itself
-            workers = max(1, (os.cpu_count() or 1) // 2)
     try:
         store = ResultStore(args.out)
         out_dir(args.report, "--report")

@@ -74,6 +74,26 @@ def test_the_replay_budget_is_the_tasks_and_reaches_the_replay(tmp_path, monkeyp
     assert not out.exists()
 
 
+def test_a_replay_campaign_runs_one_replay_per_two_cores_by_default(tmp_path, monkeypatch):
+    """A replay is three processes itself: without --workers or --address the local run
+    gets cores // 2 workers (at least 1); --workers N is kept."""
+    import stealth_onboard.campaign.runner as runner
+
+    write_layouts(tmp_path, generate("paper", 1, seed=3))
+    seen = []
+
+    def fake_run_tasks(tasks, store, workers=None, **kw):
+        seen.append(workers)
+        raise KeyboardInterrupt  # nothing to run here: the campaign stops as at Ctrl-C
+
+    monkeypatch.setattr(runner, "run_tasks", fake_run_tasks)
+    monkeypatch.setattr("os.cpu_count", lambda: 6)
+    for extra, want in (([], 3), (["--workers", "5"], 5)):
+        assert main(["campaign", str(tmp_path), "--replay", "--algorithms", "sas",
+                     "--out", str(tmp_path / f"r{want}.parquet"), *extra]) != 0
+    assert seen == [3, 5]
+
+
 @pytest.fixture(scope="module")
 def layouts(tmp_path_factory):
 
