@@ -340,7 +340,24 @@ def refine_route(problem: PlanningProblem, waypoints_km, termination: Terminatio
                            wall_s() - t0, not better, stopped)
 
 
-def reanchor(route_km, start_km, max_offset_km: float = 0.5) -> np.ndarray | None:
+REANCHOR_KM = 0.5
+"""How far (horizontally) a start may lie from a route for what is left of it to be flown from
+there (:func:`reanchor`), and an unfinished search to be resumed (:class:`RefinedPlanner`)."""
+
+
+def offset_km(route_km, point_km) -> float:
+    """Horizontal distance from ``point_km`` to the polyline ``route_km`` (to its only point
+    when it has one; inf when it has none)."""
+    wp = np.asarray(route_km, dtype=float).reshape(-1, 3)
+    here = np.asarray(point_km, dtype=float).reshape(1, 3)
+    if len(wp) == 0:
+        return math.inf
+    if len(wp) == 1:
+        return float(np.hypot(*(wp[0, :2] - here[0, :2])))
+    return float(feet_on_segments(here, wp)[2].min())
+
+
+def reanchor(route_km, start_km, max_offset_km: float = REANCHOR_KM) -> np.ndarray | None:
     """What is left of ``route_km`` seen from ``start_km``: the start, then the waypoints
     after the foot point of ``start_km`` on the leg it is on. None when the start is more
     than ``max_offset_km`` from the route (horizontally) or nothing is left.
@@ -389,19 +406,21 @@ class RefinedPlanner:
     lattice route planned from scratch in one budget.
 
     **An unfinished search** (inner status APPROXIMATE, its best so far not reaching the
-    goal) is resumed from its own start in the next calls of the same picture and goal, up
-    to ``resume_calls`` times (an LRTA* trial continues only from the start it began at),
-    while each call's refinement works from that call's start: the search's route, once
-    complete, is re-anchored there (:func:`reanchor`) and competes like the others. So the
-    search may take several budgets without the caller having to plan from a start far
-    enough ahead to resume from. Meanwhile, when the previous refined route or an offered
-    one is flyable from the start and reaches the goal, the best of them is refined in the
-    time left and returned as a complete route (EXACT; ``stats["refine"]["inner_status"]``
-    says the search did not finish), so a complete answer exists every call once one ever
-    did. Without one, the unfinished result comes back as it is.
+    goal) is resumed from its own start in the next calls of the same picture and goal, for as
+    long as the call's start lies within ``REANCHOR_KM`` (horizontally) of the route the
+    search has built so far: an LRTA* trial continues only from the start it began at, and
+    its route, once complete, is of use only if it can be re-anchored at the start of the
+    call it completes in (:func:`reanchor`). A vehicle waiting or flying along the search's
+    route thus lets a search take as many budgets as it needs (a slow machine, a long route);
+    one that has flown off it starts a new search from where it is (the inner planner keeps
+    what it learned), and the caller need not plan from a start far enough ahead to resume
+    from. Each call's refinement works from that call's start: when the previous refined
+    route or an offered one is flyable from the start and reaches the goal, the best of them
+    is refined in the time left and returned as a complete route (EXACT;
+    ``stats["refine"]["inner_status"]`` says the search did not finish), so a complete answer
+    exists every call once one ever did. Without one, the unfinished result comes back as
+    it is.
     """
-
-    resume_calls = 3  # calls an unfinished search is resumed from its own start, at most
 
     def __init__(self, inner: Planner, params: RefineParams | None = None,
                  plan_share: float = 0.75, name: str | None = None, warm_start: bool = True):
@@ -415,13 +434,14 @@ class RefinedPlanner:
         self._last: tuple[tuple, np.ndarray] | None = None  # (goal, route)
         self._offered: list[np.ndarray] = []
         self._search: PlanningProblem | None = None  # an unfinished search's problem
+        self._search_route: np.ndarray | None = None  # and the route it has built so far
         self._resumed = 0
 
     def reset(self) -> None:
         self.inner.reset()
         self._last = None
         self._offered = []
-        self._search = None
+        self._search = self._search_route = None
 
     def offer(self, route_km) -> None:
         """A route (N, 3) km to compete in the next call only (see the class docstring).
@@ -464,11 +484,13 @@ class RefinedPlanner:
         return wp
 
     def _resumable(self, problem: PlanningProblem) -> bool:
+        """Resume the unfinished search? Same picture, goal and active radars, and the call's
+        start within ``REANCHOR_KM`` of the route the search has built so far."""
         old = self._search
-        return (old is not None and self._resumed < self.resume_calls
-                and old.picture_id == problem.picture_id
+        return (old is not None and old.picture_id == problem.picture_id
                 and tuple(old.goal_km) == tuple(problem.goal_km)
-                and np.array_equal(old.active, problem.active))
+                and np.array_equal(old.active, problem.active)
+                and offset_km(self._search_route, problem.start_km) <= REANCHOR_KM)
 
     def _run(self, call, problem, termination) -> PlanResult:
         term = Never() if termination is None else termination
@@ -484,8 +506,10 @@ class RefinedPlanner:
         if result.status is PlannerStatus.APPROXIMATE:
             if search is not self._search:
                 self._search, self._resumed = search, 0
+            wp = np.asarray(result.waypoints_km, dtype=float).reshape(-1, 3)
+            self._search_route = wp if len(wp) else search.start_km.reshape(1, 3)
         else:
-            self._search = None
+            self._search = self._search_route = None
         complete = result.status is PlannerStatus.EXACT
         if not complete and result.status is not PlannerStatus.APPROXIMATE:
             self._offered = []

@@ -325,8 +325,9 @@ class _SlowSearch:
 
     name = "slow"
 
-    def __init__(self, wp_from, calls=2):
+    def __init__(self, wp_from, calls=2, so_far=()):
         self.wp_from, self.calls, self.starts = wp_from, calls, []
+        self.so_far = so_far  # the unfinished route's waypoints after its start (km offsets)
 
     def plan(self, problem, termination):
         start = tuple(np.round(problem.start_km, 9))
@@ -334,7 +335,7 @@ class _SlowSearch:
         done = self.starts.count(start) >= self.calls
         if not done:
             return make_result(problem, self.name, PlannerStatus.APPROXIMATE,
-                               [problem.start_km])
+                               [problem.start_km] + [problem.start_km + d for d in self.so_far])
         return make_result(problem, self.name, PlannerStatus.EXACT, self.wp_from(problem))
 
     replan = plan
@@ -364,14 +365,27 @@ def test_an_unfinished_search_is_resumed_from_its_own_start(scen1):
     # finished: the next search starts from the call's own start
     planner.replan(starts[2], Deadline(1.0))
     assert inner.starts[-1] == tuple(starts[2].start_km)
-    # a search that never finishes is resumed resume_calls times, then begun afresh
+    # a search that never finishes is resumed for as long as the call's start stays within
+    # REANCHOR_KM of the route it has built so far (here its start alone), then begun afresh
     never = _SlowSearch(lambda p: None, calls=99)
     planner = RefinedPlanner(never)
-    for q in starts:
+    for q in starts[:3] + starts[:3] + starts[:3]:  # 0, 0.2 and 0.4 km from its start
         planner.replan(q, Deadline(1.0))
-    assert never.starts == [tuple(starts[0].start_km)] * 4
-    planner.replan(starts[3], Deadline(1.0))
+    assert never.starts == [tuple(starts[0].start_km)] * 9
+    planner.replan(starts[3], Deadline(1.0))  # 0.6 km
     assert never.starts[-1] == tuple(starts[3].start_km)
+    # the route so far, not the search's start: 3 km along it (and 0.3 km off) is near it
+    along = _SlowSearch(lambda p: None, calls=99, so_far=[np.array([4.0, 0.0, 0.0])])
+    planner = RefinedPlanner(along)
+    planner.replan(starts[0], Deadline(1.0))
+    ahead = starts[0].moved_to(starts[0].start_km + np.array([3.0, 0.3, 0.0]),
+                               starts[0].start_course_rad)
+    planner.replan(ahead, Deadline(1.0))
+    assert along.starts == [tuple(starts[0].start_km)] * 2
+    off = starts[0].moved_to(starts[0].start_km + np.array([3.0, 0.7, 0.0]),
+                             starts[0].start_course_rad)
+    planner.replan(off, Deadline(1.0))
+    assert along.starts[-1] == tuple(off.start_km)
     # a new picture is a new search
     planner = RefinedPlanner(_SlowSearch(lambda p: None, calls=99))
     planner.replan(starts[0], Deadline(1.0))
