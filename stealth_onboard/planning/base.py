@@ -18,6 +18,11 @@ class Planner(Protocol):
     Incremental planners (the improved A*'s learned h, D*'s repair) keep what they learned
     between calls: ``replan(problem, termination)`` is given the same goal and region with a new
     start and/or threat picture and reuses it. ``reset()`` forgets it.
+
+    ``resumes_from_start`` (optional, default False): an unfinished (APPROXIMATE) search goes
+    on only when ``replan`` is given the start it began from (the improved A*'s LRTA* trial).
+    SAS keeps nothing between calls and D*'s backward search serves any start, so a caller
+    gains nothing by asking them again from an old start.
     """
 
     name: str

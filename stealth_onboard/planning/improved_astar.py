@@ -340,6 +340,9 @@ class ImprovedAStar:
     bad or unknown one).
     """
 
+    # an unfinished trial continues only from the start it began at (replan with that start)
+    resumes_from_start = True
+
     def __init__(self, variant: str = "improved", *, options: ImprovedAStarOptions | None = None,
                  name: str | None = None, **overrides):
         if variant not in VARIANTS:

@@ -406,8 +406,9 @@ class RefinedPlanner:
     lattice route planned from scratch in one budget.
 
     **An unfinished search** (inner status APPROXIMATE, its best so far not reaching the
-    goal) is resumed from its own start in the next calls of the same picture and goal, for as
-    long as the call's start lies within ``REANCHOR_KM`` (horizontally) of the route the
+    goal) of an inner planner whose search goes on only from the start it began at
+    (``resumes_from_start``, the improved A*) is resumed from that start in the next calls of
+    the same picture and goal, for as long as the call's start lies within ``REANCHOR_KM`` (horizontally) of the route the
     search has built so far: an LRTA* trial continues only from the start it began at, and
     its route, once complete, is of use only if it can be re-anchored at the start of the
     call it completes in (:func:`reanchor`). A vehicle waiting or flying along the search's
@@ -484,10 +485,12 @@ class RefinedPlanner:
         return wp
 
     def _resumable(self, problem: PlanningProblem) -> bool:
-        """Resume the unfinished search? Same picture, goal and active radars, and the call's
-        start within ``REANCHOR_KM`` of the route the search has built so far."""
+        """Resume the unfinished search? An inner planner that resumes from its start, the same
+        picture, goal and active radars, and the call's start within ``REANCHOR_KM`` of the
+        route the search has built so far."""
         old = self._search
-        return (old is not None and old.picture_id == problem.picture_id
+        return (old is not None and getattr(self.inner, "resumes_from_start", False)
+                and old.picture_id == problem.picture_id
                 and tuple(old.goal_km) == tuple(problem.goal_km)
                 and np.array_equal(old.active, problem.active)
                 and offset_km(self._search_route, problem.start_km) <= REANCHOR_KM)

@@ -324,6 +324,7 @@ class _SlowSearch:
     start it began at); records the starts it was asked to search from."""
 
     name = "slow"
+    resumes_from_start = True
 
     def __init__(self, wp_from, calls=2, so_far=()):
         self.wp_from, self.calls, self.starts = wp_from, calls, []
@@ -386,6 +387,14 @@ def test_an_unfinished_search_is_resumed_from_its_own_start(scen1):
                              starts[0].start_course_rad)
     planner.replan(off, Deadline(1.0))
     assert along.starts[-1] == tuple(off.start_km)
+    # a planner whose search does not go on from its old start (SAS, D*) is asked from each
+    # call's own start
+    memoryless = _SlowSearch(lambda p: None, calls=99)
+    memoryless.resumes_from_start = False
+    planner = RefinedPlanner(memoryless)
+    for q in starts[:3]:
+        planner.replan(q, Deadline(1.0))
+    assert memoryless.starts == [tuple(q.start_km) for q in starts[:3]]
     # a new picture is a new search
     planner = RefinedPlanner(_SlowSearch(lambda p: None, calls=99))
     planner.replan(starts[0], Deadline(1.0))
@@ -440,3 +449,30 @@ def test_kept_edge_prices_never_drift_on_random_routes(radars, course, bumps):
             assert route.objective() <= before + 1e-9
             if done != "dropped":
                 i += 1
+
+
+def test_a_search_too_long_for_one_budget_finishes_over_as_many_calls_as_it_needs():
+    # A slow machine: scenario 3's first trial needs ~10 budgets of 200 000 P_Net units. The
+    # vehicle waits near the start (0.04 km further on each call, within REANCHOR_KM), so the
+    # improved A*'s trial goes on from its own start every call until it reaches the goal
+    # (restarted after a fixed few calls, as before, it never did).
+    from stealth_onboard.planning.improved_astar import ImprovedAStar
+    from stealth_onboard.planning.termination import WorkBudget
+
+    problem = problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
+    course = problem.start_course_rad
+    ahead = np.array([math.cos(course), math.sin(course), 0.0])
+    planner = RefinedPlanner(ImprovedAStar())
+    statuses = []
+    for k in range(16):
+        q = problem.moved_to(problem.start_km + 0.04 * k * ahead, course)
+        result = planner.replan(q, WorkBudget(200_000))
+        statuses.append(result.status)
+        if result.status is PlannerStatus.EXACT:
+            break
+    assert statuses[-1] is PlannerStatus.EXACT and len(statuses) > 5
+    assert result.stats["refine"]["start"] == "planner"
+    assert result.stats["refine"]["resumed"] == len(statuses) - 1
+    np.testing.assert_allclose(result.waypoints_km[0], q.start_km)
+    assert not check_route(result.waypoints_km, q.limits, q.region,
+                           start_course_rad=q.start_course_rad)
