@@ -408,19 +408,19 @@ class RefinedPlanner:
     **An unfinished search** (inner status APPROXIMATE, its best so far not reaching the
     goal) of an inner planner whose search goes on only from the start it began at
     (``resumes_from_start``, the improved A*) is resumed from that start in the next calls of
-    the same picture and goal, for as long as the call's start lies within ``REANCHOR_KM`` (horizontally) of the route the
-    search has built so far: an LRTA* trial continues only from the start it began at, and
-    its route, once complete, is of use only if it can be re-anchored at the start of the
-    call it completes in (:func:`reanchor`). A vehicle waiting or flying along the search's
-    route thus lets a search take as many budgets as it needs (a slow machine, a long route);
-    one that has flown off it starts a new search from where it is (the inner planner keeps
-    what it learned), and the caller need not plan from a start far enough ahead to resume
-    from. Each call's refinement works from that call's start: when the previous refined
-    route or an offered one is flyable from the start and reaches the goal, the best of them
-    is refined in the time left and returned as a complete route (EXACT;
-    ``stats["refine"]["inner_status"]`` says the search did not finish), so a complete answer
-    exists every call once one ever did. Without one, the unfinished result comes back as
-    it is.
+    the same picture and goal, for as long as the call's start lies within ``REANCHOR_KM``
+    (horizontally) of the route the search has built so far: its route, once complete, is of
+    use only if it can be re-anchored at the start of the call it completes in
+    (:func:`reanchor`). A vehicle waiting or flying along the search's route thus lets a
+    search take as many budgets as it needs (a slow machine, a long route); one that has
+    flown off it starts a new search from where it is (the inner planner keeps what it
+    learned), and the caller need not plan from a start far enough ahead to resume from.
+    SAS and D* are asked from each call's own start. Each call's refinement works from that
+    call's start: when the previous refined route or an offered one is flyable from the start
+    and reaches the goal, the best of them is refined in the time left and returned as a
+    complete route (EXACT; ``stats["refine"]["inner_status"]`` says the search did not
+    finish), so a complete answer exists every call once one ever did. Without one, the
+    unfinished result comes back as it is.
     """
 
     def __init__(self, inner: Planner, params: RefineParams | None = None,
