@@ -3,7 +3,7 @@ in real time.
 
 Run: python benchmarks/bench_replay_safety.py [--seeds 20 | --runs 20] [--noise-m 100]
                                               [--clock both] [--speedup 4] [--busy N]
-                                              [SCENARIO ...]
+                                              [--keep DIR] [SCENARIO ...]
 
 Each seed is one replay (vehicle, threat emitter and daemon as processes on 127.0.0.1). The
 seed drives every random choice of the replay: here the emitter's sensor noise (each radar
@@ -15,7 +15,9 @@ replay's P_h (the issue's target is < 0.5) with the daemon's first decision and 
 each pop-up, then per scenario and clock: min, median, max of P_h, how many were below 0.5,
 and the daemon's cycle times (the largest per-replay p99 and the cycles over the 200 ms
 budget, summed; wall time, so in lock-step they say only how busy the machine was).
-``--busy N`` keeps N other processes spinning on the CPU meanwhile.
+``--busy N`` keeps N other processes spinning on the CPU meanwhile. ``--keep DIR`` keeps every
+replay's logs and files (the daemon's decisions, the flown track) in DIR/SCENARIO-CLOCK-sSEED,
+so a real-time flight that went wrong can be read afterwards: it will not fly the same again.
 """
 
 from __future__ import annotations
@@ -56,6 +58,8 @@ def main() -> None:
     ap.add_argument("--clock", choices=("lockstep", "realtime", "both"), default="both")
     ap.add_argument("--speedup", type=float, default=4.0, help="real time: the speed-up")
     ap.add_argument("--busy", type=int, default=0, help="CPU-bound processes alongside")
+    ap.add_argument("--keep", type=Path, default=None, metavar="DIR",
+                    help="keep each replay's logs in DIR/SCENARIO-CLOCK-sSEED")
     args = ap.parse_args()
     with busy(args.busy):
         run(args)
@@ -68,8 +72,10 @@ def run(args) -> None:
         for clock in clocks:
             p_h, p99, over = [], [], 0
             for seed in range(args.first_seed, args.first_seed + args.seeds):
+                keep = (None if args.keep is None
+                        else args.keep / f"{Path(path).stem}-{clock}-s{seed}")
                 d = replay(path, ReplayOptions(speedup=args.speedup, clock=clock, seed=seed,
-                                               noise_m=args.noise_m)).to_dict()
+                                               noise_m=args.noise_m, workdir=keep)).to_dict()
                 p_h.append(d["p_h"])
                 p99.append(d["wall"]["cycle_ms"]["p99"] or 0.0)
                 over += d["wall"]["over_budget_cycles"] or 0
