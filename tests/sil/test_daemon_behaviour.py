@@ -158,6 +158,7 @@ class TwoCycles:
     APPROXIMATE, a second call from the very same start finishes (EXACT)."""
 
     name = "two-cycles"
+    resumes_from_start = True  # like the improved A*'s trial: it goes on only from its start
 
     def __init__(self):
         self.starts: list[tuple] = []
