@@ -48,7 +48,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..physics.limits import check_route
-from ..physics.trajectory import feet_on_segments, resample_polyline
+from ..physics.trajectory import distance_to_polyline_km, feet_on_segments, resample_polyline
 from ..planning.cost import route_cost, route_peak_p_net
 from ..planning.problem import PlanningProblem
 from ..planning.result import PlanResult
@@ -119,11 +119,7 @@ def _one_sided_km(a_km, b_km, spacing_km: float) -> float:
     b = np.asarray(b_km, dtype=float).reshape(-1, 3)[:, :2]
     if len(a) == 0 or len(b) == 0:
         return 0.0
-    pts = resample_polyline(a, spacing_km)[:, :2]
-    if len(b) == 1:
-        return float(np.max(np.hypot(*(pts - b[0]).T)))
-    _, _, d = feet_on_segments(pts, b)
-    return float(np.max(np.min(d, axis=1)))
+    return float(np.max(distance_to_polyline_km(resample_polyline(a, spacing_km), b)))
 
 
 class _Flown(NamedTuple):

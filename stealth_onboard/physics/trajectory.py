@@ -214,6 +214,16 @@ def resample_polyline(points_km, spacing_km: float = 0.1) -> np.ndarray:
     return np.vstack(out)
 
 
+def distance_to_polyline_km(pts, line) -> np.ndarray:
+    """Each point's horizontal distance (km) to a polyline of one or more points (to its only
+    point when it has one). ``pts`` (P, 2+), ``line`` (S + 1, 2+) with S + 1 >= 1."""
+    p = np.asarray(pts, dtype=float)[:, :2]
+    b = np.asarray(line, dtype=float)[:, :2]
+    if len(b) == 1:
+        return np.hypot(*(p - b[0]).T)
+    return feet_on_segments(p, b)[2].min(axis=1)
+
+
 def feet_on_segments(pts: np.ndarray, line: np.ndarray):
     """Each point's foot on each segment of a polyline, horizontally: ``(u, foot, dist)``
     with u (P, S) the clipped fraction along the segment, foot (P, S, 2), dist (P, S) km.

@@ -45,7 +45,7 @@ import numpy as np
 
 from ..clock import wall_s
 from ..physics.limits import check_route
-from ..physics.trajectory import feet_on_segments
+from ..physics.trajectory import distance_to_polyline_km, feet_on_segments
 from .base import Planner, make_result
 from .cost import CostModel, route_cost, route_peak_p_net, start_arc
 from .options import OptionError, boolean, check_fields, number, option
@@ -349,12 +349,9 @@ def offset_km(route_km, point_km) -> float:
     """Horizontal distance from ``point_km`` to the polyline ``route_km`` (to its only point
     when it has one; inf when it has none)."""
     wp = np.asarray(route_km, dtype=float).reshape(-1, 3)
-    here = np.asarray(point_km, dtype=float).reshape(1, 3)
     if len(wp) == 0:
         return math.inf
-    if len(wp) == 1:
-        return float(np.hypot(*(wp[0, :2] - here[0, :2])))
-    return float(feet_on_segments(here, wp)[2].min())
+    return float(distance_to_polyline_km(np.asarray(point_km, dtype=float).reshape(1, 3), wp)[0])
 
 
 def reanchor(route_km, start_km, max_offset_km: float = REANCHOR_KM) -> np.ndarray | None:
