@@ -32,9 +32,9 @@ from ..physics.kernel import _chain_kernel, _njit, _njit_inline
 from ..physics.turns import FIT_TOL_KM, STRAIGHT_ON_RAD, start_arc
 from ..physics.turns import lead as _lead_py
 from . import _cost_kernel
+from . import cost as _cost
 from ._lookahead import Lookahead
 from ._lookahead import turn_ok as turn_ok_np
-from .cost import TURN_SAMPLES
 
 _lead = _njit_inline(_lead_py)
 
@@ -201,6 +201,7 @@ def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goa
     gmax, r_min, phi_max, tan_beta, tan_glide = gp[0], gp[1], gp[2], gp[3], gp[4]
     w, kappa, thr, rate, bank = gp[5], gp[6], gp[7], gp[8], gp[9]
     price_flown = gp[19] != 0.0  # turns priced from the course flown on arrival
+    n_turn = int(gp[20])  # cost.TURN_SAMPLES, passed in: a global would be frozen in the cache
     goal = gp[10:13]
     lo, hi = gp[13:16], gp[16:19]
     tol = 1e-6  # Region.contains
@@ -228,7 +229,7 @@ def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goa
                 g1[a, j] = goal[j]
             gcs[a] = F[i, 4] if price_flown else F[i, 3]
         ec, ep = np.empty(ng), np.empty(ng)
-        _price(g0, g1, gcs, _NONE_GROUP, k_goal, tk, tv, tcount, r_min, bank, TURN_SAMPLES,
+        _price(g0, g1, gcs, _NONE_GROUP, k_goal, tk, tv, tcount, r_min, bank, n_turn,
                wts, goal, rx, ry, rz, c1, n1, log_c2, c2k, act, k0s, margin, kind, rc, scans, ec,
                ep, stats)
         acci[2] += ng
@@ -289,7 +290,7 @@ def _depth(depth, horizon, F, first, turns, climbs, lengths, ctl, gp, wts, k_goa
         ci[a] = F[i, 4] if price_flown else F[i, 3]
     k = max(3, int(np.ceil(lmax * spk)))  # CostModel.samples_for
     ec, ep = np.empty(no), np.empty(no)
-    _price(e0, Q, ci, k, k, tk, tv, tcount, r_min, bank, TURN_SAMPLES, wts, goal, rx, ry, rz,
+    _price(e0, Q, ci, k, k, tk, tv, tcount, r_min, bank, n_turn, wts, goal, rx, ry, rz,
            c1, n1, log_c2, c2k, act, k0s, margin, kind, rc, scans, ec, ep, stats)
     acci[2] += no
     Jc, Pc, Jf, fc = np.empty(no), np.empty(no), np.empty(no), np.empty(no, np.int64)
@@ -355,7 +356,7 @@ class _Context:
              math.tan(math.radians(lim.max_pitch_deg)), math.tan(planner.glide),
              planner.omega, planner._peak_w, w.p_limit - planner.peak_margin, planner._peak_r,
              float(model.bank)], np.asarray(prob.goal_km, dtype=float), region.lo, region.hi,
-            [1.0 if planner.start_turn == "flown" else 0.0]])
+            [1.0 if planner.start_turn == "flown" else 0.0, float(_cost.TURN_SAMPLES)]])
         self.wts = np.array([w.length, w.goal_distance, w.threat, w.peak, w.p_limit, w.control,
                              w.l_ref_km, model.speed], dtype=float)
         self.k_goal = int(model.samples_for(w.l_ref_km))
@@ -424,7 +425,7 @@ def edges(planner, p0, p1, course_in, n_samples):
     stats = np.zeros(2, dtype=np.int64)
     s = ctx.sites
     _price(p0, p1, c_in, group, k, ctx.table.keys, ctx.table.values, ctx.table.count,
-           float(ctx.gp[1]), float(ctx.gp[9]), TURN_SAMPLES, ctx.wts, ctx.gp[10:13], s.rx,
+           float(ctx.gp[1]), float(ctx.gp[9]), int(ctx.gp[20]), ctx.wts, ctx.gp[10:13], s.rx,
            s.ry, s.rz, s.c1, s.n1, s.log_c2, ctx.c2k, ctx.act, ctx.k0s, ctx.margin, ctx.kind,
            ctx.rc, ctx.scans, cost, pmax, stats)
     _account(planner, ctx, stats)
@@ -611,7 +612,7 @@ def warm_up() -> None:
     tab = EdgeTable(16)
     i = np.int64
     gp = np.array([6.0, 1.0, 1.1, 0.2, 0.0, 0.5, 400.0, 0.3, 20.0, 0.7, 5.0, 0.0, 1.0, -1.0,
-                   -1.0, 0.0, 9.0, 9.0, 9.0, 1.0])
+                   -1.0, 0.0, 9.0, 9.0, 9.0, 1.0, 4.0])
     wts = np.array([1.0, 0.0, 20.0, 400.0, 0.4, 0.002, 3.0, 139.0])
     hp = np.array([0.5, 1.0, 0.0, 3.0, 3.0, 1.0, 0.0, 0.0, 1.0, 1.0, 0.0, 6.3, 1.0, 1.0, 6.3,
                    0.0, 1e-7])
@@ -626,7 +627,7 @@ def warm_up() -> None:
                np.zeros(1, bool), np.zeros((1, 7)))
     # the edge cache's own call (``edges``)
     _price(np.zeros((1, 3)), np.ones((1, 3)), np.zeros(1), -1, 3, tab.keys, tab.values,
-           tab.count, 1.0, 0.7, TURN_SAMPLES, wts, gp[10:13], sites.rx, sites.ry, sites.rz,
+           tab.count, 1.0, 0.7, 4, wts, gp[10:13], sites.rx, sites.ry, sites.rz,
            sites.c1, sites.n1, sites.log_c2, sites.c2k(rcs.scale), kernel._ALL_ON,
            np.array([0, 1], dtype=i), (0.0, 1.0), rcs.kind, rcs.rc, 3, np.empty(1), np.empty(1),
            np.zeros(2, i))

@@ -242,3 +242,17 @@ def test_compiled_lookahead_with_a_pop_up_margin_equals_the_numpy_form(problem, 
     other.plan(bare)
     plain = other._lookahead_once(root, planner.beam_width, planner.horizon, ())
     assert ref.min_total > plain.min_total  # the margin priced the same tree dearer
+
+
+def test_the_turn_sample_count_is_read_when_priced_not_when_compiled(problem, numpy_search,
+                                                                     monkeypatch):
+    """``cost.TURN_SAMPLES`` reaches the compiled look-ahead as an argument: a module global
+    read inside a compiled function is frozen into numba's on-disk cache, so a changed count
+    priced the numpy look-ahead with the new one and the compiled one with the old."""
+    from stealth_onboard.planning import cost
+
+    monkeypatch.setattr(cost, "TURN_SAMPLES", 7)
+    planner = ImprovedAStar()
+    planner.plan(problem)
+    for root in _roots(planner, problem, n=10):
+        _same_lookahead(planner, root, numpy_search, planner.beam_width, planner.horizon, ())
