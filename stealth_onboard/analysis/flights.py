@@ -99,8 +99,9 @@ class FlightOutcome:
 
     @property
     def status(self) -> PlannerStatus:
-        """The status of the last planner answer (the route flown to the end)."""
-        return self.results[-1].status
+        """The status of the answer whose route was flown to the end (the last one that
+        carried a route; every answer is in ``statuses``)."""
+        return _flying(self.results).status
 
     @property
     def distance_km(self) -> float:
@@ -115,6 +116,15 @@ def _timed(call, problem: PlanningProblem, termination: Termination):
     t0 = wall_s()
     res = call(problem, termination)
     return res, wall_s() - t0
+
+
+# a replan's answers that carry no route: the vehicle keeps the one it flies
+_NO_ROUTE = (PlannerStatus.INFEASIBLE, PlannerStatus.INVALID_START, PlannerStatus.INVALID_GOAL)
+
+
+def _flying(results: list[PlanResult]) -> PlanResult:
+    """The answer whose route was flown last: a replan with no route left the one before on."""
+    return next((r for r in reversed(results) if r.status not in _NO_ROUTE), results[-1])
 
 
 def _route_of(result: PlanResult, start_km) -> tuple[np.ndarray, str]:
@@ -222,7 +232,7 @@ def _outcome(scenario: Scenario, algorithm: str, route: np.ndarray, track: Track
              results: list[PlanResult], replans: list[ReplanRecord], original_s: float,
              goal_check: PlanningProblem, segments: list[_Segment]) -> FlightOutcome:
     replan_s = sum(r.seconds for r in replans)
-    reached = bool(results[-1].complete and goal_check.at_goal(track.xyz_km[-1])[0])
+    reached = bool(_flying(results).complete and goal_check.at_goal(track.xyz_km[-1])[0])
     route_v = _route_violations(scenario, segments)
     track_v = check_track(track.xyz_km, track.roll_rad, scenario.limits, scenario.region)
     return FlightOutcome(algorithm, route, track, original_s + replan_s, replan_s, replans,
@@ -256,7 +266,9 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
     ``reaction_s`` (default 0, the paper's idealisation) is how long the vehicle flies on along
     its old route, with the new threat on, before the new route takes over: the time a real
     system needs to hear of the pop-up, plan and upload. Pop-ups that trigger in that time are
-    taken into the same replan.
+    taken into the same replan. A replan that finds no route (INFEASIBLE, INVALID_START,
+    INVALID_GOAL: from a takeover near the region's edge every turn may leave it) is recorded
+    and the vehicle flies on along the route it has, as the daemon keeps its mission.
     """
     if not (reaction_s >= 0.0 and np.isfinite(reaction_s)):
         raise ValueError(f"reaction_s must be a finite number >= 0, not {reaction_s!r}")
@@ -293,16 +305,13 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
         takeover_at_wp = np.linalg.norm(base[-1] - here) <= 1e-9
         given = base if takeover_at_wp else np.vstack([base, here])
         idx = len(given) - 1
-        seg = segments[-1]
-        seg.cut_leg = prev_leg - seg.offset
-        seg.cut_at_waypoint = bool(takeover_at_wp)
-        nxt = seg.waypoints_km[min(seg.cut_leg + 1, len(seg.waypoints_km) - 1)]
-        seg.turn_begun = bool(abs(flown.roll_rad[-1]) > 1e-9 and np.linalg.norm(here - nxt)
-                              < np.linalg.norm(here - seg.waypoints_km[seg.cut_leg]))
         problem = problem.moved_to(here, float(flown.course_rad[-1]), t0_s=t_event,
                                    active=active, picture_id=problem.picture_id + 1)
         res, secs = _timed(planner.replan, problem, termination())
+        kept = res.status in _NO_ROUTE
         new_wp, note = _route_of(res, here)
+        if kept:  # as the daemon keeps the mission it flies: no route replaces it
+            note = "no route from here: the vehicle flies on along its route"
         if note:
             res = replace(res, message=(res.message + "; " if res.message else "") + note)
         results.append(res)
@@ -310,6 +319,14 @@ def fly_with_replanning(scenario: Scenario, planner: Planner,
                                     float(flown.course_rad[-1]),
                                     tuple(ids[j] for j in newly), problem.picture_id,
                                     res.status, secs, idx, res.message))
+        if kept:
+            continue
+        seg = segments[-1]
+        seg.cut_leg = prev_leg - seg.offset
+        seg.cut_at_waypoint = bool(takeover_at_wp)
+        nxt = seg.waypoints_km[min(seg.cut_leg + 1, len(seg.waypoints_km) - 1)]
+        seg.turn_begun = bool(abs(flown.roll_rad[-1]) > 1e-9 and np.linalg.norm(here - nxt)
+                              < np.linalg.norm(here - seg.waypoints_km[seg.cut_leg]))
         route = np.vstack([given, new_wp[1:]])
         segments.append(_Segment(new_wp, problem.start_course_rad, idx))
         rest = sample_route(new_wp, scenario.limits, spacing_km=spacing_km, t0_s=t_event,

@@ -195,6 +195,28 @@ def test_incomplete_replan_is_recorded_and_flown(sc1):
     assert np.linalg.norm(out.track.xyz_km[-1] - sc1.goal_km) > sc1.goal_radius_km
 
 
+class NoRoute(Detour):
+    """replan(): no route from the takeover (INFEASIBLE, only the start), as a planner answers
+    from a state whose every turn leaves the region."""
+
+    def replan(self, problem, termination):
+        self.calls.append(("replan", problem))
+        return make_result(problem, self.name, PlannerStatus.INFEASIBLE, [problem.start_km])
+
+
+def test_a_replan_with_no_route_keeps_the_route_flown(sc1):
+    # the daemon keeps its mission when a plan fails; the offline flight does the same
+    planner = NoRoute()
+    out = fly_with_replanning(sc1, planner)
+    original = plan_original(sc1, NoRoute())
+    assert out.replans and all(r.status is PlannerStatus.INFEASIBLE for r in out.replans)
+    assert "flies on along its route" in out.replans[0].message
+    assert out.statuses[0] is PlannerStatus.EXACT and out.status is PlannerStatus.EXACT
+    assert out.reached_goal and not out.violations
+    np.testing.assert_allclose(out.route_km, original.route_km)
+    np.testing.assert_allclose(out.track.xyz_km, original.track.xyz_km, atol=1e-9)
+
+
 class SharpTurns(Detour):
     """plan(): a 90 deg corner at (25, 5) (never flown: the takeover comes first); replan():
     a 90 deg left turn off the vehicle's course at the takeover."""
