@@ -27,6 +27,7 @@ an APPROXIMATE (budget-limited) trial resumes where it stopped. See docs/planner
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass, field, replace
 from itertools import repeat
@@ -40,7 +41,7 @@ from ._cost_to_go import GridCostToGo, LatticeCostToGo
 from ._lookahead import Lookahead as _Lookahead
 from ._lookahead import turn_ok as _turn_ok
 from .base import invalid_result, make_result
-from .cost import CostModel, route_cost
+from .cost import CostModel, route_cost, route_peak_p_net
 from .options import (
     boolean,
     check_fields,
@@ -113,6 +114,11 @@ class ImprovedAStarOptions:
       P_Net above P_c after the trials (and the eq. 18 trial) gets one more trial, with a
       fresh learned h, on the field priced at each bin's worst course (this many courses per
       bin spacing, as ``h_course_samples``); its route competes by eq. 18. None: off.
+    - ``retry_admissible`` False / True: with "poor", a best route whose flown track still
+      meets P_Net above P_c - peak_margin after the other trials gets one more trial, with a
+      fresh learned h, on the admissible bound alone (no lattice field); its route competes
+      by eq. 18. The field is not a lower bound, and LRTA* never lowers an initial h, so a
+      corridor the field overprices is otherwise never tried.
     - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
       this many altitudes across the region's band, each node taking the lowest.
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
@@ -164,6 +170,7 @@ class ImprovedAStarOptions:
     h_levels: int = option(2, number(min=0, integer=True))
     h_course_samples: int = option(1, number(min=1, max=16, integer=True))
     retry_course_samples: int | None = option(4, or_none(number(min=2, max=16, integer=True)))
+    retry_admissible: bool = option(True, boolean)
     update_children: bool = option(True, boolean)
     short_step_km: float | None = option(None, or_none(_POS))
     short_step_within_km: float = option(0.0, _NONNEG)
@@ -197,7 +204,7 @@ PAPER = ImprovedAStarOptions(
     glide_deg=10.0, peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, beam_width=None,
     fine_step=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
     retry="always", retry_budget=math.inf, start_turn="waypoint", popup_margin=0.0,
-    retry_course_samples=None)
+    retry_course_samples=None, retry_admissible=False)
 """The rule as the paper writes it (registry name ``improved-astar-paper``)."""
 
 PRESETS = {"improved": IMPROVED, "paper": PAPER}
@@ -378,6 +385,7 @@ class ImprovedAStar:
         self.h_levels = opt.h_levels
         self.h_course_samples = opt.h_course_samples
         self.retry_course_samples = opt.retry_course_samples
+        self.retry_admissible = opt.retry_admissible
         self.h_grid_weight = opt.h_grid_weight
         self.update_children = opt.update_children
         self.short_step_km = opt.short_step_km
@@ -744,10 +752,35 @@ class ImprovedAStar:
 
     def _extra_next(self, problem, trial, stats, expansions, termination) -> bool:
         """The extra trials after the ordinary ones, each once: on the eq. 18 field for a
-        wandering route, then on the worst-course field for a route through P_c. True if
-        one starts."""
+        wandering route, then on the worst-course field for a route through P_c, then on the
+        admissible bound for a route still near P_c as flown. True if one starts."""
         return (self._eq18_next(problem, trial, stats, expansions)
-                or self._worst_course_next(problem, trial, stats, expansions, termination))
+                or self._worst_course_next(problem, trial, stats, expansions, termination)
+                or self._admissible_next(problem, trial, stats, expansions))
+
+    def _admissible_next(self, problem, trial, stats, expansions) -> bool:
+        """One more trial when the best route's flown track (``route_peak_p_net``, what the
+        vehicle meets: the priced edges see fewer points of a turn) still meets P_Net above
+        P_c - ``peak_margin``: on the admissible bound alone (the field's values zero), with
+        a fresh learned h and a budget of its own (``retry_budget`` x the first complete
+        trial's look-aheads), its route competing by eq. 18. The lattice field is not a lower
+        bound and LRTA* never lowers an initial h: a corridor the field overprices is never
+        tried by the trials on it (docs/planners.md, "A trial on the admissible bound"). The
+        table and field are set back after it."""
+        if (self.retry != "poor" or not self.retry_admissible or "admissible_trial" in stats
+                or self._best is None or self.initial_h != "lattice" or self._main is not None
+                or route_peak_p_net(problem, self._best[1])
+                <= problem.weights.p_limit - self.peak_margin):
+            return False
+        self._main = (self._h_grid, self.table)
+        self._h_grid = copy.copy(self._h_grid)  # the same lattice, its threat excess zero
+        self._h_grid.values = np.zeros_like(self._h_grid.values)
+        self.table = self._new_table(problem, self.table.ref)
+        trial.restart(self.table.key(trial.start.pos, trial.start.course), trial.lkeys[0])
+        stats["trials"] += 1
+        stats["admissible_trial"] = stats["trials"]
+        stats["extra_from"] = expansions
+        return True
 
     def _worst_course_next(self, problem, trial, stats, expansions, termination) -> bool:
         """One more trial when the best route still meets P_Net above P_c on an edge: on the
@@ -803,7 +836,8 @@ class ImprovedAStar:
         return True
 
     def _end_eq18_trial(self) -> None:
-        """Set the choice's field (and table) back after an eq. 18 trial."""
+        """Set the choice's field (and table) back after an extra trial (eq. 18, worst course,
+        admissible)."""
         if self._main is not None:
             self._h_grid, self.table = self._main
             self._main = None

@@ -452,6 +452,40 @@ def test_a_route_through_p_c_gets_a_trial_on_the_worst_course_field():
     assert p._h_grid is p._grid(pr)  # the centre-priced field, cached, is the main one again
 
 
+def test_a_corridor_the_field_overprices_gets_a_trial_on_the_admissible_bound():
+    # fast-s1-k014 (550 km/h, 6 radars known): the field's threat excess leads every trial
+    # east past R0 and R7, whose route is priced at P_Net 0.30 and flown at 0.37 (eq. 18
+    # cost 43.2); the west corridor, SAS's (0.26, cost 41.6), is priced higher by the field
+    # and LRTA* never lowers an initial h. The flown peak is above P_c - margin, so one more
+    # trial runs on the admissible bound alone and its route, cheaper by eq. 18, wins
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("fast", 1, 14))
+    without = ImprovedAStar(retry_admissible=False).plan(pr)
+    p = ImprovedAStar()
+    res = p.plan(pr)
+    _ok(pr, res)
+    assert "admissible_trial" not in without.stats and "admissible_trial" in res.stats
+    assert route_peak_p_net(pr, without.waypoints_km) > 0.35
+    assert route_peak_p_net(pr, res.waypoints_km) < 0.3
+    assert route_cost(pr, res.waypoints_km) < route_cost(pr, without.waypoints_km)
+    assert p._main is None and p._h_grid is p._grid(pr)  # the field set back after it
+    assert float(p._h_grid.values.max()) > 0.0
+
+
+def test_no_admissible_trial_below_the_margin_nor_in_the_paper_variant():
+    from stealth_onboard.planning.cost import route_peak_p_net
+
+    pr = problem_from_scenario(load_scenario(MISSIONS / "scenario3.yaml"))
+    res = ImprovedAStar().plan(pr)
+    assert route_peak_p_net(pr, res.waypoints_km) <= pr.weights.p_limit - 0.1
+    assert "admissible_trial" not in res.stats
+    assert ImprovedAStar("paper").retry_admissible is False
+    with pytest.raises(ValueError, match="retry_admissible"):
+        ImprovedAStar(retry_admissible="yes")
+
+
 def test_the_worst_course_trial_starts_only_when_the_budget_leaves_room_for_its_field():
     # its field is built whole before the trial and cannot be interrupted: with less work
     # left than 4x the main field's point-radar pairs a cycle would overrun its budget.
@@ -465,11 +499,12 @@ def test_the_worst_course_trial_starts_only_when_the_budget_leaves_room_for_its_
     q = pr.moved_to(np.array([17.92926682, 8.23766021, 3.0]), 0.056569157444352314, t0_s=96.2,
                     active=np.ones(len(pr.active), bool), picture_id=1)
     without = WorkBudget(1e12)
-    p = ImprovedAStar(retry_course_samples=None)
+    # the admissible trial, due here too after it, off: the work before it is what counts
+    p = ImprovedAStar(retry_course_samples=None, retry_admissible=False)
     assert p.plan(q, without).status is PlannerStatus.EXACT
     pairs = p._h_grid.pairs
     for units, runs in ((without.used + 2 * pairs, False), (without.used + 8 * pairs, True)):
-        res = ImprovedAStar().plan(q, WorkBudget(units))
+        res = ImprovedAStar(retry_admissible=False).plan(q, WorkBudget(units))
         assert res.status is PlannerStatus.EXACT
         assert ("worst_course_trial" in res.stats) is runs
         assert (res.stats.get("worst_course_skipped") == "budget") is not runs
