@@ -9,11 +9,12 @@ every layout in the paper's two situations as compare's ``run_one`` flies them (
 on the known threats; replanning at each pop-up), optionally also wrapped in route refinement
 (``--refine``). Printed per (family, algorithm, situation): success (goal reached, no eq. 3-5
 breach), mean P_h, share with P_h < 0.5, median planning time per flight, ``cut``: flights
-with a planner call that did not end EXACT (stopped by its limit, or none found) and, with
-``--reference``, how many layouts the algorithm flies through the net (P_h > 0.5) although
-the reference search (planning/reference.py, stopped after ``--reference-s`` per call) flew a
-flyable route below 0.5 in the same situation; those layouts are listed. It prints, never
-asserts; planning times are wall time on a possibly busy machine.
+with a planner call that did not end EXACT (stopped by its limit, or none found), and
+``fly-thru``: how many layouts the algorithm flies through the net (P_h > 0.5) although
+another run of the same situation -- another algorithm, or with ``--reference`` the reference
+search (planning/reference.py, stopped after ``--reference-s`` per call) -- flew a flyable
+route (goal reached, no breach) below 0.5; those layouts are listed with who stayed below. It
+prints, never asserts; planning times are wall time on a possibly busy machine.
 """
 
 from __future__ import annotations
@@ -113,24 +114,30 @@ def _print_family(family: str, args, rows: dict) -> None:
         ok = [x[0] for x in v]
         p = np.array([x[1] for x in v])
         n_through = "-"
-        ref = rows.get((REFERENCE, False, situation))
-        if ref is not None and algorithm != REFERENCE:
-            bad = [name for name, (_, ph, _, _) in per.items()
-                   if ph > FLY_THROUGH and ref[name][0] and ref[name][1] < FLY_THROUGH]
+        # the other runs of this situation: another algorithm's flight, or the reference's
+        others = {(a + ("+refine" if r else "")): o for (a, r, s), o in rows.items()
+                  if s == situation and a != algorithm}
+        if others and algorithm != REFERENCE:
+            bad = []
+            for b, (_, ph, _, _) in per.items():
+                below = [f"{n} {o[b][1]:.3f}" for n, o in others.items()
+                         if ph > FLY_THROUGH and o[b][0] and o[b][1] < FLY_THROUGH]
+                if below:
+                    bad.append(f"{b} P_h {ph:.3f}; below 0.5: {', '.join(below)}")
             n_through = str(len(bad))
             name = algorithm + ("+refine" if refine else "")
-            through += [f"  {name} {situation}: {b} P_h {per[b][1]:.3f}, reference "
-                        f"{ref[b][1]:.3f}" for b in bad]
+            through += [f"  {name} {situation}: {b}" for b in bad]
         print(f"{algorithm + ('+refine' if refine else ''):24} {situation:10} "
               f"{100 * np.mean(ok):6.0f}% {p.mean():8.3f} {100 * np.mean(p < 0.5):6.0f}% "
               f"{statistics.median(x[2] for x in v):8.2f} {n_through:>8} "
               f"{sum(x[3] for x in v):>4}")
     if through:
-        print("flown through the net (P_h > 0.5) where the reference flew a flyable route "
-              "below 0.5:")
+        print("flown through the net (P_h > 0.5) where another run (another algorithm, or "
+              "the reference) flew a flyable route below 0.5:")
         print("\n".join(through))
-    elif args.reference:
-        print("no layout flown through the net where the reference stayed below 0.5")
+    elif len({(a, r) for a, r, _ in rows}) > 1:
+        print("no layout flown through the net where another run flew a flyable route "
+              "below 0.5")
 
 
 if __name__ == "__main__":
