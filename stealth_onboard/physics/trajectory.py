@@ -105,31 +105,27 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
         radius[i] = r
         lead[i] = lead_km(r, turns[i])
 
-    xs, legs, roll, course = [], [], [], []
-    zs, pitches = [], []  # altitude and pitch of each sample
+    # the samples, piece by piece (each a straight or an arc): xy, leg, roll, course, z, pitch
+    pieces: list[tuple] = []
     with np.errstate(invalid="ignore", divide="ignore"):
         pitch_leg = np.arctan2(np.diff(wp[:, 2]), leg_len)
 
     def z_on_leg(i, dist):
-        frac = dist / leg_len[i] if leg_len[i] > 1e-12 else 1.0
-        return wp[i, 2] + (wp[i + 1, 2] - wp[i, 2]) * min(max(frac, 0.0), 1.0)
+        frac = dist / leg_len[i] if leg_len[i] > 1e-12 else np.ones_like(dist)
+        return wp[i, 2] + (wp[i + 1, 2] - wp[i, 2]) * np.clip(frac, 0.0, 1.0)
 
     def add_straight(i, a_dist, b_dist):
         # along leg i from a_dist to b_dist km past waypoint i
         length = b_dist - a_dist
         n = max(int(np.ceil(length * stretch[i] / spacing_km - 1e-9)), 1)
         u = _unit(legs_xy[i])
-        crs = np.arctan2(u[1], u[0]) if leg_len[i] > 1e-12 else (course[-1] if course else 0.0)
-        for k in range(n + 1):
-            if k == 0 and xs:
-                continue
-            d = a_dist + length * k / n
-            xs.append(wp[i, :2] + u * d)
-            legs.append(i)
-            roll.append(0.0)
-            course.append(crs)
-            zs.append(z_on_leg(i, d))
-            pitches.append(pitch_leg[i])
+        crs = (np.arctan2(u[1], u[0]) if leg_len[i] > 1e-12
+               else (pieces[-1][3][-1] if pieces else 0.0))
+        k = np.arange(1 if pieces else 0, n + 1)
+        d = a_dist + length * k / n
+        m = len(k)
+        pieces.append((wp[i, :2] + u * d[:, None], np.full(m, i), np.zeros(m),
+                       np.full(m, crs), z_on_leg(i, d), np.full(m, pitch_leg[i])))
 
     def add_arc(i):
         # turn at waypoint i from leg i-1 onto leg i
@@ -150,15 +146,11 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
         n = max(int(np.ceil(length / spacing_km - 1e-9)), 1)
         c_in = np.arctan2(u_in[1], u_in[0])
         bank_i = float(roll_for_turn_radius(limits.speed_m_s, radius[i] * 1000.0, limits.g_m_s2))
-        for k in range(1, n + 1):
-            f = k / n
-            ang = a0 + sweep * f
-            xs.append(center + radius[i] * np.array([np.cos(ang), np.sin(ang)]))
-            legs.append(i - 1 if f < 0.5 else i)
-            roll.append(-bank_i if left else bank_i)
-            course.append(c_in + sweep * f)
-            zs.append(z_start + (z_end - z_start) * f)
-            pitches.append(arc_pitch)
+        f = np.arange(1, n + 1) / n
+        ang = a0 + sweep * f
+        xy = center + radius[i] * np.column_stack([np.cos(ang), np.sin(ang)])
+        pieces.append((xy, np.where(f < 0.5, i - 1, i), np.full(n, -bank_i if left else bank_i),
+                       c_in + sweep * f, z_start + (z_end - z_start) * f, np.full(n, arc_pitch)))
 
     for i in range(len(wp) - 1):
         a = lead[i] if i > 0 else 0.0
@@ -168,9 +160,10 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
             add_arc(i + 1)
         # roll at the last straight sample before an arc stays 0: the bank is on the arc
 
-    xy = np.array(xs)
-    leg_idx = np.array(legs, dtype=int)
-    xyz = np.column_stack([xy, np.array(zs)])
+    xy, leg_idx, roll, course, zs, pitches = (np.concatenate(c)
+                                              for c in zip(*pieces, strict=True))
+    leg_idx = leg_idx.astype(int)
+    xyz = np.column_stack([xy, zs])
     # drop repeated points (a leg used up by the turns at both of its ends)
     keep = np.concatenate([[True], np.linalg.norm(np.diff(xyz, axis=0), axis=1) > 1e-9])
     if not keep[-1] and len(keep) > 2:  # keep the final point itself, not its twin before it
@@ -181,8 +174,8 @@ def sample_route(waypoints_km, limits: VehicleLimits, spacing_km: float = 0.1,
     step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     return Track(xyz, s, t0_s + s * 1000.0 / limits.speed_m_s,
-                 np.array(course, dtype=float)[keep], np.array(pitches, dtype=float)[keep],
-                 np.array(roll, dtype=float)[keep], leg_idx[keep])
+                 course.astype(float)[keep], pitches.astype(float)[keep],
+                 roll.astype(float)[keep], leg_idx[keep])
 
 
 def _start_turn(wp, course0, limits: VehicleLimits, spacing_km, turn_roll_deg):
