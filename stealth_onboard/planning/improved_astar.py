@@ -113,19 +113,21 @@ class ImprovedAStarOptions:
     - ``retry_course_samples`` None / 4: with "poor", a best route whose edges still meet
       P_Net above P_c after the trials (and the eq. 18 trial) gets one more trial, with a
       fresh learned h, on the field priced at each bin's worst course (this many courses per
-      bin spacing, as ``h_course_samples``); its route competes by eq. 18. None: off.
+      bin spacing, as ``h_course_samples``); its route competes as the others do. None:
+      off.
     - ``retry_admissible`` False / True: with "poor", a best route whose flown track still
       meets P_Net above P_c - peak_margin after the other trials gets one more trial, with a
       fresh learned h, on the admissible bound alone (no lattice field); its route competes
-      by eq. 18. The field is not a lower bound, and LRTA* never lowers an initial h, so a
-      corridor the field overprices is otherwise never tried.
+      as the others do. The field is not a lower bound, and LRTA* never lowers an initial h,
+      so a corridor the field overprices is otherwise never tried.
     - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
       this many altitudes across the region's band, each node taking the lowest.
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
     - ``short_step_km`` None: an extra, shorter step length offered within
       ``short_step_within_km`` of the goal (None: off).
-    - ``trials`` 1 / 3: complete trials to run at most; the cheapest complete route (eq. 18)
-      is returned. Later trials only run while the budget lasts.
+    - ``trials`` 1 / 3: complete trials to run at most; the complete route with the lowest
+      eq. 18 cost + peak_rate x its flown peak is returned (the paper: eq. 18 alone). Later
+      trials only run while the budget lasts.
     - ``retry`` "always" / "poor": with "poor" a further trial runs only when the best route
       is longer than ``retry_length_ratio`` (1.5) x the straight distance + 2 steps or meets
       P_Net > P_c - peak_margin on an edge; ``retry_budget`` inf / 2: later trials stop once
@@ -678,9 +680,9 @@ class ImprovedAStar:
                 trial.keys.append(-1)
                 trial.lkeys.append(None)
                 wp = trial.waypoints()
-                cost = route_cost(problem, wp)
-                if self._best is None or cost < self._best[0]:
-                    self._best = (cost, wp)
+                score, peak = self._score(problem, wp)
+                if self._best is None or score < self._best[0]:
+                    self._best = (score, wp, peak)
                 stats["completed_trials"] = stats.get("completed_trials", 0) + 1
                 stats.setdefault("first_complete_at", max(expansions, 1))
                 extra = self._main is not None
@@ -763,14 +765,17 @@ class ImprovedAStar:
         vehicle meets: the priced edges see fewer points of a turn) still meets P_Net above
         P_c - ``peak_margin``: on the admissible bound alone (the field's values zero), with
         a fresh learned h and a budget of its own (``retry_budget`` x the first complete
-        trial's look-aheads), its route competing by eq. 18. The lattice field is not a lower
-        bound and LRTA* never lowers an initial h: a corridor the field overprices is never
-        tried by the trials on it (docs/planners.md, "A trial on the admissible bound"). The
-        table and field are set back after it."""
+        trial's look-aheads), its route competing as the others do (:meth:`_score`). The
+        lattice field is not a lower bound and LRTA* never lowers an initial h: a corridor
+        the field overprices is never tried by the trials on it (docs/planners.md, "A trial
+        on the admissible bound"). The table and field are set back after it."""
         if (self.retry != "poor" or not self.retry_admissible or "admissible_trial" in stats
-                or self._best is None or self.initial_h != "lattice" or self._main is not None
-                or route_peak_p_net(problem, self._best[1])
-                <= problem.weights.p_limit - self.peak_margin):
+                or self._best is None or self.initial_h != "lattice" or self._main is not None):
+            return False
+        peak = self._best[2]
+        if peak is None:
+            peak = route_peak_p_net(problem, self._best[1])
+        if peak <= problem.weights.p_limit - self.peak_margin:
             return False
         self._main = (self._h_grid, self.table)
         self._h_grid = copy.copy(self._h_grid)  # the same lattice, its threat excess zero
@@ -786,8 +791,8 @@ class ImprovedAStar:
         """One more trial when the best route still meets P_Net above P_c on an edge: on the
         field priced at each course bin's worst course (``retry_course_samples``), with a
         fresh learned h, a budget of its own (``retry_budget`` x the first complete trial's
-        look-aheads), its route competing by eq. 18. Not started when its field is not cached
-        and what ``termination`` leaves is less than that field is likely to cost (its build
+        look-aheads), its route competing as the others do. Not started when its field is not
+        cached and what ``termination`` leaves is less than that field is likely to cost (its build
         cannot be interrupted): n / ``h_course_samples`` times the main field's point-radar
         pairs in work units, and times the costliest main field built so far in wall
         seconds (against deadlines on the monotonic clock only, so that a sim clock's runs
@@ -827,8 +832,8 @@ class ImprovedAStar:
         sequence: a corridor in the band all the way to the goal then costs several times its
         eq. 18 cost, LRTA* never lowers an initial h, and the trials walk around it, 2-4x the
         straight distance, often through a higher peak (docs/planners.md, "Long routes from a
-        takeover"). Its route competes with the others (route_cost); the field is set back
-        after it. False when there is no such field (no lattice, no margin)."""
+        takeover"). Its route competes with the others (:meth:`_score`); the field is set
+        back after it. False when there is no such field (no lattice, no margin)."""
         if self.initial_h != "lattice" or self.peak_margin <= 0.0 or self._main is not None:
             return False
         self._main = (self._h_grid, self.table)
@@ -841,6 +846,17 @@ class ImprovedAStar:
         if self._main is not None:
             self._h_grid, self.table = self._main
             self._main = None
+
+    def _score(self, problem, wp) -> tuple[float, float | None]:
+        """What complete routes compete by, and the flown peak it used: J = eq. 18's
+        ``route_cost`` + peak_rate x the flown track's peak P_Net (``route_peak_p_net``), the
+        route trade-off the choice, the refinement and the daemon's decision use too; with a
+        peak_rate of 0 (the paper variant) eq. 18 alone, and no peak."""
+        cost = route_cost(problem, wp)
+        if self._peak_r <= 0.0:
+            return cost, None
+        peak = route_peak_p_net(problem, wp)
+        return cost + self._peak_r * peak, peak
 
     def _wanders(self, problem, wp) -> bool:
         """Is a complete route much longer than the straight line (``retry_length_ratio``

@@ -474,6 +474,40 @@ def test_a_corridor_the_field_overprices_gets_a_trial_on_the_admissible_bound():
     assert float(p._h_grid.values.max()) > 0.0
 
 
+def test_complete_routes_compete_by_eq18_plus_the_peak_rate_times_the_flown_peak():
+    # scenario 1's replan at its first pop-up completes routes whose eq. 18 order and J order
+    # differ (by eq. 18 alone it returned a route flown at 0.368; by J, one at 0.333)
+    from stealth_onboard.physics.trajectory import sample_route
+    from stealth_onboard.planning.cost import route_cost, route_peak_p_net
+
+    sc = load_scenario(MISSIONS / "scenario1.yaml")
+    pr = problem_from_scenario(sc)
+    p = ImprovedAStar()
+    r = p.plan(pr)
+    track = sample_route(r.waypoints_km, pr.limits, 0.1, start_course_rad=pr.start_course_rad)
+    trig = sc.trigger_times(track.t_s, track.xyz_km)
+    i = min(int(np.searchsorted(track.t_s, float(np.min(trig[sc.popup_mask])))), len(track) - 1)
+    q = pr.moved_to(track.xyz_km[i], float(track.course_rad[i]), t0_s=track.t_s[i],
+                    active=trig <= track.t_s[i] + 1e-9, picture_id=1)
+    seen = []
+    score = p._score
+    p._score = lambda problem, wp: seen.append(wp) or score(problem, wp)
+    res = p.replan(q)
+    _ok(q, res)
+
+    def j(wp):
+        return route_cost(q, wp) + q.weights.peak_rate * route_peak_p_net(q, wp)
+
+    assert len(seen) >= 2
+    by_j = min(seen, key=j)
+    by_cost = min(seen, key=lambda wp: route_cost(q, wp))
+    assert route_cost(q, by_cost) < route_cost(q, by_j)  # the two orders differ here
+    np.testing.assert_array_equal(res.waypoints_km, by_j)
+    paper = ImprovedAStar("paper")
+    paper.plan(q)
+    assert paper._score(q, by_j) == (route_cost(q, by_j), None)  # the paper: eq. 18 alone
+
+
 def test_no_admissible_trial_below_the_margin_nor_in_the_paper_variant():
     from stealth_onboard.planning.cost import route_peak_p_net
 
