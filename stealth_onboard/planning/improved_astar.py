@@ -682,7 +682,7 @@ class ImprovedAStar:
                 wp = trial.waypoints()
                 score, peak = self._score(problem, wp)
                 if self._best is None or score < self._best[0]:
-                    self._best = (score, wp, peak)
+                    self._best = (score, wp, peak, None)  # its edge peak: when first asked
                 stats["completed_trials"] = stats.get("completed_trials", 0) + 1
                 stats.setdefault("first_complete_at", max(expansions, 1))
                 extra = self._main is not None
@@ -693,8 +693,7 @@ class ImprovedAStar:
                         continue
                     trial.done = True
                     break
-                if termination or (self.retry == "poor" and not self._poor(problem,
-                                                                           self._best[1])):
+                if termination or (self.retry == "poor" and not self._poor(problem)):
                     if not termination and self._extra_next(problem, trial, stats,
                                                             expansions, termination):
                         continue
@@ -805,7 +804,7 @@ class ImprovedAStar:
         if (self.retry != "poor" or n is None or n <= self.h_course_samples
                 or "worst_course_trial" in stats or self._best is None
                 or self.initial_h != "lattice" or self._main is not None
-                or self._edge_peak(problem, self._best[1]) <= problem.weights.p_limit):
+                or self._best_edge_peak(problem) <= problem.weights.p_limit):
             return False
         if self._grid_key(problem, None, n)[0] not in self._grid_cache:
             seconds, units = wall_seconds_left(termination), left(termination)[1]
@@ -878,13 +877,22 @@ class ImprovedAStar:
         return (math.floor(node.pos[0] / c), math.floor(node.pos[1] / c),
                 math.floor(node.pos[2] / self.cell_z_km))
 
-    def _poor(self, problem, wp) -> bool:
-        """Is a complete route worth another trial (``retry="poor"``)? When it is much longer
-        than the straight line (LRTA* wandering through a heuristic depression before its h
-        filled it) or meets P_Net above P_c - peak_margin on some edge."""
-        if self._wanders(problem, wp):
+    def _poor(self, problem) -> bool:
+        """Is the best complete route worth another trial (``retry="poor"``)? When it is much
+        longer than the straight line (LRTA* wandering through a heuristic depression before
+        its h filled it) or meets P_Net above P_c - peak_margin on some edge."""
+        if self._wanders(problem, self._best[1]):
             return True
-        return self._edge_peak(problem, wp) > problem.weights.p_limit - self.peak_margin
+        return self._best_edge_peak(problem) > problem.weights.p_limit - self.peak_margin
+
+    def _best_edge_peak(self, problem) -> float:
+        """:meth:`_edge_peak` of the best complete route, priced once (the retry rule and
+        the worst-course trial both ask)."""
+        score, wp, flown, edge = self._best
+        if edge is None:
+            edge = self._edge_peak(problem, wp)
+            self._best = (score, wp, flown, edge)
+        return edge
 
     def _edge_peak(self, problem, wp) -> float:
         """The highest edge p_max of a complete route, priced as flown (route_cost): the
