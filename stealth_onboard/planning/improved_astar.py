@@ -31,6 +31,7 @@ import copy
 import math
 from dataclasses import dataclass, field, replace
 from itertools import repeat
+from typing import NamedTuple
 
 import numpy as np
 
@@ -223,6 +224,16 @@ class _Node:
     course: float  # rad, the paper's phi
     leg_km: float  # horizontal length of the leg that led here (inf at the start)
     flown_course: float | None = None  # course the vehicle arrives on (None: ``course``)
+
+
+class _Best(NamedTuple):
+    """The best complete route of a call so far, and what was priced of it."""
+
+    score: float  # what routes compete by (ImprovedAStar._score)
+    waypoints: np.ndarray
+    cost: float  # eq. 18, route_cost: the result's cost
+    flown_peak: float | None  # route_peak_p_net (None: not priced)
+    edge_peak: float | None = None  # ImprovedAStar._edge_peak, priced when first asked
 
 
 @dataclass
@@ -419,7 +430,7 @@ class ImprovedAStar:
         self._h_grid = None
         self._h_init_s = 0.0
         # per trial (replan): the best complete route (cost, waypoints) and the search's counts
-        self._best: tuple[float, np.ndarray] | None = None
+        self._best: _Best | None = None
         self._stats: dict = {}
         self.reset()
 
@@ -627,7 +638,7 @@ class ImprovedAStar:
             if termination:
                 if self._best is not None:  # a complete route exists: later trials are extras
                     trial.done = True
-                    self._route = self._best[1]
+                    self._route = self._best.waypoints
                     return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats,
                                         expansions, edges, "budget ended before all trials")
                 return self._result(problem, PlannerStatus.APPROXIMATE, trial.waypoints(), t0,
@@ -680,9 +691,9 @@ class ImprovedAStar:
                 trial.keys.append(-1)
                 trial.lkeys.append(None)
                 wp = trial.waypoints()
-                score, peak = self._score(problem, wp)
-                if self._best is None or score < self._best[0]:
-                    self._best = (score, wp, peak, None)  # its edge peak: when first asked
+                best = self._score(problem, wp)
+                if self._best is None or best.score < self._best.score:
+                    self._best = best
                 stats["completed_trials"] = stats.get("completed_trials", 0) + 1
                 stats.setdefault("first_complete_at", max(expansions, 1))
                 extra = self._main is not None
@@ -731,7 +742,7 @@ class ImprovedAStar:
                 stats["restarts"] += 1
                 stats["trials"] += 1
         self._end_eq18_trial()
-        self._route = self._best[1] if self._best is not None else trial.waypoints()
+        self._route = self._best.waypoints if self._best is not None else trial.waypoints()
         return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, expansions,
                             edges, "")
 
@@ -740,7 +751,7 @@ class ImprovedAStar:
         when the best route still wanders (:meth:`_start_eq18_trial`), with a budget of its
         own (``retry_budget`` x the first complete trial's look-aheads). True if it starts."""
         if (self.retry != "poor" or "eq18_trial" in stats or self._best is None
-                or not self._wanders(problem, self._best[1])):
+                or not self._wanders(problem, self._best.waypoints)):
             return False
         if not self._start_eq18_trial(problem):
             return False
@@ -771,19 +782,14 @@ class ImprovedAStar:
         if (self.retry != "poor" or not self.retry_admissible or "admissible_trial" in stats
                 or self._best is None or self.initial_h != "lattice" or self._main is not None):
             return False
-        peak = self._best[2]
+        peak = self._best.flown_peak
         if peak is None:
-            peak = route_peak_p_net(problem, self._best[1])
+            peak = route_peak_p_net(problem, self._best.waypoints)
         if peak <= problem.weights.p_limit - self.peak_margin:
             return False
-        self._main = (self._h_grid, self.table)
-        self._h_grid = copy.copy(self._h_grid)  # the same lattice, its threat excess zero
-        self._h_grid.values = np.zeros_like(self._h_grid.values)
-        self.table = self._new_table(problem, self.table.ref)
-        trial.restart(self.table.key(trial.start.pos, trial.start.course), trial.lkeys[0])
-        stats["trials"] += 1
-        stats["admissible_trial"] = stats["trials"]
-        stats["extra_from"] = expansions
+        flat = copy.copy(self._h_grid)  # the same lattice, its threat excess zero
+        flat.values = np.zeros_like(flat.values)
+        self._start_extra_trial(problem, trial, stats, expansions, flat, "admissible_trial")
         return True
 
     def _worst_course_next(self, problem, trial, stats, expansions, termination) -> bool:
@@ -812,16 +818,23 @@ class ImprovedAStar:
             if seconds < scale * self._field_s or units < scale * self._h_grid.pairs:
                 stats["worst_course_skipped"] = "budget"
                 return False
-        self._main = (self._h_grid, self.table)
         t = wall_s()
-        self._h_grid = self._grid(problem, samples=n)
+        worst = self._grid(problem, samples=n)
         self._h_init_s += wall_s() - t
+        self._start_extra_trial(problem, trial, stats, expansions, worst, "worst_course_trial")
+        return True
+
+    def _start_extra_trial(self, problem, trial, stats, expansions, h_field, name) -> None:
+        """The next trial runs on ``h_field`` with a fresh learned h, from the start; the main
+        field and table are kept aside (:meth:`_end_eq18_trial` sets them back) and the trial
+        is counted in ``stats`` under ``name``."""
+        self._main = (self._h_grid, self.table)
+        self._h_grid = h_field
         self.table = self._new_table(problem, self.table.ref)
         trial.restart(self.table.key(trial.start.pos, trial.start.course), trial.lkeys[0])
         stats["trials"] += 1
-        stats["worst_course_trial"] = stats["trials"]
+        stats[name] = stats["trials"]
         stats["extra_from"] = expansions
-        return True
 
     def _start_eq18_trial(self, problem) -> bool:
         """The next trial runs on the lattice field priced as eq. 18 prices (its soft limit at
@@ -846,16 +859,17 @@ class ImprovedAStar:
             self._h_grid, self.table = self._main
             self._main = None
 
-    def _score(self, problem, wp) -> tuple[float, float | None]:
-        """What complete routes compete by, and the flown peak it used: J = eq. 18's
-        ``route_cost`` + peak_rate x the flown track's peak P_Net (``route_peak_p_net``), the
-        route trade-off the choice, the refinement and the daemon's decision use too; with a
-        peak_rate of 0 (the paper variant) eq. 18 alone, and no peak."""
+    def _score(self, problem, wp) -> _Best:
+        """A complete route with what it competes by, its eq. 18 ``route_cost`` and the
+        flown peak the score used: J = eq. 18 cost + peak_rate x the flown track's peak P_Net
+        (``route_peak_p_net``), the route trade-off the choice, the refinement and the
+        daemon's decision use too; with a peak_rate of 0 (the paper variant) eq. 18 alone,
+        and no peak."""
         cost = route_cost(problem, wp)
         if self._peak_r <= 0.0:
-            return cost, None
+            return _Best(cost, wp, cost, None)
         peak = route_peak_p_net(problem, wp)
-        return cost + self._peak_r * peak, peak
+        return _Best(cost + self._peak_r * peak, wp, cost, peak)
 
     def _wanders(self, problem, wp) -> bool:
         """Is a complete route much longer than the straight line (``retry_length_ratio``
@@ -881,18 +895,17 @@ class ImprovedAStar:
         """Is the best complete route worth another trial (``retry="poor"``)? When it is much
         longer than the straight line (LRTA* wandering through a heuristic depression before
         its h filled it) or meets P_Net above P_c - peak_margin on some edge."""
-        if self._wanders(problem, self._best[1]):
+        if self._wanders(problem, self._best.waypoints):
             return True
         return self._best_edge_peak(problem) > problem.weights.p_limit - self.peak_margin
 
     def _best_edge_peak(self, problem) -> float:
         """:meth:`_edge_peak` of the best complete route, priced once (the retry rule and
         the worst-course trial both ask)."""
-        score, wp, flown, edge = self._best
-        if edge is None:
-            edge = self._edge_peak(problem, wp)
-            self._best = (score, wp, flown, edge)
-        return edge
+        if self._best.edge_peak is None:
+            self._best = self._best._replace(
+                edge_peak=self._edge_peak(problem, self._best.waypoints))
+        return self._best.edge_peak
 
     def _edge_peak(self, problem, wp) -> float:
         """The highest edge p_max of a complete route, priced as flown (route_cost): the
@@ -912,7 +925,7 @@ class ImprovedAStar:
                  h_init_s=self._h_init_s,
                  learned_states=int(np.isfinite(self.table.values).sum()))
         best = self._best  # its eq. 18 cost is known: not priced again
-        cost = best[0] if best is not None and wp is best[1] else None
+        cost = best.cost if best is not None and wp is best.waypoints else None
         return make_result(problem, self.name, status, wp, s, message, cost=cost)
 
     # ------------------------------------------------------------------ the look-ahead

@@ -503,9 +503,11 @@ def test_complete_routes_compete_by_eq18_plus_the_peak_rate_times_the_flown_peak
     by_cost = min(seen, key=lambda wp: route_cost(q, wp))
     assert route_cost(q, by_cost) < route_cost(q, by_j)  # the two orders differ here
     np.testing.assert_array_equal(res.waypoints_km, by_j)
+    assert res.cost == route_cost(q, res.waypoints_km)  # the result's cost is eq. 18's, not J
     paper = ImprovedAStar("paper")
     paper.plan(q)
-    assert paper._score(q, by_j) == (route_cost(q, by_j), None)  # the paper: eq. 18 alone
+    scored = paper._score(q, by_j)  # the paper: eq. 18 alone, no peak priced
+    assert scored.score == scored.cost == route_cost(q, by_j) and scored.flown_peak is None
 
 
 def test_no_admissible_trial_below_the_margin_nor_in_the_paper_variant():
