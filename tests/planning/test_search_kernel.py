@@ -63,6 +63,12 @@ def _roots(planner, problem, n=40, seed=1):
     for i in range(1, len(wp) - 1):
         d = wp[i] - wp[i - 1]
         roots.append(_Node(wp[i].copy(), math.atan2(d[1], d[0]), float(np.hypot(*d[:2]))))
+    # a state 0.9 km short of the goal, on course for it: its goal leg is taken whatever
+    # route was planned
+    g = problem.goal_km - problem.start_km
+    toward = math.atan2(g[1], g[0])
+    near = problem.goal_km - 0.9 * np.array([math.cos(toward), math.sin(toward), 0.0])
+    roots.append(_Node(near, toward, 3.0))
     lo, hi = problem.region.lo, problem.region.hi
     for k in range(n):
         pos = rng.uniform(lo, hi)
