@@ -298,29 +298,6 @@ def backward_dijkstra(indptr, src, nb, weights, near, near_w, n_states):
 
 
 # --------------------------------------------------------------------------- the search's h
-UNREACHABLE = 1e12
-"""The lattice field's value at a state its moves cannot take to the goal."""
-REACHABLE_BELOW = 1e11
-"""Field values below this are reachable corners (:func:`_reachable_bilinear`)."""
-
-
-def _reachable_bilinear_py(v00, v10, v01, v11, tx, ty):
-    """Bilinear interpolation at (tx, ty) in a cell over its reachable corners (below
-    ``REACHABLE_BELOW``), their weights renormalised; ``UNREACHABLE`` when none is
-    (:meth:`.._cost_to_go.LatticeCostToGo.__call__` is the numpy form)."""
-    total = 0.0
-    wsum = 0.0
-    for c, wt in ((v00, (1 - tx) * (1 - ty)), (v10, tx * (1 - ty)), (v01, (1 - tx) * ty),
-                  (v11, tx * ty)):
-        if c < REACHABLE_BELOW and wt > 0.0:
-            total += wt * c
-            wsum += wt
-    return total / wsum if wsum > 1e-12 else UNREACHABLE
-
-
-_reachable_bilinear = _njit_inline(_reachable_bilinear_py)
-
-
 @_njit
 def state_h(pos, course, goal, goal_r, w_len, w_goal, step, l_ref, weight, lv, llo0, llo1,
             ldx, ldy, lref, lbin, tv, tlo, tcell, tcell_z, tn0, tn1, tn2, tbin, tref, bias,
@@ -347,8 +324,8 @@ def state_h(pos, course, goal, goal_r, w_len, w_goal, step, l_ref, weight, lv, l
         y0 = min(int(fy), max(ny - 2, 0))
         tx, ty = fx - x0, fy - y0
         x1, y1 = min(x0 + 1, nx - 1), min(y0 + 1, ny - 1)
-        lat = _reachable_bilinear(lv[x0, y0, kb], lv[x1, y0, kb], lv[x0, y1, kb],
-                                  lv[x1, y1, kb], tx, ty)
+        lat = ((1 - tx) * (1 - ty) * lv[x0, y0, kb] + tx * (1 - ty) * lv[x1, y0, kb]
+               + (1 - tx) * ty * lv[x0, y1, kb] + tx * ty * lv[x1, y1, kb])
         h = h + weight * lat
         ix = min(max(int((x - tlo[0]) / tcell), 0), tn0 - 1)
         iy = min(max(int((y - tlo[1]) / tcell), 0), tn1 - 1)

@@ -226,8 +226,7 @@ class LatticeCostToGo:
         else:
             full, free = self._search_numpy(*args)
         with np.errstate(invalid="ignore"):
-            excess = np.where(np.isfinite(full) & np.isfinite(free), full - free,
-                              _cost_kernel.UNREACHABLE)
+            excess = np.where(np.isfinite(full) & np.isfinite(free), full - free, 1e12)
         self.values = np.maximum(excess, 0.0).reshape(nx, ny, n_bins)
         self.build_s = wall_s() - t_build  # wall time of this construction
 
@@ -356,12 +355,7 @@ class LatticeCostToGo:
                              np.asarray(m_in, dtype=np.bool_), indptr, move, node, src, free)
 
     def __call__(self, xyz_km, course_rad) -> np.ndarray:
-        """Cost-to-go at states: bilinear in position over the cell's reachable corners (their
-        weights renormalised; ``UNREACHABLE`` when none is), nearest course bin. A node the
-        snapped moves cannot take to the goal is a lattice artefact a state 0.3 km from a
-        reachable one does not share: mixed in at its weight, its 1e12 priced such states
-        ~1e11, which LRTA* treats as a dead end (near a goal in the region's corner, every
-        state of the approach SAS flew; docs/planners.md, "The field near the goal")."""
+        """Cost-to-go at states: bilinear in position, nearest course bin."""
         p = np.asarray(xyz_km, dtype=float).reshape(-1, 3)
         rel = np.mod(np.asarray(course_rad, dtype=float).reshape(-1) - self.ref + 0.5 * self.bin
                      + 1e-7, 2 * np.pi)  # a course on a bin edge: the upper bin, always
@@ -373,12 +367,5 @@ class LatticeCostToGo:
         tx, ty = fx - x0, fy - y0
         x1, y1 = np.minimum(x0 + 1, self.nx - 1), np.minimum(y0 + 1, self.ny - 1)
         v = self.values
-        corners = (v[x0, y0, kb], v[x1, y0, kb], v[x0, y1, kb], v[x1, y1, kb])
-        weights = ((1 - tx) * (1 - ty), tx * (1 - ty), (1 - tx) * ty, tx * ty)
-        total, wsum = np.zeros(len(p)), np.zeros(len(p))
-        for c, wt in zip(corners, weights, strict=True):  # the kernel's order of sums
-            wt = np.where(c < _cost_kernel.REACHABLE_BELOW, wt, 0.0)
-            total += wt * np.where(wt > 0.0, c, 0.0)
-            wsum += wt
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return np.where(wsum > 1e-12, total / wsum, _cost_kernel.UNREACHABLE)
+        return ((1 - tx) * (1 - ty) * v[x0, y0, kb] + tx * (1 - ty) * v[x1, y0, kb]
+                + (1 - tx) * ty * v[x0, y1, kb] + tx * ty * v[x1, y1, kb])

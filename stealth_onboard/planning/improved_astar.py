@@ -131,7 +131,7 @@ class ImprovedAStarOptions:
       trials only run while the budget lasts.
     - ``retry`` "always" / "poor": with "poor" a further trial runs only when the best route
       is longer than ``retry_length_ratio`` (1.5) x the straight distance + 2 steps or meets
-      P_Net > P_c - peak_margin on an edge or on its flown track; ``retry_budget`` inf / 2: later trials stop once
+      P_Net > P_c - peak_margin on an edge; ``retry_budget`` inf / 2: later trials stop once
       the call's look-aheads exceed this multiple of the first complete trial's. With "poor",
       a best route still that long after the trials gets one more trial on the field priced
       at P_c (eq. 18's soft limit), with a budget of its own of the same size.
@@ -894,16 +894,10 @@ class ImprovedAStar:
     def _poor(self, problem) -> bool:
         """Is the best complete route worth another trial (``retry="poor"``)? When it is much
         longer than the straight line (LRTA* wandering through a heuristic depression before
-        its h filled it), or meets P_Net above P_c - peak_margin on some edge or on its flown
-        track (the score's ``route_peak_p_net``): the edges price a turn on a few points of
-        its arc, and a banked turn can expose the airframe's planform to a radar for a few
-        hundred metres that they miss (fast-s1-k080: edges 0.30, flown 0.75)."""
+        its h filled it) or meets P_Net above P_c - peak_margin on some edge."""
         if self._wanders(problem, self._best.waypoints):
             return True
-        limit = problem.weights.p_limit - self.peak_margin
-        if self._best.flown_peak is not None and self._best.flown_peak > limit:
-            return True
-        return self._best_edge_peak(problem) > limit
+        return self._best_edge_peak(problem) > problem.weights.p_limit - self.peak_margin
 
     def _best_edge_peak(self, problem) -> float:
         """:meth:`_edge_peak` of the best complete route, priced once (the retry rule and

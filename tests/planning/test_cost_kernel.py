@@ -96,32 +96,6 @@ def test_compiled_lattice_equals_the_scipy_reference(problem, samples):
     assert not np.array_equal(again.values, got.values)
 
 
-def test_the_field_interpolates_over_its_reachable_corners_only(problem):
-    """A cell with an unreachable corner (a lattice artefact next to reachable nodes) takes
-    the renormalised bilinear mean of the others, not ~1e11 (LRTA*'s dead end); a cell with
-    none reachable is unreachable. The compiled interpolation (the search's h) agrees."""
-    from stealth_onboard.planning import _cost_kernel
-
-    field = _lattice(problem, backend="numba")
-    far = _cost_kernel.UNREACHABLE
-    k = 4
-    field.values[3, 4, k], field.values[4, 4, k] = far, 20.0
-    field.values[3, 5, k], field.values[4, 5, k] = 30.0, 40.0
-    course = 0.2 + k * field.bin
-    got = field(np.array([[3.25, 4.5, 2.0], [3.0, 4.0, 2.0], [4.0, 4.5, 2.0]]), [course] * 3)
-    np.testing.assert_allclose(got[0], (0.125 * 20 + 0.375 * 30 + 0.125 * 40) / 0.625)
-    assert got[1] == far  # on the unreachable node itself: its neighbours weigh nothing
-    np.testing.assert_allclose(got[2], 30.0)  # on the reachable edge x = 4: (20 + 40) / 2
-    field.values[3:5, 4:6, k] = far
-    assert field(np.array([[3.25, 4.5, 2.0]]), [course])[0] == far
-    rng = np.random.default_rng(5)
-    for _ in range(200):
-        c = np.where(rng.random(4) < 0.3, far, rng.uniform(0, 100, 4))
-        tx, ty = rng.choice([0.0, 1.0, rng.random()], 2)
-        assert (_cost_kernel._reachable_bilinear(*c, tx, ty)
-                == _cost_kernel._reachable_bilinear_py(*c, tx, ty))
-
-
 @pytest.mark.parametrize("samples", [1, 2, 4, 3])
 def test_each_course_bin_is_priced_at_its_worst_course(problem, samples):
     """A bin's table entry is the highest P_Net over ``samples`` courses per bin spacing

@@ -453,56 +453,25 @@ def test_a_route_through_p_c_gets_a_trial_on_the_worst_course_field():
 
 
 def test_a_corridor_the_field_overprices_gets_a_trial_on_the_admissible_bound():
-    # fast-s1-k039 (490 km/h, 35 deg bank, 8 radars): every trial on the field takes the
-    # same route, flown at 0.38 (eq. 18 cost 52.4); the field prices the corridor the
-    # admissible bound finds (0.31, cost 53.4, lower J) above it, and LRTA* never lowers an
-    # initial h. The flown peak is above P_c - margin, so one more trial runs on the
-    # admissible bound alone and its route wins. (Before the field's interpolation skipped
-    # unreachable corners, fast-s1-k014 showed the same; its first trial now finds SAS's
-    # corridor.)
+    # fast-s1-k014 (550 km/h, 6 radars known): the field's threat excess leads every trial
+    # east past R0 and R7, whose route is priced at P_Net 0.30 and flown at 0.37 (eq. 18
+    # cost 43.2); the west corridor, SAS's (0.26, cost 41.6), is priced higher by the field
+    # and LRTA* never lowers an initial h. The flown peak is above P_c - margin, so one more
+    # trial runs on the admissible bound alone and its route, cheaper by eq. 18, wins
     from stealth_onboard.layouts import generate_one
     from stealth_onboard.planning.cost import route_cost, route_peak_p_net
 
-    pr = problem_from_scenario(generate_one("fast", 1, 39))
+    pr = problem_from_scenario(generate_one("fast", 1, 14))
     without = ImprovedAStar(retry_admissible=False).plan(pr)
     p = ImprovedAStar()
     res = p.plan(pr)
     _ok(pr, res)
     assert "admissible_trial" not in without.stats and "admissible_trial" in res.stats
-
-    def j(wp):
-        return route_cost(pr, wp) + pr.weights.peak_rate * route_peak_p_net(pr, wp)
-
     assert route_peak_p_net(pr, without.waypoints_km) > 0.35
-    assert route_peak_p_net(pr, res.waypoints_km) < 0.33
-    assert j(res.waypoints_km) < j(without.waypoints_km)
+    assert route_peak_p_net(pr, res.waypoints_km) < 0.3
+    assert route_cost(pr, res.waypoints_km) < route_cost(pr, without.waypoints_km)
     assert p._main is None and p._h_grid is p._grid(pr)  # the field set back after it
     assert float(p._h_grid.values.max()) > 0.0
-
-
-def test_a_route_flown_through_the_margin_is_poor_though_its_edges_are_not():
-    # fast-s1-k080 (446 km/h, 44 deg bank, 12 radars): the first trial's route is priced at
-    # P_Net 0.30 on every edge, but a banked turn near R6 shows the planform for 0.4 km and
-    # the track flies 0.75 there; judged by its edges it was good enough and no other trial
-    # ran. Judged by the flown track too, the next trials run and one is flown at 0.48
-    from stealth_onboard.layouts import generate_one
-    from stealth_onboard.planning.cost import route_peak_p_net
-    from stealth_onboard.planning.improved_astar import _Best
-
-    pr = problem_from_scenario(generate_one("fast", 1, 80))
-    p = ImprovedAStar()
-    res = p.plan(pr)
-    _ok(pr, res)
-    assert res.stats["completed_trials"] >= 2
-    assert route_peak_p_net(pr, res.waypoints_km) < 0.5
-    # the rule itself: a short straight route, edges clear, flown peak either side of P_c -
-    # margin
-    wp = np.array([pr.start_km, pr.start_km + [2.0, 2.0, 0.0]])
-    limit = pr.weights.p_limit - p.peak_margin
-    p._best = _Best(0.0, wp, 0.0, limit + 0.01, edge_peak=0.0)
-    assert p._poor(pr)
-    p._best = _Best(0.0, wp, 0.0, limit - 0.01, edge_peak=0.0)
-    assert not p._poor(pr)
 
 
 def test_complete_routes_compete_by_eq18_plus_the_peak_rate_times_the_flown_peak():
