@@ -100,6 +100,11 @@ class ImprovedAStarOptions:
       if the beam finds nothing feasible the step is redone exhaustively.
     - ``fine_step`` None / 0.5: when a look-ahead finds nothing, or its best meets
       P_c - peak_margin, it is redone with steps of this fraction of the step offered too.
+    - ``start_long_steps`` None / (2, 3): when no sequence at all leaves the start state
+      (after the fine steps too), it is redone with steps of these multiples of the step
+      offered too: a start turn at a large r_min near the region's edge can leave no room
+      for a step-long leg, whose end then lies inside the turning circle, where a longer one
+      ends outside it (None: off).
     - ``popup_margin`` 0 / None (= the problem's ``CostWeights.popup_margin``): the pop-up
       margin this planner prices with (planning/weights.py); the paper's eq. 18 has none.
     - ``keep_learned`` "gained": keep the learned h while the picture only gains threats;
@@ -166,6 +171,8 @@ class ImprovedAStarOptions:
     peak_rate: float | None = option(None, or_none(_NONNEG))
     beam_width: int | None = option(48, or_none(number(min=1, integer=True)))
     fine_step: float | None = option(0.5, or_none(number(above=0.0, below=1.0)))
+    start_long_steps: tuple[float, ...] | None = option(
+        (2.0, 3.0), or_none(numbers_tuple(number(above=1.0))))
     keep_learned: str = option("gained", choice("gained", "picture"))
     initial_h: str = option("lattice", choice("admissible", "grid", "lattice"))
     h_grid_km: float = option(1.0, _POS)
@@ -205,7 +212,7 @@ IMPROVED = ImprovedAStarOptions()
 PAPER = ImprovedAStarOptions(
     step_km=3.0, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), climb_depth=4,
     glide_deg=10.0, peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, beam_width=None,
-    fine_step=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
+    fine_step=None, start_long_steps=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
     retry="always", retry_budget=math.inf, start_turn="waypoint", popup_margin=0.0,
     retry_course_samples=None, retry_admissible=False)
 """The rule as the paper writes it (registry name ``improved-astar-paper``)."""
@@ -390,6 +397,7 @@ class ImprovedAStar:
         self.start_turn = opt.start_turn
         self.deep_horizon = opt.deep_horizon
         self.fine_step = opt.fine_step
+        self.start_long_steps = opt.start_long_steps
         self.keep_learned = opt.keep_learned
         self.glide = math.radians(opt.glide_deg)
         self.beam_width = opt.beam_width
@@ -992,6 +1000,16 @@ class ImprovedAStar:
                 la = fine
             else:
                 la.edges += fine.edges
+        if (la.first is None and self.start_long_steps is not None
+                and not math.isfinite(root.leg_km)):
+            # nothing leaves the start state: a start turn whose circle holds every step-long
+            # leg's end (a large r_min near the region's edge); longer legs end outside it
+            extra = tuple(m * self.step_km for m in self.start_long_steps)
+            long = self._lookahead_once(root, self.beam_width, self.horizon, extra)
+            if long.first is None and self.beam_width is not None:
+                long = self._lookahead_once(root, None, self.horizon, extra)
+            long.edges += la.edges
+            la = long
         return la
 
     def _lookahead_once(self, root: _Node, beam, horizon: int, extra_km=()) -> _Lookahead:

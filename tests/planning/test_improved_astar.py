@@ -348,7 +348,9 @@ def test_half_steps_give_room_to_turn_at_the_region_edge():
     pr = problem_from_scenario(generate("wide", 5, 11)[4])
     q = pr.moved_to(np.array([39.16, 25.61, 3.0]), math.radians(-17.68), t0_s=pr.t0_s,
                     active=np.ones(len(pr.active), bool), picture_id=1)
-    assert ImprovedAStar(fine_step=None).plan(q).status is PlannerStatus.INFEASIBLE
+    # (the start's long steps, the next rescue when nothing leaves the start, off as well)
+    off = ImprovedAStar(fine_step=None, start_long_steps=None).plan(q)
+    assert off.status is PlannerStatus.INFEASIBLE
     _ok(q, ImprovedAStar().plan(q))
     assert ImprovedAStar("paper").fine_step is None
     with pytest.raises(ValueError, match="fine_step"):
@@ -472,6 +474,31 @@ def test_a_corridor_the_field_overprices_gets_a_trial_on_the_admissible_bound():
     assert route_cost(pr, res.waypoints_km) < route_cost(pr, without.waypoints_km)
     assert p._main is None and p._h_grid is p._grid(pr)  # the field set back after it
     assert float(p._h_grid.values.max()) > 0.0
+
+
+def test_a_start_turn_that_holds_every_step_gets_longer_first_steps():
+    # fast-s3-k037's takeover at its second pop-up (559 km/h, 31 deg bank, r_min 4.06 km):
+    # 0.98 km from the west edge on course 122 deg. The right turn's circle keeps 0.36 km
+    # inside the region, but every step-long leg (and half-step) ends inside that circle, so
+    # no sequence leaves the start: INFEASIBLE, where SAS plans a route. Legs of 2 and 3 steps
+    # end outside it
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("fast", 3, 37))
+    q = pr.moved_to(np.array([0.9828455962491665, 15.657728473185117, 3.0]),
+                    2.129507839191816, t0_s=87.9, active=np.ones(len(pr.active), bool),
+                    picture_id=1)
+    assert ImprovedAStar(start_long_steps=None).plan(q).status is PlannerStatus.INFEASIBLE
+    p = ImprovedAStar()
+    res = p.plan(q)
+    _ok(q, res)
+    first = float(np.hypot(*(res.waypoints_km[1, :2] - q.start_km[:2])))
+    assert first > 1.5 * p.step_km
+    assert route_peak_p_net(q, res.waypoints_km) < 0.3
+    assert ImprovedAStar("paper").start_long_steps is None
+    with pytest.raises(ValueError, match="start_long_steps"):
+        ImprovedAStar(start_long_steps=(0.5,))
 
 
 def test_complete_routes_compete_by_eq18_plus_the_peak_rate_times_the_flown_peak():
