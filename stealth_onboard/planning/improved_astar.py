@@ -212,9 +212,10 @@ IMPROVED = ImprovedAStarOptions()
 PAPER = ImprovedAStarOptions(
     step_km=3.0, turns_deg=(-60.0, -30.0, 0.0, 30.0, 60.0), climbs_km=(0.0,), climb_depth=4,
     glide_deg=10.0, peak_weight=0.0, peak_margin=0.0, peak_rate=0.0, beam_width=None,
-    fine_step=None, start_long_steps=None, initial_h="admissible", h_levels=0, update_children=False, trials=1,
-    retry="always", retry_budget=math.inf, start_turn="waypoint", popup_margin=0.0,
-    retry_course_samples=None, retry_admissible=False)
+    fine_step=None, start_long_steps=None, initial_h="admissible", h_levels=0,
+    update_children=False, trials=1, retry="always", retry_budget=math.inf,
+    start_turn="waypoint", popup_margin=0.0, retry_course_samples=None,
+    retry_admissible=False)
 """The rule as the paper writes it (registry name ``improved-astar-paper``)."""
 
 PRESETS = {"improved": IMPROVED, "paper": PAPER}
@@ -974,11 +975,16 @@ class ImprovedAStar:
         e = self._model.start_edges(p0, course0, p1, courses)
         return _Priced(e.cost, e.p_max)
 
-    def _lookahead(self, root: _Node) -> _Lookahead:
-        la = self._lookahead_once(root, self.beam_width, self.horizon)
+    def _lookahead_feasible(self, root: _Node, extra_km=()) -> _Lookahead:
+        """The beam's look-ahead, redone exhaustively when the beam lost every feasible
+        sequence."""
+        la = self._lookahead_once(root, self.beam_width, self.horizon, extra_km)
         if la.first is None and self.beam_width is not None:
-            # the beam lost every feasible sequence
-            la = self._lookahead_once(root, None, self.horizon)
+            la = self._lookahead_once(root, None, self.horizon, extra_km)
+        return la
+
+    def _lookahead(self, root: _Node) -> _Lookahead:
+        la = self._lookahead_feasible(root)
         if (self.deep_horizon is not None and la.first is not None
                 and la.peak > self._problem.weights.p_limit - self.peak_margin):
             # the best sequence meets a threat: look further before committing
@@ -1004,10 +1010,8 @@ class ImprovedAStar:
                 and not math.isfinite(root.leg_km)):
             # nothing leaves the start state: a start turn whose circle holds every step-long
             # leg's end (a large r_min near the region's edge); longer legs end outside it
-            extra = tuple(m * self.step_km for m in self.start_long_steps)
-            long = self._lookahead_once(root, self.beam_width, self.horizon, extra)
-            if long.first is None and self.beam_width is not None:
-                long = self._lookahead_once(root, None, self.horizon, extra)
+            long = self._lookahead_feasible(
+                root, tuple(m * self.step_km for m in self.start_long_steps))
             long.edges += la.edges
             la = long
         return la
