@@ -175,6 +175,26 @@ def test_plan_text_says_whether_it_refined(capsys):
     assert "refined: no (--no-refine" in capsys.readouterr().out
 
 
+def test_plan_says_when_the_rescue_search_ran(tmp_path, capsys):
+    # fast-s1-k044: the trials' route is flown above 0.5, the rescue's below (planning tests)
+    from stealth_onboard.layouts import generate_one, scenario_yaml
+
+    path = tmp_path / "k044.yaml"
+    path.write_text(scenario_yaml(generate_one("fast", 1, 44)))
+    assert main(["plan", str(path), "--no-refine"]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"^rescue: the trials' best route is flown at 0\.[5-9]\d\d, above 0\.5; "
+                     r"the rescue search ended exact after \d+ states in \d+ ms with a route "
+                     r"flown at 0\.[0-4]\d\d, taken$", out, re.M), out
+    assert main(["plan", str(path), "--no-refine", "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["plan"]["rescue"]["taken"] is True
+    assert main(["plan", str(MISSIONS / "scenario1.yaml"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["plan"]["rescue"] is None
+    assert main(["plan", str(MISSIONS / "scenario1.yaml")]) == 0
+    assert "rescue:" not in capsys.readouterr().out
+
+
 def test_plan_within_a_budget_that_the_search_misses_says_so(capsys):
     """--budget-ms: the daemon worker's deadline rule; a search that does not finish in one
     budget is reported as not refined (the daemon would resume it next cycle)."""

@@ -28,6 +28,14 @@ class PlannedRoute:
         info = self.result.stats.get("refine")
         return dict(info) if isinstance(info, dict) else None
 
+    @property
+    def rescue(self) -> dict | None:
+        """What the improved A*'s rescue search did (``status``, ``elapsed_s``, ``expansions``,
+        ``level``, the trials' flown peak ``before``, its route's ``flown_peak``, ``taken``),
+        None when it did not run (planning/improved_astar.py, ``rescue_above``)."""
+        info = self.result.stats.get("rescue")
+        return dict(info) if isinstance(info, dict) else None
+
     def to_dict(self) -> dict:
         from ..physics.kinematics import course_to_compass_deg
 
@@ -37,6 +45,7 @@ class PlannedRoute:
         plan = {
             "algorithm": self.algorithm or r.algorithm, "status": r.status.value,
             "runtime_s": self.runtime_s, "refined": refine is not None, "refine": refine,
+            "rescue": self.rescue,
             "cost": r.cost if r.cost != float("inf") else None, "message": r.message,
             "stats": {k: v for k, v in r.stats.items() if isinstance(v, (int, float, str))},
             "waypoints": [{"x_km": float(p[0]), "y_km": float(p[1]), "z_km": float(p[2]),

@@ -84,6 +84,8 @@ def cmd_plan(args) -> int:
         print(f"{planned.algorithm}: {result.status.value} in {planned.runtime_s * 1000:.1f} "
               f"ms, {len(result.waypoints_km)} waypoints, cost {result.cost:.2f}")
         print(_refined_line(planned, args))
+        if planned.rescue is not None:
+            print(_rescue_line(planned.rescue))
         for i, p in enumerate(result.waypoints_km):
             print(f"  wp {i:>2}: ({p[0]:7.3f}, {p[1]:7.3f}, {p[2]:6.3f}) km")
         print_evaluation_table(ev, max_rows=0)
@@ -137,6 +139,17 @@ def _plan_planner(args):
     if args.budget_ms is not None:
         termination = Deadline(CycleConfig().deadline_fraction * args.budget_ms / 1000.0)
     return planner, termination
+
+
+def _rescue_line(info: dict) -> str:
+    """``rescue: ...``: the improved A*'s rescue search, when the trials' route was flown
+    through the net."""
+    found = ("no route" if info["flown_peak"] is None
+             else f"a route flown at {info['flown_peak']:.3f}")
+    return (f"rescue: the trials' best route is flown at {info['before']:.3f}, above "
+            f"{info['level']:g}; the rescue search ended {info['status'].lower()} after "
+            f"{info['expansions']} states in {info['elapsed_s'] * 1000:.0f} ms with {found}, "
+            f"{'taken' if info['taken'] else 'not taken'}")
 
 
 def _refined_line(planned, args) -> str:

@@ -36,6 +36,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ..clock import wall_s
+from ..physics import work
 from ..physics.turns import start_arc
 from . import _cost_kernel, _search_kernel
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
@@ -57,9 +58,10 @@ from .options import (
 )
 from .pd_cache import PdCache
 from .problem import PlanningProblem
+from .reference import ReferencePlanner
 from .result import PlannerStatus, PlanResult
 from .steps import StepRule, auto_step, lattice_moves, turn_set
-from .termination import Never, Termination, left, wall_seconds_left
+from .termination import ExpansionCap, Never, Termination, left, wall_seconds_left
 
 VARIANTS = ("improved", "paper")
 
@@ -126,6 +128,11 @@ class ImprovedAStarOptions:
       fresh learned h, on the admissible bound alone (no lattice field); its route competes
       as the others do. The field is not a lower bound, and LRTA* never lowers an initial h,
       so a corridor the field overprices is otherwise never tried.
+    - ``rescue_above`` None / 0.5: a best route still flown above this P_Net after every
+      trial (through the net) gets a rescue search: the reference lattice search with the
+      legs priced above it left out, shortest first; its route is taken when it is flown
+      below the level or scores lower. ``rescue_states`` 20000 / 20000: the most states
+      the rescue expands (None: only the call's termination bounds it).
     - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
       this many altitudes across the region's band, each node taking the lowest.
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
@@ -181,6 +188,8 @@ class ImprovedAStarOptions:
     h_course_samples: int = option(1, number(min=1, max=16, integer=True))
     retry_course_samples: int | None = option(4, or_none(number(min=2, max=16, integer=True)))
     retry_admissible: bool = option(True, boolean)
+    rescue_above: float | None = option(0.5, or_none(number(min=0.0, max=1.0)))
+    rescue_states: int | None = option(20_000, or_none(number(min=1, integer=True)))
     update_children: bool = option(True, boolean)
     short_step_km: float | None = option(None, or_none(_POS))
     short_step_within_km: float = option(0.0, _NONNEG)
@@ -215,7 +224,7 @@ PAPER = ImprovedAStarOptions(
     fine_step=None, start_long_steps=None, initial_h="admissible", h_levels=0,
     update_children=False, trials=1, retry="always", retry_budget=math.inf,
     start_turn="waypoint", popup_margin=0.0, retry_course_samples=None,
-    retry_admissible=False)
+    retry_admissible=False, rescue_above=None)
 """The rule as the paper writes it (registry name ``improved-astar-paper``)."""
 
 PRESETS = {"improved": IMPROVED, "paper": PAPER}
@@ -223,6 +232,7 @@ PRESETS = {"improved": IMPROVED, "paper": PAPER}
 _BIN_BIAS = 1e-7  # rad: see _HTable.keys
 _UNPRICED = (math.nan, math.nan)  # an edge not in the edge cache
 _COARSE_CUTS = 2  # loops cut per coarse loop key and trial (loop_cell_km)
+_RESCUE_SLACK = 0.01  # the rescue's legs stay this far below rescue_above (_rescue)
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
 
@@ -408,6 +418,8 @@ class ImprovedAStar:
         self.h_course_samples = opt.h_course_samples
         self.retry_course_samples = opt.retry_course_samples
         self.retry_admissible = opt.retry_admissible
+        self.rescue_above = opt.rescue_above
+        self.rescue_states = opt.rescue_states
         self.h_grid_weight = opt.h_grid_weight
         self.update_children = opt.update_children
         self.short_step_km = opt.short_step_km
@@ -751,9 +763,44 @@ class ImprovedAStar:
                 stats["restarts"] += 1
                 stats["trials"] += 1
         self._end_eq18_trial()
+        self._rescue(problem, termination, stats)
         self._route = self._best.waypoints if self._best is not None else trial.waypoints()
         return self._result(problem, PlannerStatus.EXACT, self._route, t0, stats, expansions,
                             edges, "")
+
+    def _rescue(self, problem, termination, stats) -> None:
+        """After every trial: a best route whose flown track (``route_peak_p_net``) still
+        peaks above ``rescue_above`` -- flown through the net -- gets a rescue search, the
+        reference lattice search (planning/reference.py) with every leg whose priced peak
+        is above ``rescue_above`` - ``_RESCUE_SLACK`` left out, shortest route first. LRTA*'s
+        trials follow their fields and can miss a corridor altogether; the rescue is
+        complete on its lattice, so it answers whether a flyable route below the level
+        exists there, and finds one. Its route is taken when it is flown below the level, or
+        when it scores lower (:meth:`_score`). It runs under the call's termination (cut
+        short, it is dropped: the trials' route stands); ``stats["rescue"]`` says what it
+        did (docs/planners.md, "A rescue search below the fly-through level")."""
+        if self.rescue_above is None or self._best is None or termination:
+            return
+        peak = self._best.flown_peak
+        if peak is None:
+            peak = route_peak_p_net(problem, self._best.waypoints)
+        if peak <= self.rescue_above:
+            return
+        t, units = wall_s(), work.done()
+        search = ReferencePlanner(peak_quantum=1.0,
+                                  peak_limit=self.rescue_above - _RESCUE_SLACK)
+        if self.rescue_states is not None:
+            termination = termination | ExpansionCap(self.rescue_states)
+        r = search.plan(problem, termination)
+        info = dict(status=r.status.name, elapsed_s=wall_s() - t, units=work.done() - units,
+                    expansions=r.stats.get("expansions", 0), level=self.rescue_above, before=peak,
+                    flown_peak=r.stats.get("flown_peak"), taken=False)
+        if r.status is PlannerStatus.EXACT and not r.stats.get("violations"):
+            found = self._score(problem, r.waypoints_km)  # no peak in it at a peak_rate of 0
+            if r.stats["flown_peak"] <= self.rescue_above or found.score < self._best.score:
+                self._best = found
+                info["taken"] = True
+        stats["rescue"] = info
 
     def _eq18_next(self, problem, trial, stats, expansions) -> bool:
         """After the trials (their count or budget reached), one more on the eq. 18 field

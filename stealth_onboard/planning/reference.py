@@ -77,7 +77,9 @@ class ReferencePlanner:
     def __init__(self, step_km: float | None = None, heading_step_deg: float = 5.0,
                  cell_km: float | None = None, altitudes_km=None, peak_quantum: float = 0.01,
                  sample_km: float = 0.25, start_sweep_deg: float = 150.0,
-                 goal_leg_steps: float = 4.0, climb_km: float = 1.0, level_km: float = 1.0):
+                 goal_leg_steps: float = 4.0, climb_km: float = 1.0, level_km: float = 1.0,
+                 peak_limit: float | None = None):
+        self.peak_limit = math.inf if peak_limit is None else float(peak_limit)
         if step_km is not None and step_km <= 0:
             raise ValueError("step_km must be positive")
         if not 0 < heading_step_deg <= 90 or peak_quantum <= 0 or sample_km <= 0:
@@ -207,6 +209,13 @@ class ReferencePlanner:
             return invalid_result(problem, self.name, bad)
         lim, region = problem.limits, problem.region
         self._floor = self._goal_floor(problem)
+        if self._floor > self.peak_limit:  # every route ends there: none below the limit
+            return make_result(problem, self.name, PlannerStatus.INFEASIBLE,
+                               problem.start_km[None, :],
+                               {"expansions": 0, "goal_floor": self._floor,
+                                "elapsed_s": wall_s() - t_start},
+                               f"the goal's own P_Net ({self._floor:.3f}) is above the peak "
+                               f"limit {self.peak_limit:g}")
         r, bank = lim.min_turn_radius_km, lim.max_roll_rad
         phi_max = math.radians(lim.max_heading_change_deg)
         beta_max = math.radians(lim.max_pitch_deg)
@@ -259,6 +268,9 @@ class ReferencePlanner:
             one whose state already waits in the heap at a priority as good is left out (the
             first one popped of a state wins, so it could never be expanded)."""
             nonlocal counter
+            keep = pk <= self.peak_limit
+            if not keep.all():
+                ends, courses, g, pk = ends[keep], courses[keep], g[keep], pk[keep]
             ks = keys_of(ends, courses).tolist()
             qs = np.floor(np.maximum(pk, self._floor) / self.quantum).astype(np.int64).tolist()
             d = ends - goal
@@ -308,6 +320,8 @@ class ReferencePlanner:
                 spts, scrs = self._straight(a, goal[None, :], [bearing], n)
                 pk = float(self._price(problem, [arcs[:3], (spts, scrs, 0.0)])[0])
             total_peak = max(peak[node], pk)
+            if total_peak > self.peak_limit:
+                return
             g = length[node] + h(p)
             heapq.heappush(heap, (self._qpeak(total_peak), g, counter, node, total_peak))
             counter += 1

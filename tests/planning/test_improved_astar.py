@@ -585,3 +585,46 @@ def test_no_worst_course_trial_below_p_c_nor_in_the_paper_variant(scen1):
     assert ImprovedAStar(retry_course_samples=None).retry_course_samples is None
     with pytest.raises(ValueError, match="retry_course_samples"):
         ImprovedAStar(retry_course_samples=1)
+
+
+def test_a_route_flown_through_the_net_gets_a_rescue_search_below_the_level():
+    # fast-s1-k044's original plan: every trial's route is flown above 0.6 (SAS's too), but a
+    # flyable route below 0.5 exists. The trials' best is flown above rescue_above (0.5), so
+    # the rescue search runs (the reference lattice, legs priced above 0.49 left out) and its
+    # route, flown below the level, is taken
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning.cost import route_peak_p_net
+
+    pr = problem_from_scenario(generate_one("fast", 1, 44))
+    without = ImprovedAStar(rescue_above=None).plan(pr)
+    assert "rescue" not in without.stats
+    assert route_peak_p_net(pr, without.waypoints_km) > 0.6
+    res = ImprovedAStar().plan(pr)
+    _ok(pr, res)
+    rescue = res.stats["rescue"]
+    assert rescue["status"] == "EXACT" and rescue["taken"]
+    peak = route_peak_p_net(pr, res.waypoints_km)
+    assert peak < 0.5 and rescue["flown_peak"] == pytest.approx(peak)
+    assert rescue["before"] == pytest.approx(route_peak_p_net(pr, without.waypoints_km))
+
+
+def test_a_rescue_cut_short_by_the_termination_leaves_the_trials_route():
+    # the same layout with a cap 20 look-aheads past what the trials take: the rescue starts,
+    # is stopped after 20 of its states, and the trials' route is answered, EXACT
+    from stealth_onboard.layouts import generate_one
+
+    pr = problem_from_scenario(generate_one("fast", 1, 44))
+    without = ImprovedAStar(rescue_above=None).plan(pr)
+    res = ImprovedAStar().plan(pr, ExpansionCap(without.stats["expansions"] + 20))
+    assert res.status is PlannerStatus.EXACT
+    assert res.stats["rescue"]["status"] == "APPROXIMATE"
+    assert res.stats["rescue"]["expansions"] <= 21 and not res.stats["rescue"]["taken"]
+    np.testing.assert_array_equal(res.waypoints_km, without.waypoints_km)
+
+
+def test_no_rescue_below_the_level_nor_in_the_paper_variant():
+    pr = problem_from_scenario(load_scenario(MISSIONS / "scenario2.yaml"))
+    assert "rescue" not in ImprovedAStar().plan(pr).stats
+    assert ImprovedAStar("paper").rescue_above is None
+    with pytest.raises(ValueError, match="rescue_above"):
+        ImprovedAStar(rescue_above=1.5)

@@ -130,3 +130,20 @@ def test_goal_inside_the_net_coverage_finishes_fast():
     assert res.stats["goal_floor"] > 0.9
     assert check_route(res.waypoints_km, pr.limits, pr.region,
                        start_course_rad=pr.start_course_rad) == []
+
+
+def test_a_peak_limit_leaves_out_legs_above_it_and_a_coarse_quantum_orders_by_length():
+    # one peak class (peak_quantum 1): A* on length, so the route flies straight through the
+    # wall; with legs above 0.5 left out it goes round the wall's end instead
+    pr = wall_problem(500.0, 45.0)
+    through = ReferencePlanner(altitudes_km=LEVEL, peak_quantum=1.0).plan(pr)
+    assert through.status is PlannerStatus.EXACT
+    assert through.stats["lattice_peak"] > 0.9
+    limited = ReferencePlanner(altitudes_km=LEVEL, peak_quantum=1.0, peak_limit=0.5).plan(pr)
+    assert limited.status is PlannerStatus.EXACT
+    assert limited.stats["lattice_peak"] <= 0.5
+    assert route_peak_p_net(pr, limited.waypoints_km) < 0.5
+    assert _crossing_y(limited.waypoints_km) < GAP_BELOW_KM
+    # below every leg from the start: nothing to push, no route
+    none = ReferencePlanner(altitudes_km=LEVEL, peak_limit=-1.0).plan(pr)
+    assert none.status is PlannerStatus.INFEASIBLE
