@@ -189,6 +189,18 @@ class ReferencePlanner:
         roll = np.where(straight, 0.0, -sgn * bank)[:, None] * np.ones_like(f)[None, :]
         return pts, course, roll, lead
 
+    @staticmethod
+    def _arc_altitudes(pts, z_start, z_end):
+        """``pts`` (E, n + 1, 3) of turn arcs with their altitude as flown: linear along the
+        arc from where it leaves the incoming leg (``z_start``, (E,)) to where it joins the
+        outgoing one (``z_end``), as ``sample_route`` flies a turn between climbing legs (at
+        the waypoint's altitude a climbing turn was priced up to 0.2 km too high, and a
+        route whose legs all priced below 0.49 flew at 0.549)."""
+        f = np.linspace(0.0, 1.0, pts.shape[1])
+        out = pts.copy()
+        out[..., 2] = z_start[:, None] + (z_end - z_start)[:, None] * f[None, :]
+        return out
+
     def _price(self, problem, pieces) -> np.ndarray:
         """Peak P_Net per edge: ``pieces`` is a list of (points (E, k, 3), course, roll)."""
         pts = np.concatenate([p[0] for p in pieces], axis=1)
@@ -291,6 +303,15 @@ class ReferencePlanner:
                 peak.append(float(pk[i]))
                 keys.append(k)
 
+        def z_in(node: int, lead):
+            """Altitude on the leg into ``node`` at ``lead`` km before it (linear in
+            horizontal distance, as flown)."""
+            par = parent[node]
+            if par < 0 or leg_in[node] <= 0.0:
+                return np.full(np.shape(lead), pos[node][2])
+            dz = pos[node][2] - pos[par][2]
+            return pos[node][2] - dz * np.minimum(np.asarray(lead) / leg_in[node], 1.0)
+
         def inside(pts) -> np.ndarray:
             return region.contains(pts.reshape(-1, 3)).reshape(pts.shape[:-1]).all(axis=-1)
 
@@ -318,7 +339,9 @@ class ReferencePlanner:
                 a = (p + lead / d_xy * (goal - p))[None, :]
                 n = max(1, math.ceil((d_xy - lead) / self.sample_km))
                 spts, scrs = self._straight(a, goal[None, :], [bearing], n)
-                pk = float(self._price(problem, [arcs[:3], (spts, scrs, 0.0)])[0])
+                apts = self._arc_altitudes(arcs[0], np.array([z_in(node, lead)]),
+                                           np.array([a[0, 2]]))
+                pk = float(self._price(problem, [(apts, *arcs[1:3]), (spts, scrs, 0.0)])[0])
             total_peak = max(peak[node], pk)
             if total_peak > self.peak_limit:
                 return
@@ -361,7 +384,7 @@ class ReferencePlanner:
             try_goal(node)
             self._expand(problem, node, step, levels, headings, r, bank, phi_max, beta_max,
                          n_arc, n_straight, pos, crs, leg_in, length, peak, add_many, inside,
-                         seen, keys_of)
+                         seen, keys_of, z_in)
         else:
             if heap:  # stopped by the termination
                 status = PlannerStatus.APPROXIMATE
@@ -457,7 +480,8 @@ class ReferencePlanner:
                      pk[sel])
 
     def _expand(self, problem, node, step, levels, headings, r, bank, phi_max, beta_max, n_arc,
-                n_straight, pos, crs, leg_in, length, peak, add_many, inside, seen, keys_of):
+                n_straight, pos, crs, leg_in, length, peak, add_many, inside, seen, keys_of,
+                z_in):
         """Children of ``node``: every fitting turn onto a lattice course, one step, at each
         level within ``climb_km`` (and beta_max); all priced in one P_Net call."""
         p, c = pos[node], crs[node]
@@ -484,7 +508,8 @@ class ReferencePlanner:
         a = np.column_stack([p[None, :2] + lead[ti, None] * u[ti], p[2] + dz * lead[ti] / step])
         f_ti = ti[fresh]
         spts, scrs = self._straight(a[fresh], end[fresh], course[f_ti], n_straight)
-        pk = self._price(problem, [tuple(x[f_ti] for x in arcs[:3]), (spts, scrs, 0.0)])
+        apts = self._arc_altitudes(arcs[0][f_ti], z_in(node, lead[f_ti]), a[fresh][:, 2])
+        pk = self._price(problem, [(apts, arcs[1][f_ti], arcs[2][f_ti]), (spts, scrs, 0.0)])
         sel = np.flatnonzero(fresh)
         add_many(end[sel], course[ti[sel]], step, node,
                  length[node] + np.hypot(step, dz[sel]), np.maximum(peak[node], pk))

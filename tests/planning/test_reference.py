@@ -147,3 +147,15 @@ def test_a_peak_limit_leaves_out_legs_above_it_and_a_coarse_quantum_orders_by_le
     # below every leg from the start: nothing to push, no route
     none = ReferencePlanner(altitudes_km=LEVEL, peak_limit=-1.0).plan(pr)
     assert none.status is PlannerStatus.INFEASIBLE
+
+
+def test_a_climbing_turn_is_priced_at_the_altitudes_it_is_flown_at():
+    # fast-s3-k003 below 0.49: the route climbs from 2 to 3 km on the leg into a turn near a
+    # radar. sample_route flies the turn's altitude linearly from the incoming leg to the
+    # outgoing one, so the turn is lower than its waypoint; priced at the waypoint's altitude,
+    # the legs all stayed below 0.49 and the route flew at 0.549
+    pr = problem_from_scenario(generate("fast", 4, 3)[3])
+    res = ReferencePlanner(peak_quantum=1.0, peak_limit=0.49).plan(pr)
+    assert res.status is PlannerStatus.EXACT
+    assert res.stats["lattice_peak"] <= 0.49
+    assert res.stats["flown_peak"] <= res.stats["lattice_peak"] + 0.005
