@@ -30,9 +30,11 @@ class PlannedRoute:
 
     @property
     def rescue(self) -> dict | None:
-        """What the improved A*'s rescue search did (``status``, ``elapsed_s``, ``expansions``,
-        ``level``, the trials' flown peak ``before``, its route's ``flown_peak``, ``taken``),
-        None when it did not run (planning/improved_astar.py, ``rescue_above``)."""
+        """What the improved A*'s rescue search did (``status``: SKIPPED when the budget left
+        too little, else the search's; ``elapsed_s``, ``units``, ``expansions``, ``level``, the
+        trials' flown peak ``before``, its complete route's ``flown_peak`` and
+        ``violations``, ``taken``), None when it was not due (planning/improved_astar.py,
+        ``rescue_above``)."""
         info = self.result.stats.get("rescue")
         return dict(info) if isinstance(info, dict) else None
 

@@ -144,10 +144,13 @@ def _plan_planner(args):
 def _rescue_line(info: dict) -> str:
     """``rescue: ...``: the improved A*'s rescue search, when the trials' route was flown
     through the net."""
+    head = (f"rescue: the trials' best route is flown at {info['before']:.3f}, above "
+            f"{info['level']:g}; ")
+    if info["status"] == "SKIPPED":
+        return head + "the rescue search was not started: the budget left too little"
     found = ("no route" if info["flown_peak"] is None
              else f"a route flown at {info['flown_peak']:.3f}")
-    return (f"rescue: the trials' best route is flown at {info['before']:.3f}, above "
-            f"{info['level']:g}; the rescue search ended {info['status'].lower()} after "
+    return (head + f"the rescue search ended {info['status'].lower()} after "
             f"{info['expansions']} states in {info['elapsed_s'] * 1000:.0f} ms with {found}, "
             f"{'taken' if info['taken'] else 'not taken'}")
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from ..clock import wall_s
 from ..physics import work
+from ..physics.limits import check_route
 from ..physics.turns import start_arc
 from . import _cost_kernel, _search_kernel
 from ._cost_to_go import GridCostToGo, LatticeCostToGo
@@ -128,11 +129,13 @@ class ImprovedAStarOptions:
       fresh learned h, on the admissible bound alone (no lattice field); its route competes
       as the others do. The field is not a lower bound, and LRTA* never lowers an initial h,
       so a corridor the field overprices is otherwise never tried.
-    - ``rescue_above`` None / 0.5: a best route still flown above this P_Net after every
-      trial (through the net) gets a rescue search: the reference lattice search with the
-      legs priced above it left out, shortest first; its route is taken when it is flown
-      below the level or scores lower. ``rescue_states`` 20000 / 20000: the most states
-      the rescue expands (None: only the call's termination bounds it).
+    - ``rescue_above`` None / 0.5 (above 0.01): a best route still flown above this P_Net
+      after every trial (through the net) gets a rescue search: the reference lattice
+      search with the legs priced above it less 0.01 left out, shortest first; its route
+      is taken when it is flown at or below the level or scores lower. Not started when
+      the call's budget leaves too little for it (a daemon cycle). ``rescue_states``
+      20000 / 20000: the most states the rescue expands (None: only the call's termination
+      bounds it).
     - ``h_levels`` 0 / 2: the "lattice" field tables P_Net at the goal's altitude and at
       this many altitudes across the region's band, each node taking the lowest.
     - ``update_children`` False / True: also learn the root's children's h from the look-ahead.
@@ -188,7 +191,7 @@ class ImprovedAStarOptions:
     h_course_samples: int = option(1, number(min=1, max=16, integer=True))
     retry_course_samples: int | None = option(4, or_none(number(min=2, max=16, integer=True)))
     retry_admissible: bool = option(True, boolean)
-    rescue_above: float | None = option(0.5, or_none(number(min=0.0, max=1.0)))
+    rescue_above: float | None = option(0.5, or_none(number(above=0.01, max=1.0)))
     rescue_states: int | None = option(20_000, or_none(number(min=1, integer=True)))
     update_children: bool = option(True, boolean)
     short_step_km: float | None = option(None, or_none(_POS))
@@ -233,6 +236,8 @@ _BIN_BIAS = 1e-7  # rad: see _HTable.keys
 _UNPRICED = (math.nan, math.nan)  # an edge not in the edge cache
 _COARSE_CUTS = 2  # loops cut per coarse loop key and trial (loop_cell_km)
 _RESCUE_SLACK = 0.01  # the rescue's legs stay this far below rescue_above (_rescue)
+_RESCUE_MIN_UNITS = 1e6  # P_Net point-radar pairs a rescue needs left to start (_rescue)
+_RESCUE_MIN_S = 0.25  # seconds on a monotonic deadline a rescue needs left to start
 _GOAL = -2  # first-move code of a sequence that goes straight to the goal from the root
 
 
@@ -772,13 +777,16 @@ class ImprovedAStar:
         """After every trial: a best route whose flown track (``route_peak_p_net``) still
         peaks above ``rescue_above`` -- flown through the net -- gets a rescue search, the
         reference lattice search (planning/reference.py) with every leg whose priced peak
-        is above ``rescue_above`` - ``_RESCUE_SLACK`` left out, shortest route first. LRTA*'s
-        trials follow their fields and can miss a corridor altogether; the rescue is
-        complete on its lattice, so it answers whether a flyable route below the level
-        exists there, and finds one. Its route is taken when it is flown below the level, or
-        when it scores lower (:meth:`_score`). It runs under the call's termination (cut
-        short, it is dropped: the trials' route stands); ``stats["rescue"]`` says what it
-        did (docs/planners.md, "A rescue search below the fly-through level")."""
+        is above ``rescue_above`` - ``_RESCUE_SLACK`` left out, shortest route first, at most
+        ``rescue_states`` states. LRTA*'s trials follow their fields and can miss a corridor
+        altogether; the rescue is complete on its lattice, so it answers whether a flyable
+        route below the level exists there, and finds one. Its route is taken when it is
+        flown at or below the level, or when it scores lower (:meth:`_score`). It runs
+        under the call's termination (cut short, it is dropped: the trials' route stands),
+        and is not started when that leaves less than ``_RESCUE_MIN_UNITS`` of work or
+        ``_RESCUE_MIN_S`` on a monotonic deadline (a daemon cycle: it could not get far, and
+        would take the refinement's share). ``stats["rescue"]`` says what it did
+        (docs/planners.md, "A rescue search below the fly-through level")."""
         if self.rescue_above is None or self._best is None or termination:
             return
         peak = self._best.flown_peak
@@ -786,21 +794,40 @@ class ImprovedAStar:
             peak = route_peak_p_net(problem, self._best.waypoints)
         if peak <= self.rescue_above:
             return
+        info = dict(status="SKIPPED", elapsed_s=0.0, units=0, expansions=0,
+                    level=self.rescue_above, before=peak, flown_peak=None, violations=0,
+                    taken=False)
+        stats["rescue"] = info
+        if (left(termination)[1] < _RESCUE_MIN_UNITS
+                or wall_seconds_left(termination) < _RESCUE_MIN_S):
+            return
         t, units = wall_s(), work.done()
         search = ReferencePlanner(peak_quantum=1.0,
                                   peak_limit=self.rescue_above - _RESCUE_SLACK)
         if self.rescue_states is not None:
             termination = termination | ExpansionCap(self.rescue_states)
         r = search.plan(problem, termination)
-        info = dict(status=r.status.name, elapsed_s=wall_s() - t, units=work.done() - units,
-                    expansions=r.stats.get("expansions", 0), level=self.rescue_above, before=peak,
-                    flown_peak=r.stats.get("flown_peak"), taken=False)
-        if r.status is PlannerStatus.EXACT and not r.stats.get("violations"):
-            found = self._score(problem, r.waypoints_km)  # no peak in it at a peak_rate of 0
-            if r.stats["flown_peak"] <= self.rescue_above or found.score < self._best.score:
-                self._best = found
-                info["taken"] = True
-        stats["rescue"] = info
+        wp = r.waypoints_km
+        exact = r.status is PlannerStatus.EXACT
+        if exact and np.linalg.norm(wp[-1] - problem.goal_km) > 1e-9:
+            # the reference may stop on a lattice node inside the goal's radius; the
+            # improved A*'s routes end exactly at the goal
+            wp = np.vstack([wp, problem.goal_km])
+            viol = check_route(wp, problem.limits, problem.region,
+                               start_course_rad=problem.start_course_rad)
+            info["violations"] = len(viol)
+        else:
+            info["violations"] = int(r.stats.get("violations", 0))
+        info.update(status=r.status.name, elapsed_s=wall_s() - t, units=work.done() - units,
+                    expansions=r.stats.get("expansions", 0))
+        stats["rescue_expansions"] = info["expansions"]
+        if not exact or info["violations"]:
+            return
+        info["flown_peak"] = flown = route_peak_p_net(problem, wp)
+        found = self._score(problem, wp)  # no peak in it at a peak_rate of 0
+        if flown <= self.rescue_above or found.score < self._best.score:
+            self._best = found
+            info["taken"] = True
 
     def _eq18_next(self, problem, trial, stats, expansions) -> bool:
         """After the trials (their count or budget reached), one more on the eq. 18 field

@@ -12,7 +12,8 @@ leg runs from a lattice waypoint to exactly the goal, when its turn fits.
 
 Every leg is priced by P_Net at points of the track flown on it, at the attitude flown there:
 the whole turn arc at its first waypoint (radius r_min, banked at the limit, the course
-turning) and the straight line from the arc's end to the next waypoint (level flight). The
+turning, its altitude linear from the incoming leg to the outgoing one) and the straight line
+from the arc's end to the next waypoint (wings level, climbing with the leg). The
 flown track is contained in these pieces (the next turn cuts inside the leg's end, priced
 already), so the largest edge peak of a route bounds its flown peak from above, and the
 result is then judged on the flown track itself (``route_peak_p_net``, ``check_route``).
@@ -25,8 +26,10 @@ goal's own lowest P_Net (every route ends there) count as that floor. Two states
 expanded wins; a state already waiting in the heap at as good a priority is not pushed
 again). ``termination.count()`` is called once per state expanded (duplicates popped are not
 counted), so a cap of :meth:`ReferencePlanner.lattice_states` can never stop the search
-before it has tried every state. It runs until the goal is reached or ``termination`` says
-stop, then answers the best partial route (APPROXIMATE). It may take seconds to minutes: a
+before it has tried every state. It runs until the goal is reached, the lattice is
+exhausted (INFEASIBLE) or ``termination`` says stop, then answers the best partial route
+(APPROXIMATE). With ``peak_limit`` legs priced above it are never pushed, and a goal whose
+own P_Net is above it on every course is INFEASIBLE at once. It may take seconds to minutes: a
 measuring stick for benchmarks, not an onboard planner. Stateless: ``replan`` is a new search.
 """
 
@@ -47,6 +50,7 @@ from .result import PlannerStatus, PlanResult
 from .termination import Never, Termination
 
 _TWO_PI = 2.0 * math.pi
+_FLOOR_SLACK = 0.05  # a goal's P_Net above a peak_limit by more than this refuses at once
 
 
 def _wrap(a):
@@ -69,7 +73,9 @@ class ReferencePlanner:
     - ``sample_km`` (0.25): P_Net sample spacing on straight pieces and arcs;
     - ``start_sweep_deg`` (150): the largest start turn tried;
     - ``goal_leg_steps`` (4): the last leg is tried from waypoints within this many steps of
-      the goal.
+      the goal;
+    - ``peak_limit`` (None: none): legs whose priced peak is above it are left out (the
+      improved A*'s rescue search, with ``peak_quantum`` 1: the shortest route below it).
     """
 
     name = "reference"
@@ -80,6 +86,8 @@ class ReferencePlanner:
                  goal_leg_steps: float = 4.0, climb_km: float = 1.0, level_km: float = 1.0,
                  peak_limit: float | None = None):
         self.peak_limit = math.inf if peak_limit is None else float(peak_limit)
+        if math.isnan(self.peak_limit):
+            raise ValueError("peak_limit must be a number or None")
         if step_km is not None and step_km <= 0:
             raise ValueError("step_km must be positive")
         if not 0 < heading_step_deg <= 90 or peak_quantum <= 0 or sample_km <= 0:
@@ -163,6 +171,17 @@ class ReferencePlanner:
         r = np.tile([0.0, bank, -bank], len(pts) * len(courses))
         return float(problem.p_net(p, c, r).min())
 
+    def _centre_floor(self, problem: PlanningProblem) -> float:
+        """The lowest P_Net at the goal's centre over courses every degree, level or banked
+        at the limit: a bound on every route's peak (they all end there), checked before the
+        search is refused for a ``peak_limit`` (within ``_FLOOR_SLACK``: between the
+        sampled courses P_Net can be lower by a few hundredths)."""
+        courses = np.radians(np.arange(360.0))
+        bank = problem.limits.max_roll_rad
+        p = np.repeat(problem.goal_km[None, :], 3 * len(courses), axis=0)
+        roll = np.tile([0.0, bank, -bank], len(courses))
+        return float(problem.p_net(p, np.repeat(courses, 3), roll).min())
+
     def _straight(self, a, b, course, n):
         """(E, n, 3) points on segments a -> b (exclusive of a), with their courses."""
         f = (np.arange(1, n + 1) / n)[None, :, None]
@@ -221,7 +240,9 @@ class ReferencePlanner:
             return invalid_result(problem, self.name, bad)
         lim, region = problem.limits, problem.region
         self._floor = self._goal_floor(problem)
-        if self._floor > self.peak_limit:  # every route ends there: none below the limit
+        if (self._floor > self.peak_limit
+                and self._centre_floor(problem) > self.peak_limit + _FLOOR_SLACK):
+            # every route ends at the goal's centre: none below the limit
             return make_result(problem, self.name, PlannerStatus.INFEASIBLE,
                                problem.start_km[None, :],
                                {"expansions": 0, "goal_floor": self._floor,

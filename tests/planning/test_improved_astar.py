@@ -622,9 +622,34 @@ def test_a_rescue_cut_short_by_the_termination_leaves_the_trials_route():
     np.testing.assert_array_equal(res.waypoints_km, without.waypoints_km)
 
 
+def test_a_rescue_is_not_started_when_the_budget_leaves_too_little():
+    # a daemon cycle's work budget: what the trials leave is below _RESCUE_MIN_UNITS, so the
+    # rescue is skipped (it could not finish, and would take the refinement's share)
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.physics import work
+    from stealth_onboard.planning.termination import WorkBudget
+
+    pr = problem_from_scenario(generate_one("fast", 1, 44))
+    before = work.done()
+    without = ImprovedAStar(rescue_above=None).plan(pr)
+    trials = work.done() - before
+    res = ImprovedAStar().plan(pr, WorkBudget(trials + 5e5))
+    assert res.status is PlannerStatus.EXACT
+    assert res.stats["rescue"]["status"] == "SKIPPED" and not res.stats["rescue"]["taken"]
+    np.testing.assert_array_equal(res.waypoints_km, without.waypoints_km)
+    room = ImprovedAStar().plan(pr, WorkBudget(trials + 2e6))  # room to start, not finish
+    assert room.stats["rescue"]["status"] == "APPROXIMATE"
+    assert room.stats["rescue"]["flown_peak"] is None  # no complete route to judge
+
+
 def test_no_rescue_below_the_level_nor_in_the_paper_variant():
+    from stealth_onboard.layouts import generate_one
+
     pr = problem_from_scenario(load_scenario(MISSIONS / "scenario2.yaml"))
     assert "rescue" not in ImprovedAStar().plan(pr).stats
-    assert ImprovedAStar("paper").rescue_above is None
-    with pytest.raises(ValueError, match="rescue_above"):
-        ImprovedAStar(rescue_above=1.5)
+    paper = ImprovedAStar("paper")
+    assert paper.rescue_above is None
+    assert "rescue" not in paper.plan(problem_from_scenario(generate_one("fast", 1, 44))).stats
+    for bad in ({"rescue_above": 1.5}, {"rescue_above": 0.005}, {"rescue_states": 0}):
+        with pytest.raises(ValueError, match=next(iter(bad))):
+            ImprovedAStar(**bad)

@@ -144,9 +144,11 @@ def test_a_peak_limit_leaves_out_legs_above_it_and_a_coarse_quantum_orders_by_le
     assert limited.stats["lattice_peak"] <= 0.5
     assert route_peak_p_net(pr, limited.waypoints_km) < 0.5
     assert _crossing_y(limited.waypoints_km) < GAP_BELOW_KM
-    # below every leg from the start: nothing to push, no route
+    # below the goal's own P_Net: every route ends there, refused before any expansion
     none = ReferencePlanner(altitudes_km=LEVEL, peak_limit=-1.0).plan(pr)
-    assert none.status is PlannerStatus.INFEASIBLE
+    assert none.status is PlannerStatus.INFEASIBLE and none.stats["expansions"] == 0
+    with pytest.raises(ValueError, match="peak_limit"):
+        ReferencePlanner(peak_limit=float("nan"))
 
 
 def test_a_climbing_turn_is_priced_at_the_altitudes_it_is_flown_at():
