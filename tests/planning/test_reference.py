@@ -161,3 +161,25 @@ def test_a_climbing_turn_is_priced_at_the_altitudes_it_is_flown_at():
     assert res.status is PlannerStatus.EXACT
     assert res.stats["lattice_peak"] <= 0.49
     assert res.stats["flown_peak"] <= res.stats["lattice_peak"] + 0.005
+
+
+def test_a_peak_limit_no_route_meets_exhausts_the_lattice_to_infeasible(monkeypatch):
+    # the goal inside a ring of radars, its own floor check switched off: every leg into the
+    # ring is priced above 0.5 and left out, the goal leg too, so the search expands every
+    # state it can reach below the limit and answers INFEASIBLE (a coarse lattice: 3 km legs,
+    # 15 deg courses, one level)
+    base = wall_problem(500.0, 45.0)
+    ang = np.arange(10) * (2 * np.pi / 10)
+    ring = tuple(RadarSite(f"G{i}", min(28.0 + 2.5 * np.cos(a), 30.0),
+                           14.0 + 2.5 * np.sin(a), 0.0, 2.0, c2_for_r50(1.0, 6000.0))
+                 for i, a in enumerate(ang))
+    net = NettedRadar(base.net.sites + ring, base.net.rcs, base.net.scans, base.net.fusion)
+    pr = dataclasses.replace(base, net=net, active=np.ones(len(net), dtype=bool))
+    monkeypatch.setattr(ReferencePlanner, "_goal_floor", lambda self, problem: 0.0)
+    monkeypatch.setattr(ReferencePlanner, "_centre_floor", lambda self, problem: 0.0)
+    planner = ReferencePlanner(altitudes_km=LEVEL, step_km=3.0, heading_step_deg=15.0,
+                               peak_quantum=1.0, peak_limit=0.5)
+    cap = planner.lattice_states(pr.limits, pr.region, float(pr.goal_km[2]))
+    res = planner.plan(pr, ExpansionCap(cap))
+    assert res.status is PlannerStatus.INFEASIBLE
+    assert 100 < res.stats["expansions"] < cap
