@@ -622,6 +622,27 @@ def test_a_rescue_cut_short_by_the_termination_leaves_the_trials_route():
     np.testing.assert_array_equal(res.waypoints_km, without.waypoints_km)
 
 
+def test_a_rescue_route_still_above_the_level_is_taken_only_if_it_scores_lower(monkeypatch):
+    # fast-s1-k044 with the rescue's legs allowed up to 0.6: its route is flown at 0.59, lower
+    # than the trials' 0.67 but above the level, and it scores higher J, so it is not taken
+    from stealth_onboard.layouts import generate_one
+    from stealth_onboard.planning import improved_astar
+
+    monkeypatch.setattr(improved_astar, "_RESCUE_SLACK", -0.1)
+    pr = problem_from_scenario(generate_one("fast", 1, 44))
+    without = ImprovedAStar(rescue_above=None).plan(pr)
+    p = ImprovedAStar()
+    found = []
+    score = p._score
+    p._score = lambda problem, wp: found.append(score(problem, wp)) or found[-1]
+    res = p.plan(pr)
+    rescue = res.stats["rescue"]
+    assert rescue["status"] == "EXACT" and rescue["violations"] == 0
+    assert rescue["before"] > rescue["flown_peak"] > 0.5 and not rescue["taken"]
+    assert found[-1].score > min(f.score for f in found[:-1])  # the rescue's J is higher
+    np.testing.assert_array_equal(res.waypoints_km, without.waypoints_km)
+
+
 def test_a_rescue_is_not_started_when_the_budget_leaves_too_little():
     # a daemon cycle's work budget: what the trials leave is below _RESCUE_MIN_UNITS, so the
     # rescue is skipped (it could not finish, and would take the refinement's share)
