@@ -789,9 +789,7 @@ class ImprovedAStar:
         (docs/planners.md, "A rescue search below the fly-through level")."""
         if self.rescue_above is None or self._best is None or termination:
             return
-        peak = self._best.flown_peak
-        if peak is None:
-            peak = route_peak_p_net(problem, self._best.waypoints)
+        peak = self._best_flown_peak(problem)
         if peak <= self.rescue_above:
             return
         info = dict(status="SKIPPED", elapsed_s=0.0, units=0, expansions=0,
@@ -823,8 +821,10 @@ class ImprovedAStar:
         stats["rescue_expansions"] = info["expansions"]
         if not exact or info["violations"]:
             return
-        info["flown_peak"] = flown = route_peak_p_net(problem, wp)
-        found = self._score(problem, wp)  # no peak in it at a peak_rate of 0
+        found = self._score(problem, wp)
+        flown = (found.flown_peak if found.flown_peak is not None  # None at a peak_rate of 0
+                 else route_peak_p_net(problem, wp))
+        info["flown_peak"] = flown
         if flown <= self.rescue_above or found.score < self._best.score:
             self._best = found
             info["taken"] = True
@@ -865,10 +865,7 @@ class ImprovedAStar:
         if (self.retry != "poor" or not self.retry_admissible or "admissible_trial" in stats
                 or self._best is None or self.initial_h != "lattice" or self._main is not None):
             return False
-        peak = self._best.flown_peak
-        if peak is None:
-            peak = route_peak_p_net(problem, self._best.waypoints)
-        if peak <= problem.weights.p_limit - self.peak_margin:
+        if self._best_flown_peak(problem) <= problem.weights.p_limit - self.peak_margin:
             return False
         flat = copy.copy(self._h_grid)  # the same lattice, its threat excess zero
         flat.values = np.zeros_like(flat.values)
@@ -981,6 +978,14 @@ class ImprovedAStar:
         if self._wanders(problem, self._best.waypoints):
             return True
         return self._best_edge_peak(problem) > problem.weights.p_limit - self.peak_margin
+
+    def _best_flown_peak(self, problem) -> float:
+        """The best complete route's flown peak (``route_peak_p_net``), priced once: the
+        score has it unless its peak_rate is 0 (the admissible trial and the rescue ask)."""
+        if self._best.flown_peak is None:
+            self._best = self._best._replace(
+                flown_peak=route_peak_p_net(problem, self._best.waypoints))
+        return self._best.flown_peak
 
     def _best_edge_peak(self, problem) -> float:
         """:meth:`_edge_peak` of the best complete route, priced once (the retry rule and

@@ -53,6 +53,15 @@ _TWO_PI = 2.0 * math.pi
 _FLOOR_SLACK = 0.05  # a goal's P_Net above a peak_limit by more than this refuses at once
 
 
+def _lowest_p_net(problem: PlanningProblem, pts, courses) -> float:
+    """The lowest P_Net at ``pts`` (N, 3) over ``courses``, level or banked at the limit."""
+    bank = problem.limits.max_roll_rad
+    p = np.repeat(pts, len(courses) * 3, axis=0)
+    c = np.tile(np.repeat(courses, 3), len(pts))
+    r = np.tile([0.0, bank, -bank], len(pts) * len(courses))
+    return float(problem.p_net(p, c, r).min())
+
+
 def _wrap(a):
     return np.mod(np.asarray(a, dtype=float) + math.pi, _TWO_PI) - math.pi
 
@@ -164,23 +173,14 @@ class ReferencePlanner:
         pts = pts[problem.region.contains(pts)]
         if len(pts) == 0:
             return 0.0
-        courses = np.arange(self.n_headings) * self.heading_step
-        bank = problem.limits.max_roll_rad
-        p = np.repeat(pts, len(courses) * 3, axis=0)
-        c = np.tile(np.repeat(courses, 3), len(pts))
-        r = np.tile([0.0, bank, -bank], len(pts) * len(courses))
-        return float(problem.p_net(p, c, r).min())
+        return _lowest_p_net(problem, pts, np.arange(self.n_headings) * self.heading_step)
 
     def _centre_floor(self, problem: PlanningProblem) -> float:
         """The lowest P_Net at the goal's centre over courses every degree, level or banked
         at the limit: a bound on every route's peak (they all end there), checked before the
         search is refused for a ``peak_limit`` (within ``_FLOOR_SLACK``: between the
         sampled courses P_Net can be lower by a few hundredths)."""
-        courses = np.radians(np.arange(360.0))
-        bank = problem.limits.max_roll_rad
-        p = np.repeat(problem.goal_km[None, :], 3 * len(courses), axis=0)
-        roll = np.tile([0.0, bank, -bank], len(courses))
-        return float(problem.p_net(p, np.repeat(courses, 3), roll).min())
+        return _lowest_p_net(problem, problem.goal_km[None, :], np.radians(np.arange(360.0)))
 
     def _straight(self, a, b, course, n):
         """(E, n, 3) points on segments a -> b (exclusive of a), with their courses."""
