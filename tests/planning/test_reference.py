@@ -113,16 +113,22 @@ def test_replan_from_a_turning_state_on_a_generated_layout():
                        start_course_rad=pr.start_course_rad) == []
 
 
-def test_goal_inside_the_net_coverage_finishes_fast():
-    """A ring of radars around the goal: every route ends at P_Net ~1, so the search must
-    not exhaust the region below that before finishing (the goal floor)."""
+def ring_problem() -> PlanningProblem:
+    """The wall problem (500 km/h, 45 deg) with a ring of ten radars 2.5 km round the goal:
+    P_Net ~1 there, whatever the route."""
     base = wall_problem(500.0, 45.0)
     ang = np.arange(10) * (2 * np.pi / 10)
     ring = tuple(RadarSite(f"G{i}", min(28.0 + 2.5 * np.cos(a), 30.0),
                            14.0 + 2.5 * np.sin(a), 0.0, 2.0, c2_for_r50(1.0, 6000.0))
                  for i, a in enumerate(ang))
     net = NettedRadar(base.net.sites + ring, base.net.rcs, base.net.scans, base.net.fusion)
-    pr = dataclasses.replace(base, net=net, active=np.ones(len(net), dtype=bool))
+    return dataclasses.replace(base, net=net, active=np.ones(len(net), dtype=bool))
+
+
+def test_goal_inside_the_net_coverage_finishes_fast():
+    """A ring of radars around the goal: every route ends at P_Net ~1, so the search must
+    not exhaust the region below that before finishing (the goal floor)."""
+    pr = ring_problem()
     goal_p = float(pr.p_net(pr.goal_km[None], [0.0], [0.0])[0])
     assert goal_p > 0.9
     res = ReferencePlanner(altitudes_km=LEVEL).plan(pr, ExpansionCap(5000))
@@ -168,13 +174,7 @@ def test_a_peak_limit_no_route_meets_exhausts_the_lattice_to_infeasible(monkeypa
     # ring is priced above 0.5 and left out, the goal leg too, so the search expands every
     # state it can reach below the limit and answers INFEASIBLE (a coarse lattice: 3 km legs,
     # 15 deg courses, one level)
-    base = wall_problem(500.0, 45.0)
-    ang = np.arange(10) * (2 * np.pi / 10)
-    ring = tuple(RadarSite(f"G{i}", min(28.0 + 2.5 * np.cos(a), 30.0),
-                           14.0 + 2.5 * np.sin(a), 0.0, 2.0, c2_for_r50(1.0, 6000.0))
-                 for i, a in enumerate(ang))
-    net = NettedRadar(base.net.sites + ring, base.net.rcs, base.net.scans, base.net.fusion)
-    pr = dataclasses.replace(base, net=net, active=np.ones(len(net), dtype=bool))
+    pr = ring_problem()
     monkeypatch.setattr(ReferencePlanner, "_goal_floor", lambda self, problem: 0.0)
     monkeypatch.setattr(ReferencePlanner, "_centre_floor", lambda self, problem: 0.0)
     planner = ReferencePlanner(altitudes_km=LEVEL, step_km=3.0, heading_step_deg=15.0,
